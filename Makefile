@@ -1,0 +1,39 @@
+# hexftc — every target bootstraps its own virtual environment on first use.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test test-fast lint bench analyze reproduce clean distclean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+## make run: the main job (plant + companion + circle mission with a motor failure, ending in a report)
+run: $(STAMP)
+	$(BIN)/hexftc analyze
+	$(BIN)/hexftc reproduce seed000
+
+## make test: the whole test suite (unit, closed-loop, end-to-end)
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+## make test-fast: unit tests only (no slow or e2e markers)
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow and not e2e"
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf runs .pytest_cache .ruff_cache
+	find . -name __pycache__ -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV) *.egg-info
