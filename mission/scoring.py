@@ -1,0 +1,306 @@
+"""Scores of a circle flight with a motor failure: pure functions of time series.
+
+The same functions score the plant's truth log (what really happened) and the mission's
+telemetry (what the script saw). Readers of the files live in :mod:`mission.logs`; nothing
+here opens a file.
+
+Windows (all times are simulation seconds since the plant started):
+
+- *before the failure*: from the moment the vehicle has converged to the circle (its
+  cross-track error stayed within ``converge_tol_m`` for ``hold_s``; the circle start when
+  it never did) to the fault;
+- *after the failure*: from the fault to the end of the circle phase (or the crash),
+  including the transient the failure causes;
+- *recovered*: the first time after the fault from which cross-track and altitude errors
+  stay within ``recover_xtrack_m`` / ``recover_alt_m`` for ``hold_s``.
+
+A flight *survived* when the plant logged no crash, the vehicle came down with a
+touchdown slower than ``max_touchdown_m_s`` and never tipped past ``crash_tilt_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from mission.pathfollow import Circle, altitude_error_m, cross_track_m, tangential_speed_m_s
+
+
+@dataclass
+class Track:
+    """A vehicle's time series. ``t_s`` strictly increasing; units in the names."""
+
+    t_s: np.ndarray  # (N,)
+    pos_N_m: np.ndarray  # (N, 3) local NED relative to home
+    vel_N_m_s: np.ndarray  # (N, 3)
+    euler_deg: np.ndarray  # (N, 3) roll, pitch, yaw
+    omega_rpm: np.ndarray | None = None  # (N, n) rotor speeds (truth only)
+    cmd: np.ndarray | None = None  # (N, n) normalised motor commands (truth only)
+    override: np.ndarray | None = None  # (N,) 1 while the companion drives the motors
+
+    def __post_init__(self):
+        self.t_s = np.asarray(self.t_s, dtype=float)
+        self.pos_N_m = np.asarray(self.pos_N_m, dtype=float).reshape(-1, 3)
+        self.vel_N_m_s = np.asarray(self.vel_N_m_s, dtype=float).reshape(-1, 3)
+        self.euler_deg = np.asarray(self.euler_deg, dtype=float).reshape(-1, 3)
+        n = self.t_s.size
+        for name in ("pos_N_m", "vel_N_m_s", "euler_deg"):
+            if getattr(self, name).shape[0] != n:
+                raise ValueError(f"track: {name} has {getattr(self, name).shape[0]} rows, t_s has {n}")
+        if n > 1 and not np.all(np.diff(self.t_s) > 0):
+            raise ValueError("track: t_s must be strictly increasing")
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+    @property
+    def tilt_deg(self) -> np.ndarray:
+        """Angle between body down and world down: acos(cos φ cos θ)."""
+        r = np.radians(self.euler_deg[:, 0])
+        p = np.radians(self.euler_deg[:, 1])
+        return np.degrees(np.arccos(np.clip(np.cos(r) * np.cos(p), -1.0, 1.0)))
+
+    def window(self, t0: float, t1: float) -> np.ndarray:
+        """Boolean mask of samples with t0 <= t <= t1."""
+        return (self.t_s >= t0) & (self.t_s <= t1)
+
+
+@dataclass
+class Event:
+    t_s: float
+    kind: str
+    data: dict = field(default_factory=dict)
+
+
+@dataclass
+class Timeline:
+    """Phase times of a flight (simulation seconds), as the mission script recorded them."""
+
+    circle_start_s: float
+    circle_end_s: float
+    takeoff_s: float = math.nan
+    land_s: float = math.nan
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    converge_tol_m: float = 0.5
+    hold_s: float = 2.0
+    recover_xtrack_m: float = 1.0
+    recover_alt_m: float = 0.5
+    max_touchdown_m_s: float = 1.5
+    crash_tilt_deg: float = 90.0
+
+
+@dataclass
+class Scores:
+    """Everything ``summary.json`` reports for one flight. NaN / None: not applicable."""
+
+    survived: bool
+    crashed: bool
+    crash_s: float | None
+    fault_s: float | None
+    failed_motor: int | None
+    detection_s: float | None
+    detection_latency_s: float | None
+    isolated_motors: list[int]
+    converged_s: float | None
+    time_to_converge_s: float | None
+    xtrack_rms_before_m: float
+    xtrack_max_before_m: float
+    xtrack_rms_after_m: float
+    xtrack_max_after_m: float
+    speed_rms_error_before_m_s: float
+    speed_rms_error_after_m_s: float
+    alt_excursion_before_m: float
+    alt_excursion_after_m: float
+    max_tilt_deg: float
+    max_tilt_after_fault_deg: float
+    recovered_s: float | None
+    time_to_recover_s: float | None
+    touchdown_s: float | None
+    touchdown_speed_m_s: float | None
+    time_fault_to_crash_s: float | None
+    circle_start_s: float
+    circle_end_s: float
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in d.items()}
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
+
+
+def _maxabs(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x))) if x.size else math.nan
+
+
+def first_hold_time(t_s: np.ndarray, ok: np.ndarray, hold_s: float) -> float | None:
+    """First time from which ``ok`` stays true for at least ``hold_s`` (None if never).
+
+    A run of true samples counts when its last sample is ``hold_s`` or more after its first;
+    a run that reaches the end of the series counts only if it is that long too.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    ok = np.asarray(ok, dtype=bool)
+    start = None
+    for i in range(t_s.size):
+        if ok[i]:
+            if start is None:
+                start = i
+            if t_s[i] - t_s[start] >= hold_s:
+                return float(t_s[start])
+        else:
+            start = None
+    return None
+
+
+def first_event(events: list[Event], kind: str, after_s: float = -math.inf) -> Event | None:
+    for e in sorted(events, key=lambda e: e.t_s):
+        if e.kind == kind and e.t_s >= after_s:
+            return e
+    return None
+
+
+def touchdown_speed_m_s(track: Track, t_touch_s: float, window_s: float = 0.3) -> float:
+    """Largest speed in the ``window_s`` before the touchdown (the impact speed)."""
+    m = track.window(t_touch_s - window_s, t_touch_s)
+    if not np.any(m):
+        i = int(np.argmin(np.abs(track.t_s - t_touch_s)))
+        m = np.zeros(len(track), dtype=bool)
+        m[i] = True
+    return float(np.max(np.linalg.norm(track.vel_N_m_s[m], axis=1)))
+
+
+def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[Event],
+                 detection_s: float | None = None, isolated_motors=(),
+                 config: ScoreConfig | None = None) -> Scores:
+    """Score one flight.
+
+    ``events`` are the plant's (``fault``, ``crash``, ``touchdown`` with ``t_s``);
+    ``detection_s`` is when the companion reported the failure (simulation time), if it did.
+    """
+    cfg = config or ScoreConfig()
+    t = track.t_s
+    xt = cross_track_m(circle, track.pos_N_m)
+    alt = altitude_error_m(circle, track.pos_N_m)
+    spd = tangential_speed_m_s(circle, track.pos_N_m, track.vel_N_m_s) - circle.speed_m_s
+    tilt = track.tilt_deg
+
+    fault = first_event(events, "fault")
+    crash = first_event(events, "crash")
+    fault_s = fault.t_s if fault is not None else None
+    failed_motor = None
+    if fault is not None and "motor" in fault.data:
+        failed_motor = int(fault.data["motor"])
+    crash_s = crash.t_s if crash is not None else None
+
+    c0, c1 = timeline.circle_start_s, timeline.circle_end_s
+    end_circle = c1 if crash_s is None else min(c1, crash_s)
+    t_fault = fault_s if fault_s is not None and fault_s <= end_circle else end_circle
+
+    # Convergence to the circle, then the window before the failure.
+    m_circle = track.window(c0, t_fault)
+    conv = first_hold_time(t[m_circle], np.abs(xt[m_circle]) <= cfg.converge_tol_m, cfg.hold_s)
+    b0 = conv if conv is not None else c0
+    mb = track.window(b0, t_fault)
+    if fault_s is not None:
+        mb &= t < fault_s
+    ma = track.window(t_fault, end_circle) if fault_s is not None else np.zeros(len(track), bool)
+
+    # Recovery after the fault.
+    recovered = None
+    if fault_s is not None and crash_s is None:
+        mr = track.window(fault_s, c1)
+        ok = (np.abs(xt[mr]) <= cfg.recover_xtrack_m) & (np.abs(alt[mr]) <= cfg.recover_alt_m)
+        recovered = first_hold_time(t[mr], ok, cfg.hold_s)
+
+    # Touchdown.
+    touch = first_event(events, "touchdown", after_s=c0)
+    touch_s = touch.t_s if touch is not None else None
+    td_speed = None
+    if touch is not None:
+        if "speed_m_s" in touch.data:
+            td_speed = float(touch.data["speed_m_s"])
+        else:
+            td_speed = touchdown_speed_m_s(track, touch.t_s)
+
+    max_tilt = float(np.max(tilt)) if tilt.size else math.nan
+    tipped = bool(np.any(tilt >= cfg.crash_tilt_deg))
+    crashed = crash_s is not None or tipped or (td_speed is not None and td_speed > cfg.max_touchdown_m_s)
+    survived = (not crashed) and touch_s is not None
+
+    mtilt_after = track.window(fault_s, math.inf) if fault_s is not None else np.zeros(len(track), bool)
+    det_latency = None
+    if detection_s is not None and fault_s is not None:
+        det_latency = float(detection_s - fault_s)
+
+    return Scores(
+        survived=survived,
+        crashed=crashed,
+        crash_s=crash_s,
+        fault_s=fault_s,
+        failed_motor=failed_motor,
+        detection_s=detection_s,
+        detection_latency_s=det_latency,
+        isolated_motors=sorted(int(m) for m in isolated_motors),
+        converged_s=conv,
+        time_to_converge_s=None if conv is None else float(conv - c0),
+        xtrack_rms_before_m=_rms(xt[mb]),
+        xtrack_max_before_m=_maxabs(xt[mb]),
+        xtrack_rms_after_m=_rms(xt[ma]),
+        xtrack_max_after_m=_maxabs(xt[ma]),
+        speed_rms_error_before_m_s=_rms(spd[mb]),
+        speed_rms_error_after_m_s=_rms(spd[ma]),
+        alt_excursion_before_m=_maxabs(alt[mb]),
+        alt_excursion_after_m=_maxabs(alt[ma]),
+        max_tilt_deg=max_tilt,
+        max_tilt_after_fault_deg=float(np.max(tilt[mtilt_after])) if np.any(mtilt_after) else math.nan,
+        recovered_s=recovered,
+        time_to_recover_s=None if recovered is None else float(recovered - fault_s),
+        touchdown_s=touch_s,
+        touchdown_speed_m_s=td_speed,
+        time_fault_to_crash_s=(None if crash_s is None or fault_s is None
+                               else float(crash_s - fault_s)),
+        circle_start_s=float(c0),
+        circle_end_s=float(c1),
+    )
+
+
+def verdict(companion: Scores, baseline: Scores | None) -> str:
+    """One headline sentence for the report."""
+    parts = []
+    if companion.fault_s is None:
+        parts.append("No failure was injected.")
+    if companion.survived:
+        s = "With the companion the vehicle survived"
+        if companion.fault_s is not None:
+            s += f" the failure of motor {companion.failed_motor}"
+        if companion.detection_latency_s is not None:
+            s += f", detected {1000 * companion.detection_latency_s:.0f} ms after it"
+        if math.isfinite(companion.xtrack_rms_after_m):
+            s += f", kept the circle to {companion.xtrack_rms_after_m:.2f} m RMS"
+        if companion.touchdown_speed_m_s is not None:
+            s += f" and landed at {companion.touchdown_speed_m_s:.1f} m/s"
+        parts.append(s + ".")
+    else:
+        s = "With the companion the vehicle was LOST"
+        if companion.time_fault_to_crash_s is not None:
+            s += f" {companion.time_fault_to_crash_s:.1f} s after the failure"
+        parts.append(s + ".")
+    if baseline is not None:
+        if baseline.crashed:
+            s = "Without it the vehicle crashed"
+            if baseline.time_fault_to_crash_s is not None:
+                s += f" {baseline.time_fault_to_crash_s:.1f} s after the failure"
+            parts.append(s + ".")
+        elif baseline.survived:
+            parts.append("Without it the vehicle survived too.")
+        else:
+            parts.append("Without it the vehicle did not land.")
+    return " ".join(parts)
