@@ -1,0 +1,380 @@
+"""Motor-failure detection and isolation from the IMU stream, without rpm telemetry.
+
+Model-based residual (the design model is the airframe's effectiveness matrix):
+
+* The plant reports the normalised commands it applies (``SensorFrame.motors``). A first-order
+  lag (the airframe's ``time_constant_s``) turns them into predicted rotor speeds at the IMU
+  sample rate; ``u = ω²`` (rpm²) per sample interval.
+* Angular momentum balance between two consecutive ticks. The mean gyro over tick k, ω̄_k, is
+  the mean of the 4 IMU samples; ``J (ω̄_k − ω̄_{k−1})`` equals the torque impulse weighted by a
+  triangle over the two ticks, so the rotational residual of tick k is::
+
+      r_rot = J (ω̄_k − ω̄_{k−1}) − Σ_j w_j Δt_j (B_rot e∘u_j − ω_j × J ω_j)     [N·m·s]
+
+  and the thrust residual ``r_T = (−m f̄_z − Σ kF e∘ū) Δt`` (specific force along body z).
+* A motor i losing a fraction η of its modelled effect leaves ``r ≈ −η · s_i`` where the
+  signature s_i is its column of [B_rot; kF] times its impulse ``Σ w Δt e_i u_i`` in the window.
+* Sliding windows of K ticks (K in ``windows``) sum the residuals; a slowly adapted
+  disturbance estimate (aerodynamic and unmodelled torques, frozen while a test is active) is
+  removed. For each motor the generalised likelihood ratio of "loss of motor i" against "no
+  fault" with a Gaussian residual of covariance Σ_K is ``g_i = (s̃_i·z̃)² / (s̃_i·s̃_i)`` for a
+  positive loss estimate ``η̂_i = (s̃_i·z̃)/(s̃_i·s̃_i)`` (tilde: whitened by Σ_K). Σ_K is the
+  sensor noise (gyro noise enters through the window's two end points only; the accelerometer
+  noise grows with √K) plus a model-mismatch floor that grows with K.
+* An alarm needs the best g above ``threshold``, a loss estimate of at least ``eta_min``, and
+  the best hypothesis clearly ahead of the second (``isolation_ratio``): the isolated motor is
+  the best-fitting column. Its modelled effectiveness is then cut to ``1 − η̂`` and tracked
+  for ``track_s``: a complete failure (the rotor spinning down through the lag) drives it below
+  ``complete_below`` and the motor is declared failed (effectiveness 0); a partial loss settles.
+* A second failure is found the same way: failed motors drop out of the model and of the
+  hypothesis bank (their signature is zero), as do motors deliberately stopped.
+* With rpm telemetry (``SensorFrame.rpm``) a motor whose measured speed falls far below its
+  predicted speed on two consecutive samples is isolated at once (the faster path).
+
+Pure maths: no I/O, no clock; times are simulation microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexcore.airframe import Airframe
+from hexcore.effectiveness import hover_effectiveness
+from hexcore.messages import MOTOR_STOP
+
+__all__ = ["DetectorConfig", "Detection", "FailureDetector", "MotorModel", "commands_to_rpm"]
+
+
+def commands_to_rpm(af: Airframe, command: np.ndarray) -> np.ndarray:
+    """Normalised commands → commanded rotor speed (rpm); MOTOR_STOP → 0."""
+    c = np.asarray(command, dtype=float)
+    lo, hi = af.motor.omega_min_rpm, af.motor.omega_max_rpm
+    w = lo + np.clip(c, 0.0, 1.0) * (hi - lo)
+    return np.where(c <= MOTOR_STOP + 1e-9, 0.0, w)
+
+
+def rpm_to_commands(af: Airframe, omega_rpm: np.ndarray, stopped=None) -> np.ndarray:
+    """Rotor speeds (rpm) → normalised commands in [0, 1]; ``stopped`` motors → MOTOR_STOP."""
+    lo, hi = af.motor.omega_min_rpm, af.motor.omega_max_rpm
+    c = np.clip((np.asarray(omega_rpm, float) - lo) / (hi - lo), 0.0, 1.0)
+    if stopped is not None:
+        c = np.where(stopped, MOTOR_STOP, c)
+    return c
+
+
+class MotorModel:
+    """First-order lag from commanded to actual rotor speed, at IMU sample resolution."""
+
+    def __init__(self, af: Airframe):
+        self.af = af
+        self.tau_s = af.motor.time_constant_s
+        self.omega_rpm: np.ndarray | None = None
+
+    def reset(self, omega_rpm=None) -> None:
+        self.omega_rpm = None if omega_rpm is None else np.asarray(omega_rpm, float).copy()
+
+    def step(self, omega_cmd_rpm: np.ndarray, dts: np.ndarray) -> np.ndarray:
+        """Advance over the sample intervals ``dts`` (s); returns (k, n) mean ω² per interval."""
+        if self.omega_rpm is None:
+            self.omega_rpm = omega_cmd_rpm.copy()
+        k = len(dts)
+        u = np.empty((k, len(omega_cmd_rpm)))
+        w = self.omega_rpm
+        for j in range(k):
+            a = math.exp(-dts[j] / self.tau_s)
+            w1 = omega_cmd_rpm + (w - omega_cmd_rpm) * a
+            # mean of ω² over the interval (exact for the exponential would differ < 0.1 %)
+            u[j] = (w * w + w * w1 + w1 * w1) / 3.0
+            w = w1
+        self.omega_rpm = w
+        return u
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    windows: tuple[int, ...] = (1, 2, 3, 4, 6)  # ticks
+    threshold: float = 80.0  # on the GLR statistic g (χ²₁ under pure sensor noise)
+    eta_min: float = 0.2  # smallest loss fraction that is a failure
+    isolation_ratio: float = 0.6  # second-best g must be below this fraction of the best
+    mismatch_torque_Nm: tuple[float, float, float] = (0.03, 0.03, 0.015)  # per tick, 1σ
+    mismatch_thrust_N: float = 0.4
+    disturbance_tau_s: float = 0.5
+    track_s: float = 0.3
+    track_update_ticks: int = 5
+    complete_below: float = 0.25  # effectiveness below which a motor is declared failed
+    arm_thrust_fraction: float = 0.6  # detection runs when predicted thrust > this · weight
+    arm_delay_s: float = 0.5  # ... for this long (not during spool-up or ground contact)
+    rpm_loss_fraction: float = 0.5
+    rpm_loss_margin_rpm: float = 300.0
+
+
+@dataclass
+class Detection:
+    """One isolation decision (motor numbers are 1-based)."""
+
+    time_us: int
+    motor: int
+    effectiveness: float  # 0 = complete failure
+    kind: str  # "complete" | "partial"
+    statistic: float
+    source: str = "imu"  # "imu" | "rpm"
+    first: bool = True  # False when this refines an earlier detection of the same motor
+
+
+@dataclass
+class DetectorState:
+    active: bool = False
+    last_g: float = 0.0
+    last_best: int = -1
+    counters: dict = field(default_factory=lambda: {"ticks": 0, "alarms": 0, "ambiguous": 0,
+                                                    "skipped": 0})
+
+
+class FailureDetector:
+    def __init__(self, af: Airframe, config: DetectorConfig | None = None):
+        self.af = af
+        self.cfg = config or DetectorConfig()
+        n = af.n_rotors
+        self.n = n
+        B = hover_effectiveness(af)
+        self.B_rot = B[0:3]
+        self.kf = B[3]
+        self.J = af.body.inertia_B_kg_m2
+        self.m = af.mass_kg
+        self.motor = MotorModel(af)
+        self.effectiveness = np.ones(n)
+        imu = af.sensors.imu
+        sg = imu.gyro_noise_density_rad_s_rthz * math.sqrt(imu.rate_hz)
+        sa = imu.accel_noise_density_m_s2_rthz * math.sqrt(imu.rate_hz)
+        self._sg, self._sa = sg, sa
+        self._Kmax = max(self.cfg.windows)
+        self._r = np.zeros((self._Kmax, 4))
+        self._sig = np.zeros((self._Kmax, 4, n))
+        self._filled = 0
+        self._head = 0
+        self._prev_u: np.ndarray | None = None
+        self._prev_dts: np.ndarray | None = None
+        self._prev_omega: np.ndarray | None = None
+        self._dist = np.zeros(4)
+        self._armed_since_us = -1
+        self._tracking: dict[int, dict] = {}
+        self._rpm_low = np.zeros(n, dtype=int)
+        self.state = DetectorState()
+        self.failed: set[int] = set()  # 1-based
+        self.detections: list[Detection] = []
+        self.last_eta = np.zeros(n)
+        self.last_g = np.zeros(n)
+
+    # ------------------------------------------------------------------ helpers
+    def reset_history(self) -> None:
+        """Forget the residual history (after a gap in the data)."""
+        self._filled = 0
+        self._prev_u = None
+        self._prev_omega = None
+        self.motor.reset()
+        self._armed_since_us = -1
+
+    def _weights(self, k_prev: int, k_cur: int) -> np.ndarray:
+        # triangle over the previous and the current tick, peak at their boundary
+        wp = (np.arange(k_prev) + 0.5) / k_prev
+        wc = 1.0 - (np.arange(k_cur) + 0.5) / k_cur
+        return np.concatenate([wp, wc])
+
+    # ------------------------------------------------------------------ main entry
+    def update(self, time_us: int, gyro_mean_B: np.ndarray, f_mean_B: np.ndarray,
+               command: np.ndarray | None, dts: np.ndarray, airborne: bool,
+               rpm: np.ndarray | None = None) -> list[Detection]:
+        """Process one tick. ``gyro_mean_B``/``f_mean_B``: bias-corrected tick means of the
+        body rate (rad/s) and specific force (m/s²); ``command``: normalised commands the
+        plant applied during the tick; ``dts``: the tick's IMU sample intervals (s)."""
+        st = self.state
+        st.counters["ticks"] += 1
+        out: list[Detection] = []
+        if command is None or len(command) != self.n or not np.all(np.isfinite(command)):
+            st.counters["skipped"] += 1
+            self.reset_history()
+            return out
+        w_cmd = commands_to_rpm(self.af, command)
+        u = self.motor.step(w_cmd, dts)  # (k, n)
+        e = self.effectiveness
+        ue = u * e
+        T_pred = float(self.kf @ ue.mean(axis=0))
+        if rpm is not None:
+            out += self._rpm_check(time_us, rpm, w_cmd)
+        if self._prev_u is None:
+            self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro_mean_B.copy()
+            return out
+        # ---- residual of this tick
+        w = self._weights(len(self._prev_dts), len(dts))
+        dt_all = np.concatenate([self._prev_dts, dts])
+        u_all = np.vstack([self._prev_u, ue])
+        wdt = w * dt_all
+        imp = wdt @ u_all  # (n,) weighted rpm²·s
+        om = 0.5 * (gyro_mean_B + self._prev_omega)
+        gyro_term = np.cross(om, self.J @ om) * float(np.sum(wdt))
+        r = np.empty(4)
+        r[0:3] = self.J @ (gyro_mean_B - self._prev_omega) - (self.B_rot @ imp - gyro_term)
+        T_dt = float(np.sum(dts))
+        r[3] = (-self.m * f_mean_B[2] - T_pred) * T_dt
+        sig = np.empty((4, self.n))
+        sig[0:3] = -self.B_rot * imp
+        sig[3] = -self.kf * (dts @ ue)
+        self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro_mean_B.copy()
+        # ---- detection only in flight with thrust near hover, after spool-up
+        thrust_ok = T_pred > self.cfg.arm_thrust_fraction * self.af.weight_N
+        if not (airborne and thrust_ok):
+            self._armed_since_us = -1
+            self._filled = 0
+            self._dist[:] = 0.0
+            return out
+        if self._armed_since_us < 0:
+            self._armed_since_us = time_us
+        h = self._head
+        self._r[h] = r
+        self._sig[h] = sig
+        self._head = (h + 1) % self._Kmax
+        self._filled = min(self._filled + 1, self._Kmax)
+        if (time_us - self._armed_since_us) * 1e-6 < self.cfg.arm_delay_s:
+            self._adapt_disturbance(r, T_dt)
+            return out
+        out += self._test(time_us, T_dt)
+        if not st.active:
+            self._adapt_disturbance(r, T_dt)
+        return out
+
+    def _adapt_disturbance(self, r: np.ndarray, dt: float) -> None:
+        a = min(1.0, dt / self.cfg.disturbance_tau_s)
+        self._dist += a * (r - self._dist)
+
+    def _window(self, K: int):
+        idx = [(self._head - 1 - j) % self._Kmax for j in range(K)]
+        z = self._r[idx].sum(axis=0) - K * self._dist
+        s = self._sig[idx].sum(axis=0)
+        return z, s
+
+    def _sigma(self, K: int, dt: float) -> np.ndarray:
+        c = self.cfg
+        Jd = np.diag(self.J)
+        gyro_var = 2.0 * (Jd * self._sg / 2.0) ** 2  # tick means of 4 samples, two end points
+        mm = (K * dt * np.asarray(c.mismatch_torque_Nm)) ** 2
+        acc_var = K * (self.m * self._sa / 2.0 * dt) ** 2 + (K * dt * c.mismatch_thrust_N) ** 2
+        return np.sqrt(np.concatenate([gyro_var + mm, [acc_var]]))
+
+    def _glr(self, K: int, dt: float):
+        z, s = self._window(K)
+        sd = self._sigma(K, dt)
+        zt = z / sd
+        st_ = s / sd[:, None]
+        num = st_.T @ zt  # (n,)
+        den = np.einsum("ij,ij->j", st_, st_)
+        eta = np.zeros(self.n)
+        g = np.zeros(self.n)
+        ok = den > 1e-12
+        eta[ok] = num[ok] / den[ok]
+        g[ok] = np.where(eta[ok] > 0, num[ok] ** 2 / den[ok], 0.0)
+        return g, eta
+
+    def _test(self, time_us: int, dt: float) -> list[Detection]:
+        c = self.cfg
+        st = self.state
+        out: list[Detection] = []
+        g_best = np.zeros(self.n)
+        eta_best = np.zeros(self.n)
+        for K in c.windows:
+            if K > self._filled:
+                break
+            g, eta = self._glr(K, dt)
+            better = g > g_best
+            g_best = np.where(better, g, g_best)
+            eta_best = np.where(better, eta, eta_best)
+        self.last_g, self.last_eta = g_best, eta_best
+        for m in list(self._tracking):
+            out += self._track(time_us, m, dt)
+        candidates = [i for i in range(self.n)
+                      if self.effectiveness[i] > 0 and (i + 1) not in self._tracking]
+        if not candidates or self._tracking:  # no new isolation while one is being refined
+            return out
+        order = sorted(candidates, key=lambda i: -g_best[i])
+        i = order[0]
+        gi = g_best[i]
+        st.last_g, st.last_best = float(gi), i + 1
+        st.active = gi > 0.25 * c.threshold
+        if gi < c.threshold or eta_best[i] < c.eta_min:
+            return out
+        second = g_best[order[1]] if len(order) > 1 else 0.0
+        if second > c.isolation_ratio * gi:
+            st.counters["ambiguous"] += 1
+            return out
+        st.counters["alarms"] += 1
+        eta = float(min(eta_best[i], 1.0))
+        e_new = self.effectiveness[i] * (1.0 - eta)
+        out.append(self._declare(time_us, i + 1, e_new, gi, "imu", first=True))
+        return out
+
+    def _declare(self, time_us, motor, e_new, g, source, first,
+                 keep_windows: bool = False) -> Detection:
+        i = motor - 1
+        complete = e_new < self.cfg.complete_below
+        self.effectiveness[i] = 0.0 if complete else e_new
+        if complete:
+            self.failed.add(motor)
+            self._tracking.pop(motor, None)
+        elif first:
+            self._tracking[motor] = {"since_us": time_us, "last_update_us": time_us}
+        # the residual history was computed with the old model: start the windows afresh
+        if not keep_windows:
+            self._filled = 0
+        self.state.active = False
+        d = Detection(time_us, motor, float(self.effectiveness[i]),
+                      "complete" if complete else "partial", float(g), source, first)
+        self.detections.append(d)
+        return d
+
+    def _track(self, time_us: int, motor: int, dt: float) -> list[Detection]:
+        """Refine the effectiveness of a motor isolated as partially lost.
+
+        Accumulates the residual and the motor's signature over every tick since the last
+        refinement (the rotational residual telescopes, so the sum is one long window) and,
+        every ``track_update_ticks``, moves the effectiveness to the least-squares estimate
+        (two-sided: an over-estimated loss comes back up).
+        """
+        tr = self._tracking[motor]
+        i = motor - 1
+        h = (self._head - 1) % self._Kmax
+        tr["z"] = tr.get("z", 0.0) + (self._r[h] - self._dist)
+        tr["s"] = tr.get("s", 0.0) + self._sig[h][:, i]
+        tr["k"] = tr.get("k", 0) + 1
+        done = (time_us - tr["since_us"]) * 1e-6 > self.cfg.track_s
+        if tr["k"] < self.cfg.track_update_ticks and not done:
+            return []
+        sd = self._sigma(tr["k"], dt)
+        zt, st_ = tr["z"] / sd, tr["s"] / sd
+        den = float(st_ @ st_)
+        tr["z"], tr["s"], tr["k"] = 0.0, 0.0, 0
+        if done:
+            del self._tracking[motor]
+        if den < 1e-12:
+            return []
+        eta = float(st_ @ zt) / den
+        g = float(st_ @ zt) ** 2 / den
+        e_new = float(np.clip(self.effectiveness[i] * (1.0 - eta), 0.0, 1.0))
+        if abs(e_new - self.effectiveness[i]) < 0.02:
+            return []
+        return [self._declare(time_us, motor, e_new, g, "imu", first=False, keep_windows=True)]
+
+    def _rpm_check(self, time_us: int, rpm: np.ndarray, w_cmd: np.ndarray) -> list[Detection]:
+        c = self.cfg
+        pred = self.motor.omega_rpm
+        rpm = np.asarray(rpm, float)
+        if pred is None or rpm.shape != (self.n,) or not np.all(np.isfinite(rpm)):
+            return []
+        low = rpm < c.rpm_loss_fraction * pred - c.rpm_loss_margin_rpm
+        self._rpm_low = np.where(low, self._rpm_low + 1, 0)
+        out = []
+        for i in np.flatnonzero(self._rpm_low >= 2):
+            if self.effectiveness[i] > 0:
+                out.append(self._declare(time_us, int(i) + 1, 0.0, float("inf"), "rpm", True))
+        return out

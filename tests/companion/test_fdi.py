@@ -1,0 +1,104 @@
+"""Failure detection and isolation against the independent truth-state hexarotor (truthsim)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.fdi import FailureDetector, MotorModel, commands_to_rpm
+from hexcore.messages import MOTOR_STOP
+
+from .truthsim import TruthHex
+
+DTS = np.full(4, 1e-3)
+
+
+def run(af, seed, failures=(), duration_s=1.6, disturbance_Nm=0.02, det=None):
+    """failures: list of (t_s, motor, kind, effectiveness). Returns (detector, detections with
+    latency from the failure they answer)."""
+    sim = TruthHex(af, np.random.default_rng(seed), disturbance_Nm=disturbance_Nm)
+    det = det or FailureDetector(af)
+    pending = sorted(failures)
+    injected = []
+    found = []
+    tilt = 0.0
+    for _ in range(int(duration_s / 0.004)):
+        while pending and sim.t_us * 1e-6 >= pending[0][0]:
+            t, m, kind, eff = pending.pop(0)
+            sim.fail(m, kind, eff)
+            injected.append((sim.t_us, m))
+        gy, ac, cmd = sim.tick()
+        for d in det.update(sim.t_us, gy.mean(0), ac.mean(0), cmd, DTS, airborne=True):
+            found.append(d)
+            if d.kind == "complete":
+                sim.reconfigure(det.failed)
+        tilt = max(tilt, sim.tilt_deg())
+    return det, injected, found
+
+
+def test_motor_model_lag_matches_closed_form(hexa):
+    mm = MotorModel(hexa)
+    mm.reset(np.full(6, 4000.0))
+    cmd = np.array([0.5, 0.5, 0.5, 0.5, 0.5, MOTOR_STOP])
+    w_cmd = commands_to_rpm(hexa, cmd)
+    assert w_cmd[0] == pytest.approx(1000 + 0.5 * 6000) and w_cmd[5] == 0.0
+    for _ in range(30):
+        mm.step(w_cmd, DTS)
+    # after 120 ms: ω = ω_c + (ω0 − ω_c) e^{−t/τ}
+    a = np.exp(-0.12 / hexa.motor.time_constant_s)
+    np.testing.assert_allclose(mm.omega_rpm, w_cmd + (4000 - w_cmd) * a, rtol=1e-12)
+
+
+@pytest.mark.parametrize("motor", [1, 2, 3, 4, 5, 6])
+def test_complete_failure_isolated_fast(hexa, motor):
+    det, injected, found = run(hexa, motor, [(1.0 + 0.0013 * motor, motor, "off", 0.0)])
+    assert found, "not detected"
+    first = found[0]
+    assert first.motor == motor
+    latency_ms = (first.time_us - injected[0][0]) / 1000
+    assert 0 < latency_ms <= 30
+    assert det.failed == {motor}  # declared complete after the spin-down
+    assert det.effectiveness[motor - 1] == 0.0
+    assert all(d.motor == motor for d in found)
+
+
+@pytest.mark.parametrize("motor", [2, 5])
+def test_partial_loss_isolated_and_estimated(hexa, motor):
+    det, injected, found = run(hexa, 10 + motor, [(1.0, motor, "partial", 0.5)])
+    assert found and found[0].motor == motor
+    assert (found[0].time_us - injected[0][0]) / 1000 <= 300
+    assert det.effectiveness[motor - 1] == pytest.approx(0.5, abs=0.1)
+    assert det.failed == set()
+    others = np.delete(det.effectiveness, motor - 1)
+    np.testing.assert_array_equal(others, 1.0)
+
+
+def test_second_failure_after_the_first(hexa):
+    # motor 1 dies (the truth controller reallocates on 5 rotors once it is declared), then
+    # motor 3 loses 70 %
+    det, injected, found = run(hexa, 99, [(1.0, 1, "off", 0.0), (1.5, 3, "partial", 0.3)],
+                               duration_s=2.0)
+    motors = [d.motor for d in found if d.first]
+    assert motors == [1, 3]
+    second = [d for d in found if d.motor == 3][0]
+    assert (second.time_us - injected[1][0]) / 1000 <= 60
+    assert det.effectiveness[2] == pytest.approx(0.3, abs=0.12)
+
+
+def test_no_false_alarm_with_disturbance_torques(hexa):
+    # 20 s of hover with 0.05 N·m (1σ, 0.2 s correlation) random torques on every axis
+    det, _, found = run(hexa, 5, [], duration_s=20.0, disturbance_Nm=0.05)
+    assert found == []
+    assert det.state.counters["ticks"] == 5000
+
+
+def test_no_detection_without_commands_or_on_ground(hexa):
+    det = FailureDetector(hexa)
+    z = np.zeros(3)
+    f = np.array([0, 0, -9.8])
+    for k in range(300):
+        assert det.update(k * 4000, z, f, None, DTS, airborne=True) == []
+    assert det.state.counters["skipped"] == 300
+    cmd = np.zeros(6)  # idle on the ground: thrust far below the weight
+    for k in range(300):
+        assert det.update(k * 4000, z, np.zeros(3), cmd, DTS, airborne=False) == []
