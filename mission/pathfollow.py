@@ -125,7 +125,7 @@ def check_speed_bound(circle: Circle, gravity_m_s2: float = STANDARD_GRAVITY_M_S
     if a < gravity_m_s2:
         return None
     vmax = math.sqrt(gravity_m_s2 * circle.radius_m)
-    text = (f"seed 004's bound a²/r < g is violated: {circle.speed_m_s:g} m/s on a "
+    text = (f"seed 004's bound α²/r < g is violated: {circle.speed_m_s:g} m/s on a "
             f"{circle.radius_m:g} m circle needs {a:.2f} m/s² of centripetal acceleration "
             f"(g = {gravity_m_s2:.2f}; the tilt would exceed 45°); the largest speed on this "
             f"circle is {vmax:.2f} m/s")
@@ -242,7 +242,8 @@ class PathGains:
     constant of the autopilot's velocity loop (1/its P gain, PX4's ``MPC_XY_VEL_P_ACC``):
     the setpoint leads the reference by ``velocity_lag_s · a`` so a first-order velocity loop
     produces the commanded acceleration without a steady lag (0 when the autopilot takes the
-    acceleration as a feed-forward itself).
+    acceleration as a feed-forward itself); ``velocity_lag_z_s`` is the same for the
+    vertical loop (PX4's ``MPC_Z_VEL_P_ACC``).
     """
 
     transverse_poles: tuple[complex, complex] = (-0.8, -1.0)
@@ -252,6 +253,7 @@ class PathGains:
     max_vertical_m_s2: float = 3.0
     max_lead_m_s: float = 2.0
     velocity_lag_s: float = 0.3
+    velocity_lag_z_s: float = 0.25
     gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     k1: float = field(init=False)
     k0: float = field(init=False)
@@ -271,8 +273,9 @@ class PathGains:
             raise ConfigError(f"max tilt must be in (0, 80) deg (got {self.max_tilt_deg})")
         if not self.max_vertical_m_s2 > 0 or not self.max_lead_m_s > 0:
             raise ConfigError("acceleration and lead limits must be > 0")
-        if not (math.isfinite(self.velocity_lag_s) and 0 <= self.velocity_lag_s < 5):
-            raise ConfigError(f"velocity lag must be in [0, 5) s (got {self.velocity_lag_s})")
+        for lag in (self.velocity_lag_s, self.velocity_lag_z_s):
+            if not (math.isfinite(lag) and 0 <= lag < 5):
+                raise ConfigError(f"velocity lag must be in [0, 5) s (got {lag})")
 
     @property
     def k3(self) -> float:
@@ -385,7 +388,8 @@ class PathFollower:
         self._t = float(t_s)
         self._a_prev = a
         self.updates += 1
-        vel_sp = self._v_ref + self.gains.velocity_lag_s * a
+        g = self.gains
+        vel_sp = self._v_ref + np.array([g.velocity_lag_s, g.velocity_lag_s, g.velocity_lag_z_s]) * a
         return Setpoint(time_s=float(t_s), vel_N_m_s=vel_sp, acc_N_m_s2=a,
                         yaw_rad=yaw_spec_rad(self.circle, p),
                         outputs=outputs(self.circle, p, v, yaw_rad))

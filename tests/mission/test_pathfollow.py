@@ -157,7 +157,7 @@ def _fly(follower, x0, t_end, dt=0.02, tau_v=0.3):
 
 
 def test_follower_converges_from_3m_off_through_a_lagging_velocity_loop():
-    f = PathFollower(SEED004, PathGains(velocity_lag_s=0.3))
+    f = PathFollower(SEED004, PathGains(velocity_lag_s=0.3, velocity_lag_z_s=0.3))
     # Start 3 m outside the circle at 20 m, hovering (the acceptance case for the offboard follower).
     log = _fly(f, np.array([23.0, 0.0, -20.0, 0.0, 0.0, 0.0]), 40.0, tau_v=0.3)
     late = log[log[:, 0] > 25.0]
@@ -176,19 +176,19 @@ def test_lag_compensation_removes_the_steady_speed_error():
     gets, so h3 settles at −(ω T α²/r)/k3 = 0.3·0.3·0.9/0.8 ≈ 0.10 m/s (sign: too fast).
     """
     x0 = np.array([20.0, 0.0, -20.0, 0.0, 3.0, 0.0])
-    plain = _fly(PathFollower(SEED004, PathGains(velocity_lag_s=0.0)), x0, 40.0, tau_v=0.3)
-    comp = _fly(PathFollower(SEED004, PathGains(velocity_lag_s=0.3)), x0, 40.0, tau_v=0.3)
+    plain = _fly(PathFollower(SEED004, PathGains(velocity_lag_s=0.0, velocity_lag_z_s=0.0)), x0, 40.0, tau_v=0.3)
+    comp = _fly(PathFollower(SEED004, PathGains(velocity_lag_s=0.3, velocity_lag_z_s=0.3)), x0, 40.0, tau_v=0.3)
     late = plain[:, 0] > 25.0
     assert np.mean(plain[late, 2]) - 3.0 == pytest.approx(0.3 * 0.3 * 0.9 / 0.8, rel=0.25)
     assert abs(np.mean(comp[late, 2]) - 3.0) < 0.01
     # A 50 % wrong guess of the loop's lag still converges, with a smaller residual.
-    off = _fly(PathFollower(SEED004, PathGains(velocity_lag_s=0.3)), x0, 40.0, tau_v=0.45)
+    off = _fly(PathFollower(SEED004, PathGains(velocity_lag_s=0.3, velocity_lag_z_s=0.3)), x0, 40.0, tau_v=0.45)
     assert abs(np.mean(off[late, 2]) - 3.0) < 0.06
     assert np.max(np.abs(off[late, 1])) < 0.1
 
 
 def test_follower_rejects_bad_samples_and_restarts_after_gaps():
-    f = PathFollower(SEED004, PathGains(velocity_lag_s=0.0))
+    f = PathFollower(SEED004, PathGains(velocity_lag_s=0.0, velocity_lag_z_s=0.0))
     assert f.update(0.0, [20.0, 0.0, -20.0], [0.0, 3.0, 0.0], 0.0) is not None
     assert f.update(0.1, [np.nan, 0.0, -20.0], [0.0, 3.0, 0.0], 0.0) is None
     assert f.update(0.1, [20.0, 0.0, -20.0], [0.0, np.inf, 0.0], 0.0) is None
@@ -203,7 +203,7 @@ def test_follower_rejects_bad_samples_and_restarts_after_gaps():
 
 
 def test_velocity_reference_lead_is_bounded():
-    f = PathFollower(SEED004, PathGains(max_lead_m_s=1.0, velocity_lag_s=0.0))
+    f = PathFollower(SEED004, PathGains(max_lead_m_s=1.0, velocity_lag_s=0.0, velocity_lag_z_s=0.0))
     f.update(0.0, [40.0, 0.0, -20.0], [0.0, 0.0, 0.0], 0.0)
     for k in range(1, 200):  # the vehicle never moves: the reference must not wind up
         sp = f.update(0.02 * k, [40.0, 0.0, -20.0], [0.0, 0.0, 0.0], 0.0)
