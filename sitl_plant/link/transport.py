@@ -1,0 +1,166 @@
+"""Non-blocking UDP links that pack a tick's frames into as few datagrams as possible.
+
+A :class:`UdpLink` owns one socket, its own pymavlink codec (so each link has its own sequence
+numbers, as MAVLink expects per channel), an output queue and optional signing and tlog hooks.
+Frames queued during a tick go out together on :meth:`flush`: one datagram per tick unless
+they exceed ``max_datagram`` bytes (1400 by default, below a 1500-byte Ethernet MTU so
+container networks never fragment). Receivers parse a buffer of frames per datagram, as
+MAVSDK, QGroundControl, MAVProxy and PX4 all do.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+from collections import Counter
+from collections.abc import Callable
+
+from hexcore.errors import ConfigError
+from sitl_plant.link.mav import new_codec
+from sitl_plant.link.signing import SigningGuard
+from sitl_plant.link.tlog import TlogWriter
+
+__all__ = ["UdpLink", "resolve"]
+
+Addr = tuple[str, int]
+
+
+def resolve(host: str, port: int, what: str) -> Addr:
+    """An IPv4 (host, port), with a one-line ConfigError for bad input."""
+    if not (0 <= int(port) <= 65535):
+        raise ConfigError(f"{what}: port {port} out of range 0..65535")
+    try:
+        infos = socket.getaddrinfo(host, int(port), socket.AF_INET, socket.SOCK_DGRAM)
+    except socket.gaierror as e:
+        raise ConfigError(f"{what}: cannot resolve host {host!r} ({e.strerror})") from None
+    return infos[0][4][0], int(port)
+
+
+class UdpLink:
+    """One MAVLink channel over UDP.
+
+    ``bind`` is the local address (port 0 = ephemeral); ``peer`` where datagrams go (``None``
+    until learned, for the companion link). ``now_us`` returns the simulation time used to
+    stamp tlog records.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        bind: Addr,
+        peer: Addr | None = None,
+        *,
+        signer: SigningGuard | None = None,
+        tlog: TlogWriter | None = None,
+        now_us: Callable[[], int] = lambda: 0,
+        max_datagram: int = 1400,
+    ):
+        self.name = name
+        self.peer = peer
+        self.signer = signer
+        self.tlog = tlog
+        self.now_us = now_us
+        self.max_datagram = int(max_datagram)
+        self.codec = new_codec()
+        self.counters: Counter = Counter()
+        self._out: list[bytes] = []
+        self._out_bytes = 0
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+            s.bind(bind)
+        except OSError as e:
+            s.close()
+            raise ConfigError(
+                f"{name} link: cannot bind UDP {bind[0]}:{bind[1]} ({e.strerror or e})"
+            ) from None
+        s.setblocking(False)
+        self.sock = s
+        self.local = s.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    # ------------------------------------------------------------------ sending
+    def queue_msg(self, msg) -> None:
+        """Pack a pymavlink message with this link's codec and queue it."""
+        self.queue_frame(msg.pack(self.codec))
+
+    def queue_frame(self, frame: bytes) -> None:
+        """Queue one unsigned frame (signed here if the link signs); log it unsigned."""
+        if self.tlog is not None:
+            self.tlog.write(self.now_us(), frame)
+        if self.signer is not None:
+            frame = self.signer.sign(frame)
+        self._out.append(frame)
+        self._out_bytes += len(frame)
+        self.counters["tx_frames"] += 1
+
+    @property
+    def pending(self) -> int:
+        return len(self._out)
+
+    def flush(self) -> int:
+        """Send everything queued, packed into datagrams. Returns the number of datagrams."""
+        if not self._out:
+            return 0
+        frames, self._out, self._out_bytes = self._out, [], 0
+        if self.peer is None:
+            self.counters["tx_no_peer"] += len(frames)
+            return 0
+        sent = 0
+        chunk: list[bytes] = []
+        size = 0
+        for f in frames:
+            if chunk and size + len(f) > self.max_datagram:
+                sent += self._send(b"".join(chunk))
+                chunk, size = [], 0
+            chunk.append(f)
+            size += len(f)
+        if chunk:
+            sent += self._send(b"".join(chunk))
+        return sent
+
+    def _send(self, data: bytes) -> int:
+        try:
+            self.sock.sendto(data, self.peer)
+        except (BlockingIOError, InterruptedError):
+            self.counters["tx_dropped"] += 1
+            return 0
+        except ConnectionRefusedError:
+            # ICMP port unreachable from an earlier datagram: nobody listens (yet). UDP links
+            # keep sending, as PX4 does, so a client can connect at any time.
+            self.counters["tx_refused"] += 1
+            return 0
+        except OSError as e:
+            if e.errno in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM, errno.ENOBUFS):
+                self.counters["tx_error"] += 1
+                return 0
+            raise
+        self.counters["tx_datagrams"] += 1
+        return 1
+
+    # ------------------------------------------------------------------ receiving
+    def recv_all(self, limit: int = 1024) -> list[tuple[bytes, Addr]]:
+        """Every datagram waiting on the socket (at most ``limit``), without blocking."""
+        out = []
+        for _ in range(limit):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:
+                continue  # a queued ICMP error for an earlier send; not data
+            except OSError:
+                self.counters["rx_error"] += 1
+                break
+            out.append((data, addr))
+        self.counters["rx_datagrams"] += len(out)
+        return out
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass

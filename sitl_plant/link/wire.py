@@ -1,0 +1,212 @@
+"""MAVLink frames on the wire: split a datagram into checked frames, sign, strip signatures.
+
+A UDP datagram may hold several MAVLink frames back to back (the plant packs a whole control
+tick into one datagram). :func:`split_frames` walks such a buffer and returns only frames
+that are structurally sound: a known message id (so its CRC_EXTRA is known), a complete
+frame, a matching checksum and no unknown incompatibility flags. Everything else is counted
+by reason and dropped; nothing unknown is ever passed on (pymavlink's own parser hands
+unknown ids through as ``UNKNOWN_<id>``).
+
+Signature checking is *not* done here; it is :class:`sitl_plant.link.signing.SigningGuard`'s
+job, which verifies the signature before it touches any timestamp state.
+
+Layout (MAVLink 2)::
+
+    0xFD len incompat compat seq sysid compid msgid(3, LE) payload[len] crc(2, LE) [signature]
+    signature = link_id(1) timestamp(6, LE, 10 µs since 2015-01-01) sha256_48(key + frame[:-6])
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import Counter
+from dataclasses import dataclass
+
+from sitl_plant.link.mav import mavlink
+
+__all__ = [
+    "RawFrame",
+    "split_frames",
+    "crc_of",
+    "strip_signature",
+    "sign_frame",
+    "signature_of",
+    "MAGIC_V1",
+    "MAGIC_V2",
+    "SIGNATURE_LEN",
+]
+
+MAGIC_V1 = 0xFE
+MAGIC_V2 = 0xFD
+HEADER_V1 = 6  # magic, len, seq, sysid, compid, msgid
+HEADER_V2 = 10
+SIGNATURE_LEN = 13  # link_id + 6-byte timestamp + 6-byte signature
+IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+
+_CRC_EXTRA: dict[int, int] = {mid: cls.crc_extra for mid, cls in mavlink.mavlink_map.items()}
+_x25 = mavlink.x25crc
+
+
+def crc_of(frame_body: bytes | bytearray | memoryview, crc_extra: int) -> int:
+    """MAVLink's CRC-16/MCRF4XX of header-without-magic + payload, then CRC_EXTRA."""
+    c = _x25(bytes(frame_body))
+    c.accumulate(bytes((crc_extra,)))
+    return c.crc
+
+
+@dataclass(slots=True)
+class RawFrame:
+    """One checked frame as it appeared on the wire."""
+
+    buf: bytes  # the whole frame, signature included
+    msgid: int
+    sysid: int
+    compid: int
+    seq: int
+    v2: bool
+    signed: bool
+
+    @property
+    def link_id(self) -> int:
+        return self.buf[-13] if self.signed else -1
+
+    @property
+    def sign_timestamp(self) -> int:
+        return int.from_bytes(self.buf[-12:-6], "little") if self.signed else -1
+
+    def unsigned(self) -> bytes:
+        """The frame without its signature (what tlogs and unsigned links get)."""
+        return strip_signature(self.buf) if self.signed else self.buf
+
+
+def split_frames(data: bytes, counters: Counter | None = None) -> list[RawFrame]:
+    """Split one datagram into checked frames; count what is dropped in ``counters``.
+
+    Counter keys: ``garbage`` (bytes skipped looking for a start marker; counted once per
+    run), ``truncated`` (a frame running past the end of the datagram), ``unknown_id``,
+    ``bad_crc``, ``bad_flags`` (unknown incompatibility flags), ``frames_ok``.
+    """
+    out: list[RawFrame] = []
+    n = len(data)
+    i = 0
+    mv = memoryview(data)
+    while i < n:
+        magic = data[i]
+        if magic != MAGIC_V2 and magic != MAGIC_V1:
+            j = i + 1
+            while j < n and data[j] != MAGIC_V2 and data[j] != MAGIC_V1:
+                j += 1
+            if counters is not None:
+                counters["garbage"] += 1
+            i = j
+            continue
+        if magic == MAGIC_V2:
+            if i + HEADER_V2 > n:
+                _count(counters, "truncated")
+                break
+            plen = data[i + 1]
+            incompat = data[i + 2]
+            seq = data[i + 4]
+            sysid = data[i + 5]
+            compid = data[i + 6]
+            msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+            signed = bool(incompat & IFLAG_SIGNED)
+            end = i + HEADER_V2 + plen + 2 + (SIGNATURE_LEN if signed else 0)
+            body_end = i + HEADER_V2 + plen
+            v2 = True
+        else:
+            if i + HEADER_V1 > n:
+                _count(counters, "truncated")
+                break
+            plen = data[i + 1]
+            incompat = 0
+            seq = data[i + 2]
+            sysid = data[i + 3]
+            compid = data[i + 4]
+            msgid = data[i + 5]
+            signed = False
+            body_end = i + HEADER_V1 + plen
+            end = body_end + 2
+            v2 = False
+        if end > n:
+            # Either a frame cut short, or a false start marker inside garbage: look for a
+            # later marker before giving up on the rest of the datagram.
+            nxt = _next_magic(data, i + 1)
+            _count(counters, "truncated")
+            if nxt < 0:
+                break
+            i = nxt
+            continue
+        if incompat & ~IFLAG_SIGNED:
+            _count(counters, "bad_flags")
+            i = end
+            continue
+        extra = _CRC_EXTRA.get(msgid)
+        if extra is None:
+            _count(counters, "unknown_id")
+            i = end
+            continue
+        crc_rx = data[body_end] | (data[body_end + 1] << 8)
+        if crc_of(mv[i + 1 : body_end], extra) != crc_rx:
+            _count(counters, "bad_crc")
+            nxt = _next_magic(data, i + 1)
+            if nxt < 0:
+                break
+            i = nxt
+            continue
+        out.append(RawFrame(bytes(mv[i:end]), msgid, sysid, compid, seq, v2, signed))
+        if counters is not None:
+            counters["frames_ok"] += 1
+        i = end
+    return out
+
+
+def _count(counters: Counter | None, key: str) -> None:
+    if counters is not None:
+        counters[key] += 1
+
+
+def _next_magic(data: bytes, start: int) -> int:
+    a = data.find(bytes((MAGIC_V2,)), start)
+    b = data.find(bytes((MAGIC_V1,)), start)
+    if a < 0:
+        return b
+    if b < 0:
+        return a
+    return min(a, b)
+
+
+def signature_of(key: bytes, frame_without_sig6: bytes | bytearray | memoryview) -> bytes:
+    """The 6-byte MAVLink 2 signature: first 48 bits of sha256(key + frame up to timestamp)."""
+    h = hashlib.sha256(key)
+    h.update(frame_without_sig6)
+    return h.digest()[:6]
+
+
+def strip_signature(frame: bytes) -> bytes:
+    """A signed MAVLink 2 frame without its signature block (flag cleared, CRC recomputed)."""
+    if frame[0] != MAGIC_V2 or not frame[2] & IFLAG_SIGNED:
+        return frame
+    plen = frame[1]
+    msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    body = bytearray(frame[: HEADER_V2 + plen])
+    body[2] &= ~IFLAG_SIGNED & 0xFF
+    crc = crc_of(memoryview(body)[1:], _CRC_EXTRA[msgid])
+    body += crc.to_bytes(2, "little")
+    return bytes(body)
+
+
+def sign_frame(frame: bytes, key: bytes, link_id: int, timestamp: int) -> bytes:
+    """Sign an unsigned MAVLink 2 frame (sets the flag, recomputes the CRC, appends the block)."""
+    if frame[0] != MAGIC_V2:
+        raise ValueError("only MAVLink 2 frames can be signed")
+    plen = frame[1]
+    msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    body = bytearray(frame[: HEADER_V2 + plen])
+    body[2] |= IFLAG_SIGNED
+    crc = crc_of(memoryview(body)[1:], _CRC_EXTRA[msgid])
+    body += crc.to_bytes(2, "little")
+    body.append(link_id & 0xFF)
+    body += (timestamp & 0xFFFFFFFFFFFF).to_bytes(6, "little")
+    body += signature_of(key, body)
+    return bytes(body)
