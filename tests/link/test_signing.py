@@ -118,9 +118,9 @@ def test_pymavlink_builtin_signing_is_locked_out_by_the_same_attack():
     forged = frame(NOW_TS + 10**9, key=b"\x55" * 32).buf
     later = frame(NOW_TS + 1).buf
     mav.decode(bytearray(ok))
-    with pytest.raises(Exception):
+    with pytest.raises(M.MAVError, match="Invalid signature"):
         mav.decode(bytearray(forged))
-    with pytest.raises(Exception):  # the genuine frame is now refused as "old"
+    with pytest.raises(M.MAVError, match="Invalid signature"):  # genuine frame now "old"
         mav.decode(bytearray(later))
 
 
