@@ -111,3 +111,82 @@ class TruthHex:
     def tilt_deg(self):
         R = quat_to_dcm(self.q)
         return math.degrees(math.acos(max(-1, min(1, R[2, 2]))))
+
+
+class MiniPlant:
+    """TruthHex dressed as a plant: SensorFrames out (IMU, mag, baro, delayed GPS, motor
+    commands, a hover target), OverrideCommands in. For loop tests before/without sitl_plant."""
+
+    def __init__(self, af, rng, hover_N_m=(0.0, 0.0, -3.0), disturbance_Nm=0.0):
+        from hexcore.frames import LocalProjection, earth_field_N_gauss
+
+        from .synth import HOME
+
+        self.sim = TruthHex(af, rng, disturbance_Nm=disturbance_Nm)
+        self.sim.pos = np.array(hover_N_m, float)
+        self.af, self.rng = af, rng
+        self.home = HOME
+        self.proj = LocalProjection(HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
+        s = af.sensors
+        self.m_N = earth_field_N_gauss(s.mag.field_intensity_gauss, s.mag.inclination_deg,
+                                       s.mag.declination_deg)
+        self.target = np.array(hover_N_m, float)
+        self.override = False
+        self.ov_cmd = None
+        self.gps_q = []
+        self.k = 0
+        self.fault_time_us = -1
+
+    def fail(self, motor, kind="off", eff=0.0):
+        self.sim.fail(motor, kind, eff)
+        self.fault_time_us = self.sim.t_us
+
+    def apply(self, ans):
+        if ans.engage:
+            self.override = True
+        if ans.release:
+            self.override = False
+        if self.override and ans.command is not None:
+            self.ov_cmd = np.asarray(ans.command, float)
+
+    def tick(self):
+        from hexcore.messages import (
+            BaroSample,
+            GpsFix,
+            ImuSample,
+            MagSample,
+            MotorOutputs,
+            PathTarget,
+            SensorFrame,
+        )
+
+        sim = self.sim
+        if self.override and self.ov_cmd is not None:
+            sim._control = lambda: None
+            sim.cmd = self.ov_cmd.copy()
+        t0 = sim.t_us
+        gy, ac, cmd = sim.tick()
+        imus = [ImuSample(t0 + 1000 * (j + 1), gy[j], ac[j]) for j in range(4)]
+        t = sim.t_us
+        self.k += 1
+        s = self.af.sensors
+        R = quat_to_dcm(sim.q)
+        fr = SensorFrame(time_us=t, imu=imus, home=self.home, armed=True,
+                         override_engaged=self.override)
+        fr.motors = MotorOutputs(t, cmd, "override" if self.override else "autopilot")
+        fr.target = PathTarget(t, "hold", pos_N_m=self.target.copy(), vel_N_m_s=np.zeros(3),
+                               yaw_rad=0.0)
+        if self.k % 3 == 0:
+            fr.mag = MagSample(t, R.T @ self.m_N + self.rng.normal(0, s.mag.noise_gauss, 3))
+        if self.k % 5 == 0:
+            fr.baro = BaroSample(t, self.home.alt_m - sim.pos[2] + self.rng.normal(0, 0.1),
+                                 1000.0, 20.0)
+        if self.k % 25 == 0:
+            p = sim.pos + self.rng.normal(0, 0.05, 3)
+            lat, lon, alt = self.proj.to_geodetic(*p)
+            self.gps_q.append((t + 110_000, GpsFix(t, 3, lat, lon, alt,
+                                                   sim.vel + self.rng.normal(0, 0.05, 3),
+                                                   0.5, 0.8, 0.1, 12)))
+        if self.gps_q and self.gps_q[0][0] <= t:
+            fr.gps = self.gps_q.pop(0)[1]
+        return fr

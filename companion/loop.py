@@ -1,0 +1,313 @@
+"""The companion loop: estimator → detector → mode logic → controller → allocator, per tick.
+
+:class:`CompanionLoop` is the one place the companion is wired together, as a block diagram
+would be. It is synchronous and owns no socket or clock: ``step(frame)`` takes the plant's
+:class:`~hexcore.messages.SensorFrame` for one control tick and returns the
+:class:`~hexcore.messages.OverrideCommand` answering it. The in-process harness
+(``hexftc/harness.py``) calls it directly; the MAVLink process (``companion/link.py``) only
+converts messages around it.
+
+Modes (``status.state``): ``converging`` (EKF not converged yet) → ``monitoring`` (estimating
+and testing for failures, not touching the motors) → ``overriding`` (a failure is isolated: the
+override is engaged in the same answer, with the first command) → ``landing`` (overriding while
+the autopilot's target descends) and ``link-lost`` (no frames for ``link_loss_s``: the override
+is released and the plant's own controller is flying; it is re-engaged when frames return).
+
+Bad input is rejected, counted (``counters``) and reported, never raised: frames older than or
+equal to the last one (out of order, duplicated), frames without usable IMU data, NaN in any
+sensor field (the sample is dropped), NaN or missing path targets (hold the last valid point),
+GPS dropouts (the EKF dead-reckons and widens its covariance; reported as ``gps_ok``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexcore.airframe import Airframe
+from hexcore.errors import ConfigError
+from hexcore.messages import CompanionStatus, OverrideCommand, SensorFrame
+
+from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
+from .control.paper import PaperController
+from .estimation import EkfConfig, ErrorStateEkf
+from .fdi import Detection, DetectorConfig, FailureDetector
+
+ON_FAILURE_CHOICES = ("continue", "hold", "land")
+
+# Statustext severities (MAV_SEVERITY)
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+__all__ = ["CompanionConfig", "CompanionLoop", "ON_FAILURE_CHOICES"]
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    strategy: str = "auto"  # auto | yaw-relaxed | yaw-held | paper
+    on_failure: str = "continue"  # continue | hold | land
+    link_loss_s: float = 0.1
+    status_period_s: float = 0.5
+    min_height_m: float = 0.5  # detection runs above this height over home
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    ekf: EkfConfig = field(default_factory=EkfConfig)
+    enable_override: bool = True  # False: detect and report only (shadow mode)
+
+    def __post_init__(self):
+        if self.strategy not in STRATEGY_CHOICES:
+            raise ConfigError(f"--strategy {self.strategy!r} unknown "
+                              f"(known: {', '.join(STRATEGY_CHOICES)})")
+        if self.on_failure not in ON_FAILURE_CHOICES:
+            raise ConfigError(f"--on-failure {self.on_failure!r} unknown "
+                              f"(known: {', '.join(ON_FAILURE_CHOICES)})")
+        if not 0.01 <= self.link_loss_s <= 10:
+            raise ConfigError(f"link loss timeout must be in [0.01, 10] s (got {self.link_loss_s})")
+
+
+class CompanionLoop:
+    """See the module docstring. Plug in your own controller by passing ``controller_factory``:
+    a callable ``(airframe, strategy, tick_s) -> object with step(ControlInput) -> ControlOutput``.
+    """
+
+    def __init__(self, airframe: Airframe, config: CompanionConfig | None = None,
+                 controller_factory=None):
+        self.af = airframe
+        self.cfg = config or CompanionConfig()
+        self.ekf = ErrorStateEkf(airframe, self.cfg.ekf)
+        self.detector = FailureDetector(airframe, self.cfg.detector)
+        self._factory = controller_factory
+        self.strategy: Strategy | None = None
+        self.controller = None
+        self.state = "converging"
+        self.failed: tuple[int, ...] = ()
+        self.detection_time_us = -1
+        self.detections: list[Detection] = []
+        self.saturation = 0.0
+        self.counters = {"frames": 0, "frames_out_of_order": 0, "frames_duplicate": 0,
+                         "frames_no_imu": 0, "gaps": 0, "link_lost": 0, "targets_invalid": 0,
+                         "reconfigurations": 0, "engagements": 0}
+        self._last_time_us = -1
+        self._texts: list[tuple[int, str]] = []
+        self._actions: list[str] = []
+        self._last_status_us = -(10**12)
+        self._hold_N_m: np.ndarray | None = None
+        self._engaged_sent = False
+        self._released = False
+        self._last_cmd: np.ndarray | None = None
+        self._tick_s = 0.004
+        self.converged_at_us = -1
+        self.last_output = None
+        self.mission_phase = "fly"
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def status(self) -> CompanionStatus:
+        s = self.strategy
+        return CompanionStatus(
+            time_us=max(self._last_time_us, 0), state=self.state, failed_motors=self.failed,
+            detection_time_us=self.detection_time_us,
+            failure_class=s.failure_class if s else "", strategy=s.name if s else "",
+            saturation=float(self.saturation), text=s.note if s else "")
+
+    def pop_statustexts(self) -> list[tuple[int, str]]:
+        out, self._texts = self._texts, []
+        return out
+
+    def pop_actions(self) -> list[str]:
+        """Mission actions the autopilot should take (``"land"``, ``"hold"``), oldest first."""
+        out, self._actions = self._actions, []
+        return out
+
+    def status_due(self, time_us: int) -> bool:
+        """True once per ``status_period_s`` (the adapters send the periodic status then)."""
+        if time_us - self._last_status_us >= self.cfg.status_period_s * 1e6:
+            self._last_status_us = time_us
+            return True
+        return False
+
+    def _say(self, severity: int, text: str) -> None:
+        self._texts.append((severity, text[:50]))
+
+    @property
+    def converged(self) -> bool:
+        return self.ekf.status.converged
+
+    @property
+    def overriding(self) -> bool:
+        return self.controller is not None and self.cfg.enable_override and not self._released
+
+    # ------------------------------------------------------------------ link supervision
+    def on_link_timeout(self) -> None:
+        """Called by an adapter when no frame arrived for ``link_loss_s`` of its own clock."""
+        if self.state != "link-lost":
+            self.counters["link_lost"] += 1
+            self._prev_state = self.state
+            self.state = "link-lost"
+            self._engaged_sent = False
+            self._say(SEV_WARNING, "companion: link lost, override stopped")
+        self.detector.reset_history()
+
+    # ------------------------------------------------------------------ main entry
+    def step(self, frame: SensorFrame) -> OverrideCommand:
+        c = self.counters
+        t = int(frame.time_us)
+        if t <= self._last_time_us:
+            c["frames_duplicate" if t == self._last_time_us else "frames_out_of_order"] += 1
+            return OverrideCommand(time_us=t)  # never act on stale data
+        gap_s = (t - self._last_time_us) * 1e-6 if self._last_time_us >= 0 else 0.0
+        self._last_time_us = t
+        c["frames"] += 1
+        if gap_s > self.cfg.link_loss_s:
+            c["gaps"] += 1
+            self.on_link_timeout()
+        if self.state == "link-lost":
+            self.state = getattr(self, "_prev_state", "monitoring")
+            self._say(SEV_NOTICE, "companion: link back")
+        if not self.ekf.process(frame):
+            c["frames_no_imu"] += 1
+            return self._answer(t, None)
+        if self.ekf.status.converged and self.converged_at_us < 0:
+            self.converged_at_us = t
+            self._say(SEV_INFO, "companion: EKF converged")
+            if self.state == "converging":
+                self.state = "monitoring"
+        # ---- detection
+        if self.ekf.initialised and frame.motors is not None:
+            height = -self.ekf.pos_N_m[2]
+            airborne = bool(frame.armed and self.converged and height > self.cfg.min_height_m)
+            dts = self._tick_dts()
+            rpm = frame.rpm.omega_rpm if frame.rpm is not None else None
+            dets = self.detector.update(t, self.ekf.omega_mean_B_rad_s,
+                                        self.ekf.accel_mean_B_m_s2, frame.motors.command, dts,
+                                        airborne, rpm)
+            for d in dets:
+                self._on_detection(d, frame)
+        # ---- control
+        cmd = None
+        if self.controller is not None and not self._released:
+            if not frame.armed:
+                self._release(t, "disarmed")
+            else:
+                cmd = self._control(frame)
+        return self._answer(t, cmd)
+
+    def _tick_dts(self) -> np.ndarray:
+        t = getattr(self.ekf, "last_imu_time_us", None)
+        if t is None or len(t) == 0:
+            return np.full(4, 1e-3)
+        dts = np.empty(len(t))
+        dts[1:] = np.diff(t) * 1e-6
+        dts[0] = dts[1] if len(t) > 1 else 1.0 / self.af.sensors.imu.rate_hz
+        self._tick_s = float(np.sum(dts))
+        return np.clip(dts, 1e-4, 5e-3)
+
+    def _answer(self, t: int, cmd) -> OverrideCommand:
+        if cmd is None or not self.cfg.enable_override:
+            release = self._released and self._engaged_sent
+            if release:
+                self._engaged_sent = False
+            return OverrideCommand(time_us=t, release=release)
+        engage = not self._engaged_sent
+        if engage:
+            self._engaged_sent = True
+            self.counters["engagements"] += 1
+        self._last_cmd = cmd
+        return OverrideCommand(time_us=t, command=cmd, engage=engage)
+
+    def _release(self, t: int, why: str) -> None:
+        self._released = True
+        self.state = "monitoring"
+        self._say(SEV_INFO, f"companion: override released ({why})")
+
+    # ------------------------------------------------------------------ reconfiguration
+    def _on_detection(self, d: Detection, frame: SensorFrame) -> None:
+        det = self.detector
+        failed = tuple(sorted(det.failed))
+        first_ever = self.detection_time_us < 0
+        if first_ever:
+            self.detection_time_us = d.time_us
+        self.detections.append(d)
+        changed = failed != self.failed or self.strategy is None or d.kind == "partial"
+        self.failed = failed
+        if not changed:
+            return
+        s = plan(self.af, failed, det.effectiveness, self.cfg.strategy)
+        self.strategy = s
+        self.counters["reconfigurations"] += 1
+        if s.name == "paper":
+            self.controller = PaperController(self.af, s, self._tick_s)
+        elif self._factory is not None:
+            self.controller = self._factory(self.af, s, self._tick_s)
+        else:
+            old = self.controller
+            self.controller = CascadeController(self.af, s, self._tick_s)
+            if isinstance(old, CascadeController):
+                self.controller.int_N = old.int_N.copy()
+        self._released = False
+        if self.state not in ("landing",):
+            self.state = "overriding"
+        if self._hold_N_m is None:
+            self._hold_N_m = self.ekf.pos_N_m.copy()
+        if d.first:
+            what = (f"motor {d.motor} failed" if d.kind == "complete" or d.effectiveness < 0.7
+                    else f"motor {d.motor} at {d.effectiveness:.0%}")
+            # name the class of the set with this motor out (a first isolation of a complete
+            # failure still shows some thrust while the rotor spins down)
+            worst = s if d.kind == "complete" else plan(
+                self.af, tuple(sorted(set(failed) | {d.motor})), None, self.cfg.strategy)
+            action = self.cfg.on_failure
+            if worst.descend:
+                action = "land"
+            word = {"continue": "continuing", "hold": "holding", "land": "landing"}[action]
+            self._say(SEV_CRITICAL, f"{what}, {worst.failure_class}, {word}")
+            if action in ("hold", "land"):
+                self._actions.append(action)
+            if action == "land":
+                self.state = "landing"
+        elif d.kind == "complete":
+            self._say(SEV_WARNING, f"motor {d.motor} confirmed failed, {s.name}")
+
+    # ------------------------------------------------------------------ control
+    def _target(self, frame: SensorFrame):
+        tg = frame.target
+        ok = tg is not None and np.all(np.isfinite(tg.pos_N_m))
+        if ok:
+            pos = np.asarray(tg.pos_N_m, float)
+            vel = np.asarray(tg.vel_N_m_s, float)
+            if not np.all(np.isfinite(vel)):
+                vel = np.zeros(3)
+            self._hold_N_m = pos.copy()
+            yaw = tg.yaw_rad
+            if tg.kind == "land" and self.state == "overriding":
+                self.state = "landing"
+        else:
+            if tg is not None:
+                self.counters["targets_invalid"] += 1
+            pos = self._hold_N_m if self._hold_N_m is not None else self.ekf.pos_N_m.copy()
+            vel = np.zeros(3)
+            yaw = float("nan")
+            if tg is not None and np.all(np.isfinite(tg.vel_N_m_s)):
+                vel = np.asarray(tg.vel_N_m_s, float)
+                self._hold_N_m = pos + vel * self._tick_s
+        return pos, vel, yaw
+
+    def _control(self, frame: SensorFrame) -> np.ndarray:
+        pos, vel, yaw = self._target(frame)
+        e = self.ekf
+        x = ControlInput(pos_N_m=e.pos_N_m, vel_N_m_s=e.vel_N_m_s, R_NB=e.R_NB,
+                         omega_B_rad_s=e.omega_B_rad_s, pos_ref_N_m=pos, vel_ref_N_m_s=vel,
+                         yaw_ref_rad=yaw, omega_pred_rpm=self.detector.motor.omega_rpm)
+        out = self.controller.step(x)
+        self.last_output = out
+        self.saturation = out.saturation
+        cmd = np.asarray(out.command, float)
+        if cmd.shape != (self.af.n_rotors,) or not np.all(np.isfinite(cmd)):
+            # a plugged-in controller returned garbage: keep the last good command
+            self.counters["controller_invalid"] = self.counters.get("controller_invalid", 0) + 1
+            return self._last_cmd
+        return cmd
+
+
+def tilt_deg(R_NB: np.ndarray) -> float:
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(R_NB[2, 2])))))
