@@ -1,0 +1,175 @@
+"""Typed parameter store of the onboard autopilot, PX4 names where PX4 has one.
+
+Each parameter has a MAVLink type (``INT32`` or ``REAL32``), a default, a range and a unit.
+:meth:`ParamStore.set` range-checks and type-checks and raises :class:`ParamError` (a
+:class:`~hexcore.errors.HexftcError`) with a one-line reason, so the MAVLink layer can answer
+PARAM_SET honestly and the CLI can print it. The autopilot reads values live with
+:meth:`ParamStore.get` every tick: a change takes effect on the next tick.
+
+Parameters whose name is not a PX4 one are marked ``px4=False`` (hexftc's own).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hexcore.errors import HexftcError
+
+__all__ = ["ParamError", "ParamSpec", "ParamStore", "PARAM_SPECS"]
+
+
+class ParamError(HexftcError, ValueError):
+    """Unknown parameter, wrong type or value out of range."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    type: str  # "INT32" | "REAL32"
+    default: float
+    min: float
+    max: float
+    unit: str
+    description: str
+    px4: bool = True
+
+
+def _f(name, default, lo, hi, unit, desc, px4=True):
+    return ParamSpec(name, "REAL32", float(default), float(lo), float(hi), unit, desc, px4)
+
+
+def _i(name, default, lo, hi, unit, desc, px4=True):
+    return ParamSpec(name, "INT32", int(default), int(lo), int(hi), unit, desc, px4)
+
+
+PARAM_SPECS: tuple[ParamSpec, ...] = (
+    # missions, take-off, landing, RTL
+    _f("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000, "m", "take-off altitude above home"),
+    _f("MPC_TKO_SPEED", 1.5, 0.5, 5, "m/s", "take-off climb rate"),
+    _f("MPC_XY_CRUISE", 5.0, 0.5, 20, "m/s", "horizontal speed in auto modes"),
+    _f("MPC_XY_VEL_MAX", 12.0, 0.5, 20, "m/s", "maximum horizontal velocity"),
+    _f("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8, "m/s", "maximum climb rate"),
+    _f("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4, "m/s", "maximum descent rate"),
+    _f("MPC_LAND_SPEED", 0.7, 0.3, 4, "m/s", "descent rate of the final landing phase"),
+    _f("MPC_LAND_ALT2", 5.0, 0.0, 122, "m", "below this height land at MPC_LAND_SPEED"),
+    _f("MPC_ACC_HOR", 3.0, 0.5, 15, "m/s^2", "horizontal acceleration of auto trajectories"),
+    _f("MPC_ACC_UP_MAX", 4.0, 0.5, 15, "m/s^2", "upward acceleration of auto trajectories"),
+    _f("MPC_ACC_DOWN_MAX", 3.0, 0.5, 15, "m/s^2", "downward acceleration of auto trajectories"),
+    _f("MPC_TILTMAX_AIR", 45.0, 20, 89, "deg", "maximum tilt in the air"),
+    _f("MPC_YAWRAUTO_MAX", 45.0, 5, 360, "deg/s", "yaw rate limit of auto modes"),
+    _f("RTL_RETURN_ALT", 30.0, 0, 1000, "m", "RTL climbs to at least this height above home"),
+    _f("RTL_DESCEND_ALT", 10.0, 2, 1000, "m", "RTL descends to this height before landing"),
+    _f("NAV_ACC_RAD", 2.0, 0.05, 200, "m", "mission acceptance radius"),
+    _f("MC_ORBIT_RAD_MAX", 1000.0, 1, 10000, "m", "largest orbit radius"),
+    # position and velocity loops
+    _f("MPC_XY_P", 0.95, 0, 4, "1/s", "horizontal position gain"),
+    _f("MPC_Z_P", 1.0, 0, 4, "1/s", "vertical position gain"),
+    _f("MPC_XY_VEL_P_ACC", 2.2, 0.1, 10, "1/s", "horizontal velocity P (acceleration)"),
+    _f("MPC_XY_VEL_I_ACC", 0.6, 0, 10, "1/s^2", "horizontal velocity I (acceleration)"),
+    _f("MPC_XY_VEL_D_ACC", 0.2, 0, 2, "1", "horizontal velocity D (acceleration)"),
+    _f("MPC_Z_VEL_P_ACC", 4.0, 0.1, 15, "1/s", "vertical velocity P (acceleration)"),
+    _f("MPC_Z_VEL_I_ACC", 2.0, 0, 15, "1/s^2", "vertical velocity I (acceleration)"),
+    _f("MPC_Z_VEL_D_ACC", 0.0, 0, 2, "1", "vertical velocity D (acceleration)"),
+    # attitude and rate loops (hexftc's rate gains are angular-acceleration gains, not PX4's
+    # normalised torque gains, although the names are PX4's)
+    _f("MC_ROLL_P", 7.0, 0, 20, "1/s", "roll attitude gain"),
+    _f("MC_PITCH_P", 7.0, 0, 20, "1/s", "pitch attitude gain"),
+    _f("MC_YAW_P", 2.8, 0, 10, "1/s", "yaw attitude gain"),
+    _f("MC_YAW_WEIGHT", 0.4, 0, 1, "1", "yaw weight of the attitude error (tilt first)"),
+    _f("MC_ROLLRATE_MAX", 220.0, 0, 1800, "deg/s", "roll rate limit"),
+    _f("MC_PITCHRATE_MAX", 220.0, 0, 1800, "deg/s", "pitch rate limit"),
+    _f("MC_YAWRATE_MAX", 200.0, 0, 1800, "deg/s", "yaw rate limit"),
+    _f("MC_ROLLRATE_P", 40.0, 0, 400, "1/s", "roll rate P (rad/s^2 per rad/s)"),
+    _f("MC_ROLLRATE_I", 20.0, 0, 400, "1/s^2", "roll rate I"),
+    _f("MC_ROLLRATE_D", 0.5, 0, 5, "1", "roll rate D (rad/s^2 per rad/s^2)"),
+    _f("MC_PITCHRATE_P", 40.0, 0, 400, "1/s", "pitch rate P"),
+    _f("MC_PITCHRATE_I", 20.0, 0, 400, "1/s^2", "pitch rate I"),
+    _f("MC_PITCHRATE_D", 0.5, 0, 5, "1", "pitch rate D"),
+    _f("MC_YAWRATE_P", 10.0, 0, 400, "1/s", "yaw rate P"),
+    _f("MC_YAWRATE_I", 5.0, 0, 400, "1/s^2", "yaw rate I"),
+    _f("MC_DTERM_CUTOFF", 30.0, 0, 1000, "Hz", "rate D-term low-pass cut-off"),
+    # commander
+    _f("COM_OF_LOSS_T", 0.5, 0, 60, "s", "offboard setpoints older than this -> hold"),
+    _f("COM_OVR_LOSS_T", 0.1, 0.004, 10,
+       "s", "companion override frames older than this -> autopilot takes the motors back",
+       px4=False),
+    _f("COM_DISARM_LAND", 2.0, -1, 20, "s", "auto-disarm this long after landing (<0 off)"),
+    _f("COM_DISARM_PRFLT", 10.0, -1, 20, "s", "auto-disarm if not taken off (<0 off)"),
+    _i("SYS_FAILURE_EN", 0, 0, 1, "", "allow MAV_CMD_INJECT_FAILURE"),
+    _f("SIM_FAIL_EFF", 0.5, 0, 1, "1", "effectiveness of a 'slow' (partial) injected motor failure",
+       px4=False),
+)
+
+
+class ParamStore:
+    """Named, typed, range-checked parameters, in a stable order (index = MAVLink index)."""
+
+    def __init__(self, specs: tuple[ParamSpec, ...] = PARAM_SPECS):
+        self._specs = {s.name: s for s in specs}
+        self._order = [s.name for s in specs]
+        self._values: dict[str, float] = {s.name: s.default for s in specs}
+        self.version = 0  # increments on every successful set
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._specs
+
+    def __len__(self) -> int:
+        return len(self._order)
+
+    def names(self) -> list[str]:
+        return list(self._order)
+
+    def spec(self, name: str) -> ParamSpec:
+        try:
+            return self._specs[name]
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
+
+    def index(self, name: str) -> int:
+        self.spec(name)
+        return self._order.index(name)
+
+    def type_of(self, name: str) -> str:
+        return self.spec(name).type
+
+    def get(self, name: str) -> float:
+        return self._values[name]
+
+    def __getitem__(self, name: str) -> float:
+        try:
+            return self._values[name]
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
+
+    def set(self, name: str, value) -> float:
+        """Set a value; returns the stored value. Raises ParamError (nothing changes)."""
+        s = self.spec(name)
+        if isinstance(value, bool):
+            value = int(value)
+        if not isinstance(value, (int, float)):
+            raise ParamError(f"{name}: must be a number (got {value!r})")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ParamError(f"{name}: must be finite (got {value!r})")
+        if s.type == "INT32":
+            if v != int(v):
+                raise ParamError(f"{name}: is an integer parameter (got {value!r})")
+            v = int(v)
+        if not s.min <= v <= s.max:
+            raise ParamError(f"{name}: {value!r} out of range [{_fmt(s.min)}, {_fmt(s.max)}] {s.unit}".rstrip())
+        self._values[name] = v
+        self.version += 1
+        return v
+
+    def items(self):
+        return [(n, self._values[n]) for n in self._order]
+
+    def reset(self, name: str | None = None) -> None:
+        for n in ([name] if name else self._order):
+            self._values[n] = self.spec(n).default
+        self.version += 1
+
+
+def _fmt(v: float) -> str:
+    return str(int(v)) if float(v).is_integer() else str(v)

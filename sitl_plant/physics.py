@@ -1,0 +1,748 @@
+"""Truth physics of a multirotor: 6-DOF rigid body, rotors, motors, wind, ground, IMU.
+
+Frames: world NED, body FRD, unit quaternion ``q_NB`` (w, x, y, z), ``v_N = R_NB v_B``.
+State ``x`` (length 13 + n)::
+
+    x[0:3]   pos_N_m        x[3:6]  vel_N_m_s      x[6:10] q_NB
+    x[10:13] omega_B_rad_s  x[13:]  omega_rpm (one per rotor)
+
+Equations (see docs/plant.md for their sources)::
+
+    ṗ = v
+    v̇ = g e_D + R_NB F_B / m + F_ext,N / m
+    q̇ = ½ q ⊗ (0, ω)
+    ω̇ = I⁻¹ (M_B + M_ext,B − ω × I ω)
+    ω̇_i = (ω_cmd,i − ω_i) / τ                     (motor lag; 0 when stuck)
+
+with, per rotor i at r_i, thrust T_i = e_i kF_i ω_i|ω_i| along −z_B, reaction torque
+``yaw_sign_i e_i kM_i ω_i|ω_i|`` about z_B, rotor drag ``−k_rd |ω_i| (v_hub,x, v_hub,y, 0)`` with
+the hub's air-relative velocity ``v_hub = R_NBᵀ(v − w) + ω × r_i``, moments ``r_i × f_i``,
+gyroscopic moment ``−ω × h_i`` with ``h_i = J_r ω_i (−yaw_sign_i) e_z`` (rad/s) and the
+spin-up reaction ``yaw_sign_i J_r ω̇_i``; body drag ``−½ ρ C_D,j A_j v_rel,j |v_rel,j|`` per body
+axis (seed 003 eq. 35) applied at the wandering application point; yaw damping ``−c ω_z``.
+
+The per-tick work is one numba kernel call (:func:`tick_kernel`) running ``n`` fixed RK4
+steps plus the IMU model; it takes parameter arrays and pre-drawn unit normals, owns no RNG
+and does no I/O. With ``HEXFTC_NUMBA=0`` the same code runs as plain Python (slowly).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hexcore.airframe import Airframe
+from hexcore.errors import AirframeError, ConfigError
+from hexcore.frames import tilt_angle_rad
+from hexcore.jit import njit
+
+from .config import FAULT_KINDS, WindConfig
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+
+# ----------------------------------------------------------------------------- layouts
+IX_POS, IX_VEL, IX_Q, IX_W, IX_MOT = 0, 3, 6, 10, 13
+
+# scalar parameters P[...]
+P_MASS = 0
+P_G = 1
+P_I = 2  # 9 entries, row-major
+P_IINV = 11  # 9 entries
+P_DRAG = 20  # 3 entries: ½ ρ C_D A per body axis (N per (m/s)²)
+P_YAWDAMP = 23
+P_KROT = 24  # rotor drag N/(m/s)/rpm
+P_JROT = 25  # rotor inertia kg m² (0 disables gyroscopic terms)
+P_IDEAL = 26  # 1: ideal actuators (seed 000 reproduction only)
+P_DT = 27
+P_WMEAN = 28  # 3: mean wind NED
+P_TPHI = 31  # turbulence exp(-dt/τ)
+P_TGAIN = 32  # σ sqrt(1 - φ²)
+P_APPHI = 33
+P_APGAIN = 34
+P_GUST_ON = 35
+P_GUST_T0 = 36
+P_GUST_TG = 37
+P_GUST_DV = 38
+P_GUST_DIR = 39  # 2: unit horizontal direction the gust blows towards (N, E)
+P_DIST = 41  # 0 none, 1 seed 002
+P_DIST_SCALE = 42
+P_GYRO_N = 43  # gyro white noise 1-sigma per IMU sample (rad/s)
+P_GYRO_RW = 44  # gyro bias random-walk step per sample (rad/s)
+P_ACC_N = 45
+P_ACC_RW = 46
+P_IMU_DEC = 47  # physics steps per IMU sample
+P_CRASH_V = 48  # crash touchdown speed (m/s)
+P_CRASH_TILT = 49  # rad
+P_TD_TILT = 50  # rad: touchdown tilted more than this tips over
+P_GROUND_D = 51  # ground level, NED down (m)
+P_SIZE = 56
+
+# rotor table R[i, ...]
+R_POS = 0  # 3
+R_KF = 3
+R_KM = 4
+R_YAWSIGN = 5
+R_EFF = 6  # effectiveness factor (partial failure)
+R_LAGINV = 7  # 1/τ, or 0 for a stuck motor
+R_TARGET = 8  # commanded speed (rpm), already saturated by the caller
+R_SIZE = 9
+
+# auxiliary state A[...]
+A_TURB = 0  # 3: turbulence NED
+A_AP = 3  # 3: application point body
+A_ONGROUND = 6
+A_LOCK = 7  # 1: wrecked, stays on the ground
+A_BG = 8  # 3 gyro bias
+A_BA = 11  # 3 accel bias
+A_IMU_N = 14  # steps accumulated into the current IMU sample
+A_IMU_SUM = 15  # 6: Σ gyro, Σ specific force
+A_TD_COUNT = 21  # touchdown counter and the last touchdown's data
+A_TD_T = 22
+A_TD_VD = 23
+A_TD_SPEED = 24
+A_TD_TILT = 25
+A_TD_CRASH = 26
+A_LO_COUNT = 27  # lift-off counter, time
+A_LO_T = 28
+A_UPSET_COUNT = 29  # tilt past crash_tilt in the air
+A_UPSET_T = 30
+A_WIND = 31  # 3: wind NED during the last step
+A_SF = 34  # 3: true specific force (body) averaged over the last step
+A_SIZE = 40
+
+# per-step record columns (after the state)
+OUT_EXTRA = 3  # wind NED
+
+
+# ----------------------------------------------------------------------------- kernels
+@njit
+def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
+    """Time derivative of x; also writes the specific force (body) into sf_B."""
+    n = R.shape[0]
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    # R_NB
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qw * qz)
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    wx, wy, wz = x[10], x[11], x[12]
+    # air-relative velocity in body: R^T (v - wind)
+    vrn = x[3] - wind_N[0]
+    vre = x[4] - wind_N[1]
+    vrd = x[5] - wind_N[2]
+    vbx = r00 * vrn + r10 * vre + r20 * vrd
+    vby = r01 * vrn + r11 * vre + r21 * vrd
+    vbz = r02 * vrn + r12 * vre + r22 * vrd
+    krot = P[P_KROT]
+    jrot = P[P_JROT]
+    ideal = P[P_IDEAL] > 0.5
+    Fx = 0.0
+    Fy = 0.0
+    Fz = 0.0
+    Mx = 0.0
+    My = 0.0
+    Mz = 0.0
+    hz = 0.0  # Σ rotor angular momentum along z_B
+    for i in range(n):
+        w = x[13 + i]
+        ww = w * abs(w)
+        eff = R[i, R_EFF]
+        px, py, pz = R[i, 0], R[i, 1], R[i, 2]
+        fz = -eff * R[i, R_KF] * ww
+        fx = 0.0
+        fy = 0.0
+        if krot > 0.0:
+            # hub air-relative velocity: v_B + ω × r
+            hx = vbx + (wy * pz - wz * py)
+            hy = vby + (wz * px - wx * pz)
+            aw = abs(w)
+            fx = -krot * aw * hx
+            fy = -krot * aw * hy
+        Fx += fx
+        Fy += fy
+        Fz += fz
+        Mx += py * fz - pz * fy
+        My += pz * fx - px * fz
+        Mz += px * fy - py * fx
+        ys = R[i, R_YAWSIGN]
+        Mz += ys * eff * R[i, R_KM] * ww
+        if ideal:
+            wdot = 0.0
+        else:
+            wdot = R[i, R_LAGINV] * (R[i, R_TARGET] - w)
+        dx[13 + i] = wdot
+        if jrot > 0.0:
+            hz += -ys * jrot * w * RPM_TO_RAD_S
+            Mz += ys * jrot * wdot * RPM_TO_RAD_S
+    # gyroscopic: -ω × (0, 0, hz)
+    Mx += -wy * hz
+    My += wx * hz
+    # body drag at the application point
+    dfx = -P[P_DRAG] * vbx * abs(vbx)
+    dfy = -P[P_DRAG + 1] * vby * abs(vby)
+    dfz = -P[P_DRAG + 2] * vbz * abs(vbz)
+    Fx += dfx
+    Fy += dfy
+    Fz += dfz
+    ax_, ay_, az_ = ap_B[0], ap_B[1], ap_B[2]
+    Mx += ay_ * dfz - az_ * dfy
+    My += az_ * dfx - ax_ * dfz
+    Mz += ax_ * dfy - ay_ * dfx
+    Mz -= P[P_YAWDAMP] * wz
+    # external disturbance (world force, body moment)
+    Mx += mext_B[0]
+    My += mext_B[1]
+    Mz += mext_B[2]
+    m = P[P_MASS]
+    # external force to body for the specific force
+    febx = r00 * fext_N[0] + r10 * fext_N[1] + r20 * fext_N[2]
+    feby = r01 * fext_N[0] + r11 * fext_N[1] + r21 * fext_N[2]
+    febz = r02 * fext_N[0] + r12 * fext_N[1] + r22 * fext_N[2]
+    sf_B[0] = (Fx + febx) / m
+    sf_B[1] = (Fy + feby) / m
+    sf_B[2] = (Fz + febz) / m
+    dx[0] = x[3]
+    dx[1] = x[4]
+    dx[2] = x[5]
+    dx[3] = (r00 * Fx + r01 * Fy + r02 * Fz + fext_N[0]) / m
+    dx[4] = (r10 * Fx + r11 * Fy + r12 * Fz + fext_N[1]) / m
+    dx[5] = (r20 * Fx + r21 * Fy + r22 * Fz + fext_N[2]) / m + P[P_G]
+    dx[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    dx[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    dx[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    dx[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    # Euler's equation with the full inertia matrix
+    I = P[P_I:P_I + 9]
+    Iw0 = I[0] * wx + I[1] * wy + I[2] * wz
+    Iw1 = I[3] * wx + I[4] * wy + I[5] * wz
+    Iw2 = I[6] * wx + I[7] * wy + I[8] * wz
+    t0 = Mx - (wy * Iw2 - wz * Iw1)
+    t1 = My - (wz * Iw0 - wx * Iw2)
+    t2 = Mz - (wx * Iw1 - wy * Iw0)
+    Ii = P[P_IINV:P_IINV + 9]
+    dx[10] = Ii[0] * t0 + Ii[1] * t1 + Ii[2] * t2
+    dx[11] = Ii[3] * t0 + Ii[4] * t1 + Ii[5] * t2
+    dx[12] = Ii[6] * t0 + Ii[7] * t1 + Ii[8] * t2
+
+
+@njit
+def disturbance_force_moment(P, t, fext_N, mext_B):
+    """Seed 002's time-varying aerodynamic disturbance (Section V), reconstructed.
+
+    Forces (N, NED; seed 002's z is up): (1 + 0.5 sin 0.2t, 0.2 + 0.1 sin 0.2t,
+    −(0.4 + 0.2 sin 0.2t)); body moments (N·m): (0.02, 0.005 cos 0.3t, 0) — see docs/plant.md.
+    """
+    if P[P_DIST] < 0.5:
+        for k in range(3):
+            fext_N[k] = 0.0
+            mext_B[k] = 0.0
+        return
+    s = P[P_DIST_SCALE]
+    sn = math.sin(0.2 * t)
+    fext_N[0] = s * (1.0 + 0.5 * sn)
+    fext_N[1] = s * (0.2 + 0.1 * sn)
+    fext_N[2] = -s * (0.4 + 0.2 * sn)
+    mext_B[0] = s * 0.02
+    mext_B[1] = s * 0.005 * math.cos(0.3 * t)
+    mext_B[2] = 0.0
+
+
+@njit
+def gust_speed(P, t):
+    """Seed 003 eq. 38: extreme operating gust speed (m/s) at time t, 0 outside the gust."""
+    if P[P_GUST_ON] < 0.5:
+        return 0.0
+    tau = t - P[P_GUST_T0]
+    tg = P[P_GUST_TG]
+    if tau <= 0.0 or tau >= tg:
+        return 0.0
+    return -P[P_GUST_DV] * math.sin(3.0 * math.pi * tau / tg) * (1.0 - math.cos(2.0 * math.pi * tau / tg))
+
+
+@njit
+def wind_at(P, A, t, wind_N):
+    """Total wind (eq. 41): mean + turbulence state + gust(t), NED."""
+    g = gust_speed(P, t)
+    wind_N[0] = P[P_WMEAN] + A[A_TURB] + g * P[P_GUST_DIR]
+    wind_N[1] = P[P_WMEAN + 1] + A[A_TURB + 1] + g * P[P_GUST_DIR + 1]
+    wind_N[2] = P[P_WMEAN + 2] + A[A_TURB + 2]
+
+
+@njit
+def gauss_markov_update(A, P, noise_w):
+    """Exact discretisation of the turbulence and application-point Gauss-Markov processes."""
+    tphi, tg = P[P_TPHI], P[P_TGAIN]
+    aphi, ag = P[P_APPHI], P[P_APGAIN]
+    for k in range(3):
+        A[A_TURB + k] = tphi * A[A_TURB + k] + tg * noise_w[k]
+        A[A_AP + k] = aphi * A[A_AP + k] + ag * noise_w[3 + k]
+
+
+@njit
+def _tilt(q):
+    c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
+    if c > 1.0:
+        c = 1.0
+    elif c < -1.0:
+        c = -1.0
+    return math.acos(c)
+
+
+@njit
+def tick_kernel(x, A, P, R, noise_imu, noise_wind, out, imu_out, step0, n_steps):
+    """Advance ``n_steps`` RK4 steps from step index ``step0``; returns the IMU sample count.
+
+    ``out[k]`` receives the state after step k and the wind during it; ``imu_out[j]`` the
+    j-th IMU sample ``[step index, gyro(3), accel(3)]`` (measured, with bias and noise).
+    ``noise_imu[k]`` holds 12 unit normals (gyro noise, gyro bias step, accel noise, accel
+    bias step), ``noise_wind[k]`` 6 (turbulence, application point).
+    """
+    nx = x.shape[0]
+    dt = P[P_DT]
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xs = np.empty(nx)
+    s1 = np.empty(3)
+    s2 = np.empty(3)
+    s3 = np.empty(3)
+    s4 = np.empty(3)
+    wind = np.empty(3)
+    fext = np.empty(3)
+    mext = np.empty(3)
+    ap = np.empty(3)
+    n_imu = 0
+    dec = int(P[P_IMU_DEC] + 0.5)
+    ideal = P[P_IDEAL] > 0.5
+    nrot = R.shape[0]
+    g = P[P_G]
+    for k in range(n_steps):
+        step = step0 + k
+        t = step * dt
+        wind_at(P, A, t, wind)
+        disturbance_force_moment(P, t, fext, mext)
+        for j in range(3):
+            ap[j] = A[A_AP + j]
+        if ideal:
+            for i in range(nrot):
+                x[13 + i] = R[i, R_TARGET]
+        on_ground = A[A_ONGROUND] > 0.5
+        if on_ground and A[A_LOCK] < 0.5:
+            # lift off when the net force points up
+            _rhs(x, P, R, wind, ap, fext, mext, k1, s1)
+            if k1[5] < -1e-9:
+                on_ground = False
+                A[A_ONGROUND] = 0.0
+                A[A_LO_COUNT] += 1.0
+                A[A_LO_T] = t
+        # --- RK4
+        _rhs(x, P, R, wind, ap, fext, mext, k1, s1)
+        for j in range(nx):
+            xs[j] = x[j] + 0.5 * dt * k1[j]
+        _rhs(xs, P, R, wind, ap, fext, mext, k2, s2)
+        for j in range(nx):
+            xs[j] = x[j] + 0.5 * dt * k2[j]
+        _rhs(xs, P, R, wind, ap, fext, mext, k3, s3)
+        for j in range(nx):
+            xs[j] = x[j] + dt * k3[j]
+        _rhs(xs, P, R, wind, ap, fext, mext, k4, s4)
+        # step-averaged gyro (RK4 quadrature of ω) and specific force
+        # mean of ω over the step: RK4 quadrature of the stage values
+        g0 = (x[10] + 2.0 * (x[10] + 0.5 * dt * k1[10]) + 2.0 * (x[10] + 0.5 * dt * k2[10])
+              + (x[10] + dt * k3[10])) / 6.0
+        g1 = (x[11] + 2.0 * (x[11] + 0.5 * dt * k1[11]) + 2.0 * (x[11] + 0.5 * dt * k2[11])
+              + (x[11] + dt * k3[11])) / 6.0
+        g2 = (x[12] + 2.0 * (x[12] + 0.5 * dt * k1[12]) + 2.0 * (x[12] + 0.5 * dt * k2[12])
+              + (x[12] + dt * k3[12])) / 6.0
+        gx = g0
+        f0 = (s1[0] + 2.0 * s2[0] + 2.0 * s3[0] + s4[0]) / 6.0
+        f1 = (s1[1] + 2.0 * s2[1] + 2.0 * s3[1] + s4[1]) / 6.0
+        f2 = (s1[2] + 2.0 * s2[2] + 2.0 * s3[2] + s4[2]) / 6.0
+        if on_ground:
+            # held by the ground: only the motors move
+            for j in range(13, nx):
+                x[j] = x[j] + dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            for j in range(3, 6):
+                x[j] = 0.0
+            for j in range(10, 13):
+                x[j] = 0.0
+            gx = 0.0
+            g1 = 0.0
+            g2 = 0.0
+            q = x[6:10]
+            # specific force of a body at rest: R^T (0, 0, -g)
+            f0 = -g * 2.0 * (q[1] * q[3] - q[0] * q[2])
+            f1 = -g * 2.0 * (q[2] * q[3] + q[0] * q[1])
+            f2 = -g * (1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+        else:
+            for j in range(nx):
+                x[j] = x[j] + dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            qn = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+            for j in range(6, 10):
+                x[j] /= qn
+            if not ideal:
+                for i in range(nrot):
+                    if x[13 + i] < 0.0:
+                        x[13 + i] = 0.0
+            tilt = _tilt(x[6:10])
+            if tilt > P[P_CRASH_TILT] and A[A_UPSET_COUNT] < 0.5:
+                A[A_UPSET_COUNT] += 1.0
+                A[A_UPSET_T] = t + dt
+            if x[2] > P[P_GROUND_D]:
+                # touchdown
+                vd = x[5]
+                sp = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+                crash = vd > P[P_CRASH_V] or tilt > P[P_TD_TILT] or A[A_UPSET_COUNT] > 0.5
+                A[A_TD_COUNT] += 1.0
+                A[A_TD_T] = t + dt
+                A[A_TD_VD] = vd
+                A[A_TD_SPEED] = sp
+                A[A_TD_TILT] = tilt
+                A[A_TD_CRASH] = 1.0 if crash else 0.0
+                x[2] = P[P_GROUND_D]
+                for j in range(3, 6):
+                    x[j] = 0.0
+                for j in range(10, 13):
+                    x[j] = 0.0
+                if crash:
+                    A[A_LOCK] = 1.0
+                else:
+                    # settle level on the landing gear, keeping the heading
+                    q = x[6:10]
+                    yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]),
+                                     1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
+                    x[6] = math.cos(0.5 * yaw)
+                    x[7] = 0.0
+                    x[8] = 0.0
+                    x[9] = math.sin(0.5 * yaw)
+                A[A_ONGROUND] = 1.0
+        A[A_SF] = f0
+        A[A_SF + 1] = f1
+        A[A_SF + 2] = f2
+        for j in range(3):
+            A[A_WIND + j] = wind[j]
+        # --- IMU: accumulate step averages, emit every `dec` steps
+        A[A_IMU_SUM] += gx
+        A[A_IMU_SUM + 1] += g1
+        A[A_IMU_SUM + 2] += g2
+        A[A_IMU_SUM + 3] += f0
+        A[A_IMU_SUM + 4] += f1
+        A[A_IMU_SUM + 5] += f2
+        A[A_IMU_N] += 1.0
+        if A[A_IMU_N] >= dec - 0.5:
+            nn = A[A_IMU_N]
+            nz = noise_imu[k]
+            imu_out[n_imu, 0] = step + 1
+            for j in range(3):
+                imu_out[n_imu, 1 + j] = A[A_IMU_SUM + j] / nn + A[A_BG + j] + P[P_GYRO_N] * nz[j]
+                A[A_BG + j] += P[P_GYRO_RW] * nz[3 + j]
+                imu_out[n_imu, 4 + j] = (A[A_IMU_SUM + 3 + j] / nn + A[A_BA + j]
+                                         + P[P_ACC_N] * nz[6 + j])
+                A[A_BA + j] += P[P_ACC_RW] * nz[9 + j]
+            for j in range(6):
+                A[A_IMU_SUM + j] = 0.0
+            A[A_IMU_N] = 0.0
+            n_imu += 1
+        # --- wind processes
+        gauss_markov_update(A, P, noise_wind[k])
+        for j in range(nx):
+            out[k, j] = x[j]
+        for j in range(3):
+            out[k, nx + j] = wind[j]
+    return n_imu
+
+
+@njit
+def body_wrench(x, P, R, wind_N, ap_B):
+    """[Mx, My, Mz, Fx, Fy, Fz] in FRD (N·m, N) at state x, without gravity."""
+    nx = x.shape[0]
+    dx = np.empty(nx)
+    sf = np.empty(3)
+    zero = np.zeros(3)
+    _rhs(x, P, R, wind_N, ap_B, zero, zero, dx, sf)
+    out = np.empty(6)
+    # recover F from the specific force and M from Euler's equation
+    m = P[P_MASS]
+    out[3] = sf[0] * m
+    out[4] = sf[1] * m
+    out[5] = sf[2] * m
+    wx, wy, wz = x[10], x[11], x[12]
+    I = P[P_I:P_I + 9]
+    Iw0 = I[0] * wx + I[1] * wy + I[2] * wz
+    Iw1 = I[3] * wx + I[4] * wy + I[5] * wz
+    Iw2 = I[6] * wx + I[7] * wy + I[8] * wz
+    a0, a1, a2 = dx[10], dx[11], dx[12]
+    out[0] = I[0] * a0 + I[1] * a1 + I[2] * a2 + (wy * Iw2 - wz * Iw1)
+    out[1] = I[3] * a0 + I[4] * a1 + I[5] * a2 + (wz * Iw0 - wx * Iw2)
+    out[2] = I[6] * a0 + I[7] * a1 + I[8] * a2 + (wx * Iw1 - wy * Iw0)
+    return out
+
+
+@njit
+def rhs_python(x, P, R, wind_N, ap_B, fext_N, mext_B):
+    """Allocating wrapper of the right-hand side (for tests against scipy)."""
+    dx = np.empty(x.shape[0])
+    sf = np.empty(3)
+    _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf)
+    return dx
+
+
+# ----------------------------------------------------------------------------- wrapper
+def validate_airframe_physics(af: Airframe) -> None:
+    """Reject nonphysical parameters even when an Airframe was built in code."""
+    if not af.body.mass_kg > 0 or not math.isfinite(af.body.mass_kg):
+        raise AirframeError(f"{af.name}: body.mass_kg must be > 0 (got {af.body.mass_kg})")
+    I = af.body.inertia_B_kg_m2
+    if not np.all(np.isfinite(I)) or np.linalg.eigvalsh(I).min() <= 0:
+        raise AirframeError(f"{af.name}: body.inertia_kg_m2 must be positive definite (got {af.body.inertia_kg_m2})")
+    mo = af.motor
+    if not mo.time_constant_s > 0:
+        raise AirframeError(f"{af.name}: motor.time_constant_s must be > 0 (got {mo.time_constant_s})")
+    if not mo.omega_min_rpm >= 0:
+        raise AirframeError(f"{af.name}: motor.omega_min_rpm must be >= 0 (got {mo.omega_min_rpm})")
+    if not mo.omega_max_rpm > mo.omega_min_rpm:
+        raise AirframeError(f"{af.name}: motor.omega_max_rpm must exceed omega_min_rpm "
+                            f"({mo.omega_max_rpm} <= {mo.omega_min_rpm})")
+    if not mo.rotor_inertia_kg_m2 >= 0:
+        raise AirframeError(f"{af.name}: motor.rotor_inertia_kg_m2 must be >= 0")
+    if not af.gravity_m_s2 > 0:
+        raise AirframeError(f"{af.name}: gravity_m_s2 must be > 0")
+    for r in af.rotors:
+        if not (r.kf_N_per_rpm2 > 0 and r.km_Nm_per_rpm2 > 0):
+            raise AirframeError(f"{af.name}: rotor {r.number}: kF and kM must be > 0")
+
+
+class Physics:
+    """Truth state and parameters of one vehicle, advanced by :func:`tick_kernel`.
+
+    Motor commands are speeds in rpm (:meth:`command_rpm`); the normalised-command mapping
+    and the autopilot live above this class. Noise arrays are supplied per call by the
+    caller (the :class:`~sitl_plant.vehicle.Vehicle` draws them from seeded generators).
+    """
+
+    def __init__(self, af: Airframe, *, physics_rate_hz: float = 1000.0,
+                 wind: WindConfig | None = None, gust_direction_rad: float = 0.0,
+                 disturbance: str = "none", disturbance_scale: float = 1.0,
+                 aero: bool = True, gyroscopic: bool = True, ideal_actuators: bool = False,
+                 imu_noise: bool = True, crash_speed_m_s: float = 2.0,
+                 crash_tilt_deg: float = 90.0, touchdown_tilt_max_deg: float = 35.0):
+        validate_airframe_physics(af)
+        self.airframe = af
+        n = af.n_rotors
+        self.n = n
+        self.nx = 13 + n
+        dt = 1.0 / float(physics_rate_hz)
+        self.dt_s = dt
+        imu = af.sensors.imu
+        dec = physics_rate_hz / imu.rate_hz
+        if abs(dec - round(dec)) > 1e-9 or round(dec) < 1:
+            raise ConfigError(f"sensors.imu.rate_hz ({imu.rate_hz}) must divide the physics rate "
+                              f"({physics_rate_hz} Hz)")
+        self.imu_decimation = int(round(dec))
+        P = np.zeros(P_SIZE)
+        P[P_MASS] = af.body.mass_kg
+        P[P_G] = af.gravity_m_s2
+        I_B = af.body.inertia_B_kg_m2
+        P[P_I:P_I + 9] = I_B.ravel()
+        P[P_IINV:P_IINV + 9] = np.linalg.inv(I_B).ravel()
+        if aero:
+            a = af.aero
+            P[P_DRAG:P_DRAG + 3] = [0.5 * a.air_density_kg_m3 * a.drag_coefficient[j] * a.drag_area_m2[j]
+                                    for j in range(3)]
+            P[P_YAWDAMP] = a.yaw_damping_Nm_s_per_rad
+            P[P_KROT] = a.rotor_drag_N_s_per_m_per_rpm
+        P[P_JROT] = af.motor.rotor_inertia_kg_m2 if gyroscopic else 0.0
+        P[P_IDEAL] = 1.0 if ideal_actuators else 0.0
+        P[P_DT] = dt
+        w = wind or WindConfig()
+        self.wind_config = w
+        P[P_WMEAN:P_WMEAN + 3] = w.mean_N_m_s
+        P[P_TPHI] = math.exp(-dt / w.turbulence_tau_s)
+        P[P_TGAIN] = w.turbulence_sigma_m_s * math.sqrt(1.0 - P[P_TPHI] ** 2)
+        P[P_APPHI] = math.exp(-dt / w.application_point_tau_s)
+        P[P_APGAIN] = w.application_point_sigma_m * math.sqrt(1.0 - P[P_APPHI] ** 2)
+        if w.gust is not None:
+            gc = w.gust
+            dv = 0.25 * w.mean_speed_m_s if gc.amplitude_m_s is None else gc.amplitude_m_s
+            tg = 0.71 * dv + 3.51 if gc.duration_s is None else gc.duration_s
+            if gc.direction_deg is not None:
+                gust_direction_rad = math.radians(gc.direction_deg)
+            P[P_GUST_ON] = 1.0 if dv > 0 else 0.0
+            P[P_GUST_T0] = gc.start_s
+            P[P_GUST_TG] = tg
+            P[P_GUST_DV] = dv
+            # "from" direction -> the gust blows towards the opposite way
+            P[P_GUST_DIR] = -math.cos(gust_direction_rad)
+            P[P_GUST_DIR + 1] = -math.sin(gust_direction_rad)
+        self.gust_direction_rad = gust_direction_rad
+        P[P_DIST] = 1.0 if disturbance == "seed002" else 0.0
+        P[P_DIST_SCALE] = disturbance_scale
+        dt_imu = dt * self.imu_decimation
+        if imu_noise:
+            P[P_GYRO_N] = imu.gyro_noise_density_rad_s_rthz / math.sqrt(dt_imu)
+            P[P_GYRO_RW] = imu.gyro_bias_random_walk_rad_s2_rthz * math.sqrt(dt_imu)
+            P[P_ACC_N] = imu.accel_noise_density_m_s2_rthz / math.sqrt(dt_imu)
+            P[P_ACC_RW] = imu.accel_bias_random_walk_m_s3_rthz * math.sqrt(dt_imu)
+        P[P_IMU_DEC] = self.imu_decimation
+        P[P_CRASH_V] = crash_speed_m_s
+        P[P_CRASH_TILT] = math.radians(crash_tilt_deg)
+        P[P_TD_TILT] = math.radians(touchdown_tilt_max_deg)
+        P[P_GROUND_D] = 0.0
+        self.P = P
+        R = np.zeros((n, R_SIZE))
+        for i, r in enumerate(af.rotors):
+            R[i, 0:3] = r.position_B_m
+            R[i, R_KF] = r.kf_N_per_rpm2
+            R[i, R_KM] = r.km_Nm_per_rpm2
+            R[i, R_YAWSIGN] = r.yaw_sign
+            R[i, R_EFF] = 1.0
+            R[i, R_LAGINV] = 1.0 / af.motor.time_constant_s
+        self.R = R
+        self.ideal = bool(ideal_actuators)
+        self.x = np.zeros(self.nx)
+        self.x[6] = 1.0
+        self.A = np.zeros(A_SIZE)
+        self.A[A_ONGROUND] = 1.0
+        self.step_index = 0
+        self.rejected_commands = 0
+        self.fault_kind = ["ok"] * n
+        self._zeros_wind = None
+        self._zeros_imu = None
+
+    # ------------------------------------------------------------------ state
+    def reset(self, pos_N_m=(0.0, 0.0, 0.0), vel_N_m_s=(0.0, 0.0, 0.0),
+              q_NB=(1.0, 0.0, 0.0, 0.0), omega_B_rad_s=(0.0, 0.0, 0.0),
+              omega_rpm=None, on_ground: bool | None = None) -> None:
+        x = self.x
+        x[0:3] = pos_N_m
+        x[3:6] = vel_N_m_s
+        q = np.asarray(q_NB, dtype=float)
+        x[6:10] = q / np.linalg.norm(q)
+        x[10:13] = omega_B_rad_s
+        x[13:] = 0.0 if omega_rpm is None else omega_rpm
+        if omega_rpm is not None:
+            self.R[:, R_TARGET] = x[13:]
+        if on_ground is None:
+            on_ground = x[2] >= self.P[P_GROUND_D] - 1e-9 and np.allclose(x[3:6], 0)
+        self.A[A_ONGROUND] = 1.0 if on_ground else 0.0
+
+    def set_imu_bias(self, gyro_B_rad_s, accel_B_m_s2) -> None:
+        self.A[A_BG:A_BG + 3] = gyro_B_rad_s
+        self.A[A_BA:A_BA + 3] = accel_B_m_s2
+
+    @property
+    def time_s(self) -> float:
+        return self.step_index * self.dt_s
+
+    @property
+    def on_ground(self) -> bool:
+        return self.A[A_ONGROUND] > 0.5
+
+    @property
+    def wrecked(self) -> bool:
+        return self.A[A_LOCK] > 0.5
+
+    @property
+    def omega_rpm(self) -> np.ndarray:
+        return self.x[13:]
+
+    @property
+    def wind_N_m_s(self) -> np.ndarray:
+        return self.A[A_WIND:A_WIND + 3]
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        return self.A[A_BG:A_BG + 3]
+
+    @property
+    def tilt_rad(self) -> float:
+        return float(tilt_angle_rad(self.x[6:10]))
+
+    # ------------------------------------------------------------------ motors
+    def command_rpm(self, omega_cmd_rpm) -> bool:
+        """Set the commanded speeds (rpm). NaN/inf frames are rejected and counted.
+
+        Commands are saturated to [0, ω_max] (a real ESC's range: idle is the caller's
+        business, 0 means stopped) unless the ideal-actuator mode is on. Failed motors ignore
+        their command (target 0), stuck motors keep their speed.
+        """
+        c = np.asarray(omega_cmd_rpm, dtype=float)
+        if c.shape != (self.n,) or not np.all(np.isfinite(c)):
+            self.rejected_commands += 1
+            return False
+        if not self.ideal:
+            c = np.clip(c, 0.0, self.airframe.motor.omega_max_rpm)
+        R = self.R
+        for i in range(self.n):
+            kind = self.fault_kind[i]
+            if kind == "off":
+                R[i, R_TARGET] = 0.0
+            elif kind == "stuck":
+                R[i, R_TARGET] = self.x[13 + i]
+            else:
+                R[i, R_TARGET] = c[i]
+        return True
+
+    def set_fault(self, motor: int, kind: str, effectiveness: float = 1.0) -> None:
+        """Apply a fault to a 1-based motor: "off", "partial", "stuck", or "ok" to repair."""
+        if kind not in (*FAULT_KINDS, "ok"):
+            raise ConfigError(f"fault kind {kind!r} unknown (known: {', '.join(FAULT_KINDS)}, ok)")
+        self.airframe.check_motor_numbers([motor])
+        i = motor - 1
+        R = self.R
+        tau_inv = 1.0 / self.airframe.motor.time_constant_s
+        self.fault_kind[i] = kind
+        R[i, R_EFF] = 1.0
+        R[i, R_LAGINV] = tau_inv
+        if kind == "off":
+            R[i, R_TARGET] = 0.0
+        elif kind == "partial":
+            if not 0.0 <= effectiveness <= 1.0 or not math.isfinite(effectiveness):
+                raise ConfigError(f"effectiveness must be in [0, 1] (got {effectiveness})")
+            R[i, R_EFF] = effectiveness
+        elif kind == "stuck":
+            R[i, R_LAGINV] = 0.0
+            R[i, R_TARGET] = self.x[13 + i]
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, n_steps: int, noise_imu=None, noise_wind=None, out=None, imu_out=None):
+        """Run ``n_steps`` physics steps. Returns (per-step records, IMU samples array view)."""
+        if out is None:
+            out = np.empty((n_steps, self.nx + OUT_EXTRA))
+        if imu_out is None:
+            imu_out = np.empty((n_steps, 7))
+        if noise_imu is None:
+            if self._zeros_imu is None or self._zeros_imu.shape[0] < n_steps:
+                self._zeros_imu = np.zeros((n_steps, 12))
+            noise_imu = self._zeros_imu
+        if noise_wind is None:
+            if self._zeros_wind is None or self._zeros_wind.shape[0] < n_steps:
+                self._zeros_wind = np.zeros((n_steps, 6))
+            noise_wind = self._zeros_wind
+        m = tick_kernel(self.x, self.A, self.P, self.R, noise_imu, noise_wind, out, imu_out,
+                        self.step_index, n_steps)
+        self.step_index += n_steps
+        return out, imu_out[:m]
+
+    def wrench_B(self) -> np.ndarray:
+        """Body wrench [Mx, My, Mz, Fx, Fy, Fz] (FRD) of the current state, gravity excluded."""
+        wind = np.zeros(3)
+        ap = self.A[A_AP:A_AP + 3].copy()
+        return body_wrench(self.x, self.P, self.R, wind, ap)
+
+    def derivative(self, x=None, t: float = 0.0) -> np.ndarray:
+        """ẋ at state x (default the current one) with the wind held at its current state."""
+        x = self.x if x is None else np.asarray(x, dtype=float)
+        wind = np.empty(3)
+        wind_at(self.P, self.A, t, wind)
+        fext = np.empty(3)
+        mext = np.empty(3)
+        disturbance_force_moment(self.P, t, fext, mext)
+        return rhs_python(x, self.P, self.R, wind, self.A[A_AP:A_AP + 3].copy(), fext, mext)

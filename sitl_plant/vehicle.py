@@ -1,0 +1,564 @@
+"""The plant's Python API: one simulated vehicle, driven by calling :meth:`Vehicle.tick`.
+
+A :class:`Vehicle` holds the truth physics, sensors, wind, faults, the PX4-like autopilot
+and the override arbitration. It owns no socket and reads no clock: the MAVLink server
+(``sitl_plant/link/``) and the in-process harness drive it tick by tick (see
+docs/ARCHITECTURE.md, "The plant's Python API", and docs/plant.md).
+
+Each tick (``tick_dt_s`` = 4 ms by default):
+
+1. scheduled faults due by the tick's start are applied (and logged);
+2. the autopilot runs its mode logic and controller on its estimate (truth + sensor-grade
+   errors) at the tick's start;
+3. arbitration picks the motor commands: stopped when disarmed, else the companion's last
+   valid override frame when the override is engaged and fresh, else the autopilot's;
+4. the physics advances ``substeps`` RK4 steps with the IMU sampled at its rate;
+5. magnetometer, barometer, GPS (with latency) and rpm telemetry are sampled;
+6. the returned :class:`hexcore.messages.SensorFrame` carries the sensors (never truth),
+   the motor outputs of this tick, the autopilot's current ``PathTarget``, home and flags.
+
+Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent generators for the
+IMU, the other sensors, the wind, the estimate and gust direction, so turning wind on does
+not change the sensor noise sequence (common random numbers across campaign variants).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexcore.airframe import Airframe, load_airframe
+from hexcore.errors import ConfigError
+from hexcore.frames import LocalProjection, euler_from_quat, quat_from_euler
+from hexcore.messages import MOTOR_STOP, Home, MotorOutputs, SensorFrame
+
+from .autopilot import (
+    MAV_LANDED_STATE,
+    MAV_RESULT,
+    MODE,
+    SEV_CRITICAL,
+    SEV_INFO,
+    SEV_WARNING,
+    Autopilot,
+    CommandResult,
+    MissionItem,
+)
+from .config import FAULT_KINDS, FaultSpec, PlantConfig
+from .estimate import EstimateModel
+from .params import ParamStore
+from .physics import (
+    A_LO_COUNT,
+    A_LO_T,
+    A_TD_COUNT,
+    A_TD_CRASH,
+    A_TD_SPEED,
+    A_TD_T,
+    A_TD_TILT,
+    A_TD_VD,
+    A_UPSET_COUNT,
+    A_UPSET_T,
+    OUT_EXTRA,
+    Physics,
+)
+from .sensors import NoiseBlock, SensorSuite
+
+__all__ = ["Vehicle", "PlantConfig", "CommandResult", "TruthState", "PlantEvent", "MissionItem",
+           "MAV_RESULT", "MODE", "MAV_LANDED_STATE"]
+
+
+@dataclass(frozen=True)
+class TruthState:
+    """Ground truth at the end of the last tick (for logs and scoring only)."""
+
+    time_us: int
+    pos_N_m: np.ndarray
+    vel_N_m_s: np.ndarray
+    q_NB: np.ndarray
+    omega_B_rad_s: np.ndarray
+    omega_rpm: np.ndarray
+    wind_N_m_s: np.ndarray
+    motor_command: np.ndarray  # normalised commands applied during the last tick
+    override: bool
+    on_ground: bool
+    crashed: bool
+    failed_motors: tuple[int, ...]  # 1-based, any fault kind
+
+    @property
+    def euler_rad(self) -> np.ndarray:
+        return euler_from_quat(self.q_NB)
+
+    @property
+    def altitude_m(self) -> float:
+        return float(-self.pos_N_m[2])
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    time_us: int
+    kind: str
+    data: dict = field(default_factory=dict)
+
+    @property
+    def t_s(self) -> float:
+        return self.time_us * 1e-6
+
+
+class Vehicle:
+    """One simulated hexarotor (or any airframe): physics + sensors + autopilot + override.
+
+    Parameters
+    ----------
+    airframe : Airframe, or a built-in name / TOML path for :func:`hexcore.airframe.load_airframe`.
+    config : PlantConfig (defaults: truthful physics, sensor noise on, no wind).
+    seed : integer seed of every random stream of this vehicle.
+    """
+
+    def __init__(self, airframe: Airframe | str | None = None, config: PlantConfig | None = None,
+                 seed: int = 0):
+        af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+        cfg = config if config is not None else PlantConfig()
+        if not isinstance(cfg, PlantConfig):
+            raise ConfigError("config must be a PlantConfig")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f"seed must be a non-negative integer (got {seed!r})")
+        self.airframe = af
+        self.config = cfg
+        self.seed = int(seed)
+        ss = np.random.SeedSequence(int(seed))
+        r_imu, r_sens, r_wind, r_est, r_misc = (np.random.default_rng(s) for s in ss.spawn(5))
+        self.n = af.n_rotors
+        self.substeps = cfg.substeps
+        self.physics_dt_us = cfg.physics_dt_us
+        self.tick_dt_us = cfg.tick_dt_us
+        for f in cfg.faults:
+            af.check_motor_numbers([f.motor], "fault motor")
+        gust_dir = float(r_misc.uniform(0.0, 2.0 * math.pi))
+        self.physics = Physics(
+            af, physics_rate_hz=cfg.physics_rate_hz, wind=cfg.wind, gust_direction_rad=gust_dir,
+            disturbance=cfg.disturbance, disturbance_scale=cfg.disturbance_scale, aero=cfg.aero,
+            gyroscopic=cfg.gyroscopic, ideal_actuators=cfg.ideal_actuators,
+            imu_noise=cfg.sensor_noise, crash_speed_m_s=cfg.crash_speed_m_s,
+            crash_tilt_deg=cfg.crash_tilt_deg, touchdown_tilt_max_deg=cfg.touchdown_tilt_max_deg)
+        imu = af.sensors.imu
+        if cfg.sensor_noise:
+            self.physics.set_imu_bias(imu.gyro_bias_initial_rad_s * r_imu.standard_normal(3),
+                                      imu.accel_bias_initial_m_s2 * r_imu.standard_normal(3))
+        self.projection = LocalProjection(cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m)
+        self._home = Home(cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m)
+        self.sensors = SensorSuite(af, r_sens, self.projection, self.physics_dt_us,
+                                   noise=cfg.sensor_noise, gps_outages_s=cfg.gps_outages_s,
+                                   rpm_enabled=cfg.rpm_telemetry)
+        self._noise_imu = NoiseBlock(r_imu, 12, rows=4096) if cfg.sensor_noise else None
+        turbulent = cfg.wind.turbulence_sigma_m_s > 0 or cfg.wind.application_point_sigma_m > 0
+        self._noise_wind = NoiseBlock(r_wind, 6, rows=4096) if turbulent else None
+        dt_tick = self.tick_dt_us * 1e-6
+        gyro_sigma = (imu.gyro_noise_density_rad_s_rthz / math.sqrt(dt_tick)) if cfg.sensor_noise else 0.0
+        self.estimator = EstimateModel(cfg.estimate, r_est, dt_tick, gyro_sigma)
+        self.params = ParamStore()
+        self.autopilot = Autopilot(af, self.params, self.projection, dt_tick)
+        # buffers
+        self._out = np.empty((self.substeps, self.physics.nx + OUT_EXTRA))
+        self._imu = np.empty((self.substeps, 7))
+        self.time_us = 0
+        self._events: list[PlantEvent] = []
+        self._statustexts: list[tuple[int, str]] = []
+        self._counters = {"ticks": 0, "override_frames": 0, "override_rejected": 0,
+                          "override_timeouts": 0, "faults_injected": 0}
+        # override arbitration
+        self._ovr_engaged = False
+        self._ovr_cmd = None
+        self._ovr_time_us = -1
+        self._ovr_engage_us = 0
+        self._cmd = np.full(self.n, MOTOR_STOP)
+        self._cmd_source = "autopilot"
+        # faults
+        self._pending_faults = sorted(cfg.faults, key=lambda f: f.at_s)
+        self._faults: dict[int, tuple[str, float]] = {}
+        # kernel event counters already seen
+        self._seen_td = 0
+        self._seen_lo = 0
+        self._seen_upset = 0
+        self.crashed = False
+        self.crash_info: dict | None = None
+        self.last_touchdown: dict | None = None
+        yaw = math.radians(cfg.initial_yaw_deg)
+        q0 = quat_from_euler(0.0, 0.0, yaw)
+        if cfg.initial_altitude_m > 0:
+            from hexcore.effectiveness import hover_rpm
+
+            w = hover_rpm(af)
+            self.physics.reset(pos_N_m=(0.0, 0.0, -cfg.initial_altitude_m), q_NB=q0,
+                               omega_rpm=np.full(self.n, w), on_ground=False)
+            ap = self.autopilot
+            ap.landed = False
+            ap._contact_since = None
+            ap.armed = True
+            ap._took_off_since_arm = True
+            ap.est = self.estimator.estimate(self.physics.x)
+            from .trajectory import Hold
+
+            ap.traj = Hold((0.0, 0.0, -cfg.initial_altitude_m), yaw)
+            ap.controller.allocator.allocate(np.array([0, 0, 0, af.weight_N]))
+            self._cmd = np.full(self.n, (w - af.motor.omega_min_rpm)
+                                / (af.motor.omega_max_rpm - af.motor.omega_min_rpm))
+        else:
+            self.physics.reset(q_NB=q0, on_ground=True)
+        self._last_frame: SensorFrame | None = None
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def tick_dt_s(self) -> float:
+        return self.tick_dt_us * 1e-6
+
+    @property
+    def time_s(self) -> float:
+        return self.time_us * 1e-6
+
+    @property
+    def home(self) -> Home:
+        return self._home
+
+    @property
+    def mode(self) -> tuple[int, int]:
+        return self.autopilot.mode
+
+    @property
+    def armed(self) -> bool:
+        return self.autopilot.armed
+
+    @property
+    def landed_state(self) -> int:
+        return self.autopilot.landed_state
+
+    @property
+    def mission_current(self) -> int:
+        return self.autopilot.mission_current
+
+    @property
+    def mission_finished(self) -> bool:
+        return self.autopilot.mission_finished
+
+    @property
+    def mission_reached(self) -> list[int]:
+        """Sequence numbers of mission items reached since the last call."""
+        return self.autopilot.pop_mission_reached()
+
+    @property
+    def mission_items(self) -> list[MissionItem]:
+        return list(self.autopilot.mission)
+
+    @property
+    def orbit_state(self):
+        """The active orbit (centre, radius signed, speed, yaw_behaviour) or None."""
+        return self.autopilot.orbit_params if self.autopilot.mode == MODE.ORBIT else None
+
+    @property
+    def estimate(self):
+        """The autopilot's state estimate (what PX4 would report in telemetry)."""
+        return self.autopilot.est
+
+    @property
+    def events(self) -> list[PlantEvent]:
+        return self._events
+
+    @property
+    def counters(self) -> dict[str, int]:
+        c = dict(self._counters)
+        c.update(self.autopilot.counters)
+        c["motor_commands_rejected"] = self.physics.rejected_commands
+        return c
+
+    @property
+    def override_engaged(self) -> bool:
+        return self._ovr_engaged
+
+    @property
+    def failed_motors(self) -> tuple[int, ...]:
+        return tuple(sorted(self._faults))
+
+    @property
+    def gps_fix_lost(self) -> bool:
+        return self.sensors.gps_fix_lost
+
+    def pop_statustexts(self) -> list[tuple[int, str]]:
+        self._collect()
+        out, self._statustexts = self._statustexts, []
+        return out
+
+    def record_event(self, kind: str, **data) -> None:
+        """Log an event from outside the plant (e.g. the link layer's companion_status)."""
+        self._events.append(PlantEvent(self.time_us, str(kind), dict(data)))
+
+    def _collect(self) -> None:
+        for kind, data in self.autopilot.pop_events():
+            self._events.append(PlantEvent(self.time_us, kind, data))
+        self._statustexts.extend(self.autopilot.pop_statustexts())
+
+    def _say(self, severity: int, text: str) -> None:
+        self._statustexts.append((severity, text))
+
+    # ------------------------------------------------------------------ truth
+    @property
+    def truth(self) -> TruthState:
+        x = self.physics.x
+        return TruthState(self.time_us, x[0:3].copy(), x[3:6].copy(), x[6:10].copy(),
+                          x[10:13].copy(), x[13:].copy(), self.physics.wind_N_m_s.copy(),
+                          self._cmd.copy(), self._cmd_source == "override", self.physics.on_ground,
+                          self.crashed, self.failed_motors)
+
+    # ------------------------------------------------------------------ commands
+    def _wrap(self, res: CommandResult) -> CommandResult:
+        self._collect()
+        return res
+
+    def arm(self) -> CommandResult:
+        if self.crashed:
+            return self._wrap(self.autopilot._denied("vehicle crashed: arming refused"))
+        return self._wrap(self.autopilot.arm())
+
+    def disarm(self, force: bool = False) -> CommandResult:
+        res = self.autopilot.disarm(force=force)
+        if res.ok and self._ovr_engaged:
+            self._release("override_released", "disarmed")
+        return self._wrap(res)
+
+    def takeoff(self, altitude_m: float | None = None) -> CommandResult:
+        return self._wrap(self.autopilot.takeoff(altitude_m))
+
+    def land(self) -> CommandResult:
+        return self._wrap(self.autopilot.land())
+
+    def return_to_launch(self) -> CommandResult:
+        return self._wrap(self.autopilot.return_to_launch())
+
+    def hold(self) -> CommandResult:
+        return self._wrap(self.autopilot.hold())
+
+    def goto(self, pos_N_m, yaw_rad: float = float("nan")) -> CommandResult:
+        return self._wrap(self.autopilot.goto(pos_N_m, yaw_rad))
+
+    def orbit(self, center_N_m, radius_m: float, speed_m_s: float,
+              yaw_behaviour: int = 0) -> CommandResult:
+        return self._wrap(self.autopilot.orbit(center_N_m, radius_m, speed_m_s, yaw_behaviour))
+
+    def set_mission(self, items) -> CommandResult:
+        return self._wrap(self.autopilot.set_mission(items))
+
+    def set_mission_current(self, seq: int) -> CommandResult:
+        return self._wrap(self.autopilot.set_mission_current(seq))
+
+    def start_mission(self) -> CommandResult:
+        return self._wrap(self.autopilot.start_mission())
+
+    def set_offboard_setpoint(self, pos_N_m=None, vel_N_m_s=None, yaw_rad: float = float("nan"),
+                              yaw_rate_rad_s: float = float("nan")) -> bool:
+        return self.autopilot.set_offboard_setpoint(pos_N_m, vel_N_m_s, yaw_rad, yaw_rate_rad_s)
+
+    def set_mode(self, main_mode: int, sub_mode: int = 0) -> CommandResult:
+        return self._wrap(self.autopilot.set_mode(main_mode, sub_mode))
+
+    # ------------------------------------------------------------------ override
+    def engage_override(self, engage: bool = True) -> CommandResult:
+        """Hand the motors to the companion (True) or take them back (False)."""
+        if not engage:
+            if self._ovr_engaged:
+                self._release("override_released", "companion released")
+            return CommandResult(MAV_RESULT.ACCEPTED)
+        if not self.armed:
+            return CommandResult(MAV_RESULT.DENIED, "not armed")
+        if self._ovr_engaged:
+            return CommandResult(MAV_RESULT.ACCEPTED, "already engaged")
+        self._ovr_engaged = True
+        self._ovr_engage_us = self.time_us
+        self._events.append(PlantEvent(self.time_us, "override_engaged", {}))
+        self._say(SEV_WARNING, "Companion override engaged")
+        return CommandResult(MAV_RESULT.ACCEPTED)
+
+    def _release(self, kind: str, why: str) -> None:
+        self._ovr_engaged = False
+        self.autopilot.controller.reset()
+        if self.autopilot.armed and self.autopilot.traj is not None:
+            self.autopilot.traj = self.autopilot._brake()
+        self._events.append(PlantEvent(self.time_us, kind, {"reason": why}))
+        sev = SEV_CRITICAL if kind == "override_timeout" else SEV_INFO
+        self._say(sev, f"Companion override {'timed out' if kind == 'override_timeout' else 'released'}: "
+                       f"autopilot has the motors ({why})")
+
+    def submit_override(self, command) -> bool:
+        """Offer one frame of normalised motor commands. False: rejected (and counted).
+
+        Valid values are [0, 1] and MOTOR_STOP (-1); NaN, ±inf, anything else or a wrong
+        length rejects the whole frame. A valid frame is the lockstep answer whether or not
+        the override is engaged; it moves the motors only while engaged.
+        """
+        try:
+            c = np.array(command, dtype=float)
+        except (TypeError, ValueError):
+            self._counters["override_rejected"] += 1
+            return False
+        if c.shape != (self.n,) or not np.all(np.isfinite(c)) or not np.all(
+                ((c >= 0.0) & (c <= 1.0)) | (c == MOTOR_STOP)):
+            self._counters["override_rejected"] += 1
+            return False
+        self._ovr_cmd = c
+        self._ovr_time_us = self.time_us
+        self._counters["override_frames"] += 1
+        return True
+
+    # ------------------------------------------------------------------ faults
+    def inject_motor_failure(self, motor: int, kind: str = "off", effectiveness: float | None = None,
+                             check_enabled: bool = False) -> CommandResult:
+        """Fail a motor now (ground truth, logged). ``kind="ok"`` repairs it.
+
+        ``effectiveness`` defaults to param SIM_FAIL_EFF for "partial". The MAVLink layer
+        passes ``check_enabled=True`` so MAV_CMD_INJECT_FAILURE obeys SYS_FAILURE_EN.
+        """
+        if check_enabled and int(self.params.get("SYS_FAILURE_EN")) != 1:
+            return CommandResult(MAV_RESULT.DENIED, "failure injection disabled (SYS_FAILURE_EN = 0)")
+        if isinstance(motor, bool) or not isinstance(motor, (int, np.integer)) or not 1 <= motor <= self.n:
+            return CommandResult(MAV_RESULT.DENIED, f"motor {motor!r} out of range 1..{self.n}")
+        if kind not in (*FAULT_KINDS, "ok"):
+            return CommandResult(MAV_RESULT.UNSUPPORTED, f"fault kind {kind!r} unknown")
+        eff = self.params.get("SIM_FAIL_EFF") if effectiveness is None else effectiveness
+        try:
+            eff = float(eff)
+        except (TypeError, ValueError):
+            return CommandResult(MAV_RESULT.DENIED, "effectiveness must be a number")
+        if not (math.isfinite(eff) and 0.0 <= eff <= 1.0):
+            return CommandResult(MAV_RESULT.DENIED, f"effectiveness {eff} outside [0, 1]")
+        self._apply_fault(int(motor), kind, eff, "command")
+        return CommandResult(MAV_RESULT.ACCEPTED)
+
+    def schedule_motor_failure(self, motor: int, at_s: float, kind: str = "off",
+                               effectiveness: float = 0.5) -> None:
+        """Fail a motor at a simulation time (raises ConfigError on bad arguments)."""
+        f = FaultSpec(motor=motor, at_s=at_s, kind=kind, effectiveness=effectiveness)
+        self.airframe.check_motor_numbers([motor], "fault motor")
+        self._pending_faults.append(f)
+        self._pending_faults.sort(key=lambda f: f.at_s)
+
+    def _apply_fault(self, motor: int, kind: str, eff: float, source: str) -> None:
+        self.physics.set_fault(motor, kind, eff)
+        if kind == "ok":
+            self._faults.pop(motor, None)
+        else:
+            self._faults[motor] = (kind, eff)
+            self._counters["faults_injected"] += 1
+        data = {"motor": motor, "kind": kind, "source": source,
+                "omega_rpm": float(self.physics.omega_rpm[motor - 1])}
+        if kind == "partial":
+            data["effectiveness"] = eff
+        self._events.append(PlantEvent(self.time_us, "fault", data))
+
+    # ------------------------------------------------------------------ tick
+    def _commands_to_rpm(self, c: np.ndarray) -> np.ndarray:
+        mo = self.airframe.motor
+        w = mo.omega_min_rpm + c * (mo.omega_max_rpm - mo.omega_min_rpm)
+        return np.where(c == MOTOR_STOP, 0.0, w)
+
+    def tick(self) -> SensorFrame:
+        """Advance one control tick; return the sensors of that tick."""
+        t0 = self.time_us
+        t_s = t0 * 1e-6
+        ph = self.physics
+        while self._pending_faults and self._pending_faults[0].at_s <= t_s + 1e-9:
+            f = self._pending_faults.pop(0)
+            self._apply_fault(f.motor, f.kind, f.effectiveness, "scheduled")
+        est = self.estimator.estimate(ph.x)
+        ap_cmd = self.autopilot.step(t_s, est, ph.on_ground)
+        # --- arbitration
+        if self._ovr_engaged:
+            if not self.autopilot.armed:
+                self._release("override_released", "disarmed")
+            elif (t0 - max(self._ovr_time_us, self._ovr_engage_us)) * 1e-6 > self.params.get("COM_OVR_LOSS_T") + 1e-9:
+                self._counters["override_timeouts"] += 1
+                self._release("override_timeout", "no valid frame for COM_OVR_LOSS_T")
+        if not self.autopilot.armed:
+            cmd = np.full(self.n, MOTOR_STOP)
+            src = "autopilot"
+        elif self._ovr_engaged and self._ovr_cmd is not None and self._ovr_time_us >= self._ovr_engage_us - self.tick_dt_us:
+            cmd = self._ovr_cmd
+            src = "override"
+        else:
+            cmd = ap_cmd
+            src = "autopilot"
+        self._cmd = cmd
+        self._cmd_source = src
+        ph.command_rpm(self._commands_to_rpm(cmd))
+        # --- physics
+        n = self.substeps
+        ni = self._noise_imu.take(n) if self._noise_imu is not None else None
+        nw = self._noise_wind.take(n) if self._noise_wind is not None else None
+        records, imu = ph.advance(n, ni, nw, self._out, self._imu)
+        self.time_us = t0 + self.tick_dt_us
+        self._counters["ticks"] += 1
+        self._kernel_events()
+        # --- sensors
+        mag, baro, gps, rpm = self.sensors.sample(t0, records)
+        frame = SensorFrame(
+            time_us=self.time_us,
+            imu=self.sensors.imu_samples(imu),
+            mag=mag, baro=baro, gps=gps, rpm=rpm,
+            motors=MotorOutputs(self.time_us, cmd.copy(), src),
+            target=self.autopilot.path_target(self.time_us),
+            home=self._home,
+            armed=self.autopilot.armed,
+            override_engaged=self._ovr_engaged,
+        )
+        self._collect()
+        self._last_frame = frame
+        return frame
+
+    def run(self, duration_s: float, callback=None) -> SensorFrame | None:
+        """Tick for ``duration_s`` of simulation time; ``callback(frame)`` after each tick."""
+        n = int(round(duration_s / self.tick_dt_s))
+        frame = None
+        for _ in range(n):
+            frame = self.tick()
+            if callback is not None:
+                callback(frame)
+        return frame
+
+    def _kernel_events(self) -> None:
+        A = self.physics.A
+        if A[A_LO_COUNT] > self._seen_lo:
+            self._seen_lo = int(A[A_LO_COUNT])
+            self._events.append(PlantEvent(int(round(A[A_LO_T] * 1e6)), "takeoff", {}))
+        if A[A_UPSET_COUNT] > self._seen_upset:
+            self._seen_upset = int(A[A_UPSET_COUNT])
+            self._crash(int(round(A[A_UPSET_T] * 1e6)), "tilt", None)
+        if A[A_TD_COUNT] > self._seen_td:
+            self._seen_td = int(A[A_TD_COUNT])
+            td = {"speed_m_s": float(A[A_TD_SPEED]), "v_down_m_s": float(A[A_TD_VD]),
+                  "tilt_deg": math.degrees(A[A_TD_TILT]), "crash": bool(A[A_TD_CRASH] > 0.5)}
+            t_us = int(round(A[A_TD_T] * 1e6))
+            self.last_touchdown = dict(td, t_s=t_us * 1e-6)
+            self._events.append(PlantEvent(t_us, "touchdown", td))
+            if td["crash"]:
+                reason = "speed" if td["v_down_m_s"] > self.config.crash_speed_m_s else "tilt"
+                self._crash(t_us, reason, td)
+                if self.autopilot.armed:
+                    self.autopilot.disarm(force=True, reason="crash")
+
+    def _crash(self, t_us: int, reason: str, td: dict | None) -> None:
+        if self.crashed:
+            if td is not None and self.crash_info is not None and "touchdown_speed_m_s" not in self.crash_info:
+                self.crash_info["touchdown_speed_m_s"] = td["speed_m_s"]
+                self.crash_info["touchdown_v_down_m_s"] = td["v_down_m_s"]
+            return
+        x = self.physics.x
+        e = np.degrees(euler_from_quat(x[6:10]))
+        info = {"reason": reason, "speed_m_s": float(np.linalg.norm(x[3:6])),
+                "v_down_m_s": float(x[5]), "tilt_deg": math.degrees(self.physics.tilt_rad),
+                "roll_deg": float(e[0]), "pitch_deg": float(e[1]), "yaw_deg": float(e[2]),
+                "pos_N_m": [float(v) for v in x[0:3]]}
+        if td is not None:
+            info.update(speed_m_s=td["speed_m_s"], v_down_m_s=td["v_down_m_s"], tilt_deg=td["tilt_deg"],
+                        touchdown_speed_m_s=td["speed_m_s"], touchdown_v_down_m_s=td["v_down_m_s"])
+        self.crashed = True
+        self.autopilot.crashed = True
+        self.crash_info = dict(info, t_s=t_us * 1e-6)
+        self._events.append(PlantEvent(t_us, "crash", info))
+        self._say(SEV_CRITICAL, f"Crash detected ({reason})")
