@@ -1,0 +1,85 @@
+"""``hexftc companion`` (also ``python -m companion``): the companion computer process."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from hexcore.errors import ConfigError
+
+
+def configure(name: str, parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", default="udpout:127.0.0.1:14560",
+                        help="plant companion link: udpout:HOST:PORT (default %(default)s) "
+                             "or udpin:HOST:PORT")
+    parser.add_argument("--airframe", default=None,
+                        help="airframe file or built-in name (default hex-seed000)")
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--signing-key", metavar="PATH",
+                   help="file with the link's 32-byte MAVLink 2 signing key as 64 hex characters")
+    g.add_argument("--no-signing", action="store_true", help="unsigned companion link")
+    parser.add_argument("--strategy", default="auto",
+                        choices=("auto", "yaw-relaxed", "yaw-held", "paper"),
+                        help="reconfiguration strategy (default auto; 'paper' flies seed 000's "
+                             "eq. 4.6 gain with real limits)")
+    parser.add_argument("--on-failure", default="continue", choices=("continue", "hold", "land"),
+                        help="what the mission does after a failure (default continue)")
+    parser.add_argument("--shadow", action="store_true",
+                        help="detect and report only, never override the motors")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="exit after S seconds of wall time (default: run until stopped)")
+
+
+def run(name: str, args: argparse.Namespace) -> int:
+    from hexcore.airframe import load_airframe
+
+    from .link import CompanionLink
+    from .loop import CompanionConfig, CompanionLoop
+    from .mavwire import load_key
+
+    if not args.signing_key and not args.no_signing:
+        raise ConfigError("give --signing-key PATH (the plant's companion-link key) or "
+                          "--no-signing")
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration must be > 0 (got {args.duration})")
+    key = load_key(args.signing_key) if args.signing_key else None
+    af = load_airframe(args.airframe)
+    cfg = CompanionConfig(strategy=args.strategy, on_failure=args.on_failure,
+                          enable_override=not args.shadow)
+    loop = CompanionLoop(af, cfg)
+    link = CompanionLink(af, loop, args.connect, key, log=lambda s: print(s, flush=True))
+
+    def _stop(*_):
+        link.stop = True
+
+    signal.signal(signal.SIGTERM, _stop)
+    print(f"hexftc companion: {af.name}, {args.connect}, "
+          f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
+          f"on failure {args.on_failure}", flush=True)
+    try:
+        link.run(args.duration)
+    finally:
+        link.close()
+        c = dict(loop.counters)
+        c.update({f"link_{k}": v for k, v in link.counters.items()})
+        c.update({f"wire_{k}": v for k, v in link.checker.counters.items()})
+        print(f"hexftc companion: stopped; {c}", flush=True)
+    return 0
+
+
+def main(argv=None) -> int:
+    from hexcore.errors import HexftcError
+
+    p = argparse.ArgumentParser(prog="python -m companion",
+                                description="the companion computer: EKF, failure detection, "
+                                            "reconfiguration")
+    configure("companion", p)
+    args = p.parse_args(argv)
+    try:
+        return run("companion", args)
+    except HexftcError as e:
+        print(f"companion: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130

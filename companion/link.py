@@ -1,0 +1,297 @@
+"""The companion's MAVLink adapter: messages ↔ dataclasses around the same CompanionLoop.
+
+Plant → companion (one datagram per control tick, docs/ARCHITECTURE.md): HIGHRES_IMU per IMU
+sample (mag and baro folded in by ``fields_updated``), HIL_GPS, ACTUATOR_OUTPUT_STATUS,
+POSITION_TARGET_LOCAL_NED, and at lower rates HEARTBEAT, HOME_POSITION, ORBIT_EXECUTION_STATUS.
+Each datagram holding HIGHRES_IMU becomes one :class:`~hexcore.messages.SensorFrame`.
+
+Companion → plant, one datagram per answer: ``COMMAND_LONG NAV_GUIDED_ENABLE`` (engage/release,
+first), ``SET_ACTUATOR_CONTROL_TARGET`` (every tick; ``time_usec`` = the frame answered),
+STATUSTEXT on events, NAMED_VALUE_INT/FLOAT status at 2 Hz, mission actions (NAV_LAND,
+DO_SET_MODE AUTO_LOITER), and a 1 Hz HEARTBEAT as ``MAV_TYPE_ONBOARD_CONTROLLER``.
+
+Only this module and the CLI do I/O. Wall-clock time is used for the heartbeat and the lost-link
+watchdog only; everything the loop sees is simulation time from the plant.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from collections import Counter
+
+import numpy as np
+
+from hexcore.errors import ConfigError
+from hexcore.messages import (
+    BaroSample,
+    GpsFix,
+    Home,
+    ImuSample,
+    MagSample,
+    MotorOutputs,
+    PathTarget,
+    SensorFrame,
+)
+
+from .mavwire import FrameChecker, make_decoder, make_encoder, mavlink
+
+M = mavlink
+PLANT_SYSID, PLANT_COMPID = 1, 1
+SYSID, COMPID = 1, M.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+
+STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, "link-lost": 4}
+CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
+STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
+                  "partial": 5, "lqr-yaw-held": 6}
+
+# PX4 custom modes → PathTarget.kind (main, sub)
+_KINDS = {(4, 2): "takeoff", (4, 3): "hold", (4, 4): "mission", (4, 5): "rtl", (4, 6): "land",
+          (3, 0): "position", (6, 0): "velocity"}
+
+
+def parse_connect(spec: str) -> tuple[str, tuple[str, int]]:
+    """``udpout:HOST:PORT`` (we send first, the plant answers) or ``udpin:HOST:PORT``."""
+    try:
+        kind, host, port = spec.split(":")
+        port_i = int(port)
+    except ValueError:
+        raise ConfigError(
+            f"--connect {spec!r}: expected udpout:HOST:PORT or udpin:HOST:PORT") from None
+    if kind not in ("udpout", "udpin") or not 0 < port_i < 65536:
+        raise ConfigError(f"--connect {spec!r}: expected udpout:HOST:PORT or udpin:HOST:PORT")
+    return kind, (host, port_i)
+
+
+class FrameDecoder:
+    """Turns the messages of one datagram into a SensorFrame (or None without IMU data)."""
+
+    def __init__(self, n_motors: int):
+        self.n = n_motors
+        self.home: Home | None = None
+        self.armed = False
+        self.kind = "idle"
+        self.orbit: tuple | None = None
+        self.counters: Counter = Counter()
+
+    def frame(self, msgs) -> SensorFrame | None:
+        imu: list[ImuSample] = []
+        mag = baro = gps = motors = target = None
+        override = False
+        for m in msgs:
+            t = m.get_type()
+            if t == "HIGHRES_IMU":
+                s = ImuSample(int(m.time_usec), np.array([m.xgyro, m.ygyro, m.zgyro], float),
+                              np.array([m.xacc, m.yacc, m.zacc], float))
+                imu.append(s)
+                if m.fields_updated & 0x1C0 == 0x1C0:
+                    mag = MagSample(int(m.time_usec), np.array([m.xmag, m.ymag, m.zmag], float))
+                if m.fields_updated & 0x800:
+                    baro = BaroSample(int(m.time_usec), float(m.pressure_alt),
+                                      float(m.abs_pressure), float(m.temperature))
+            elif t == "HIL_GPS":
+                gps = GpsFix(int(m.time_usec), int(m.fix_type), m.lat * 1e-7, m.lon * 1e-7,
+                             m.alt * 1e-3, np.array([m.vn, m.ve, m.vd], float) * 0.01,
+                             m.eph * 0.01 if m.eph != 0xFFFF else float("nan"),
+                             m.epv * 0.01 if m.epv != 0xFFFF else float("nan"),
+                             float("nan"), int(m.satellites_visible))
+            elif t == "ACTUATOR_OUTPUT_STATUS":
+                cmd = np.array(m.actuator[: self.n], float)
+                override = m.active != 0
+                motors = MotorOutputs(int(m.time_usec), cmd,
+                                      "override" if override else "autopilot")
+            elif t == "POSITION_TARGET_LOCAL_NED":
+                mask = m.type_mask
+                pos = (np.full(3, np.nan) if mask & 0x7 else np.array([m.x, m.y, m.z], float))
+                vel = (np.full(3, np.nan) if mask & 0x38 else np.array([m.vx, m.vy, m.vz], float))
+                yaw = float("nan") if mask & 0x400 else float(m.yaw)
+                target = PathTarget(0, self.kind, pos_N_m=pos, vel_N_m_s=vel, yaw_rad=yaw)
+            elif t == "HEARTBEAT":
+                if m.get_srcSystem() == PLANT_SYSID and m.get_srcComponent() == PLANT_COMPID:
+                    self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+                    cm = int(m.custom_mode)
+                    main, sub = (cm >> 16) & 0xFF, (cm >> 24) & 0xFF
+                    self.kind = _KINDS.get((main, sub), _KINDS.get((main, 0), "hold"))
+            elif t == "HOME_POSITION":
+                self.home = Home(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+            elif t == "ORBIT_EXECUTION_STATUS":
+                self.orbit = (float(m.radius), m.x * 1e-7, m.y * 1e-7, float(m.z))
+            else:
+                self.counters[f"ignored_{t}"] += 1
+        if not imu:
+            return None
+        imu.sort(key=lambda s: s.time_us)
+        t_us = imu[-1].time_us
+        if motors is not None:
+            motors.time_us = t_us
+        if target is not None:
+            target.time_us = t_us
+        return SensorFrame(time_us=t_us, imu=imu, mag=mag, baro=baro, gps=gps, motors=motors,
+                           target=target, home=self.home, armed=self.armed,
+                           override_engaged=override)
+
+
+class CompanionLink:
+    """Runs a CompanionLoop against the plant over UDP. ``run()`` blocks until stopped."""
+
+    def __init__(self, af, loop, connect: str = "udpout:127.0.0.1:14560",
+                 signing_key: bytes | None = None, log=print, clock=time.monotonic):
+        self.af = af
+        self.loop = loop
+        self.kind, self.addr = parse_connect(connect)
+        self.key = signing_key
+        self.log = log
+        self.clock = clock
+        self.checker = FrameChecker(signing_key)
+        self.dec = make_decoder()
+        self.enc = make_encoder(SYSID, COMPID, signing_key)
+        self.frames = FrameDecoder(af.n_rotors)
+        self.counters: Counter = Counter()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if self.kind == "udpin":
+            self.sock.bind(self.addr)
+            self.peer = None
+        else:
+            self.peer = self.addr
+        self.sock.setblocking(False)
+        self._last_hb = -1e9
+        self._last_rx = None
+        self._converged_said = False
+        self.stop = False
+
+    # ------------------------------------------------------------------ sending
+    def _pack(self, msg) -> bytes:
+        return msg.pack(self.enc)
+
+    def _send(self, msgs) -> None:
+        if self.peer is None or not msgs:
+            return
+        data = b"".join(self._pack(m) for m in msgs)
+        try:
+            self.sock.sendto(data, self.peer)
+            self.counters["tx_datagrams"] += 1
+        except OSError:
+            self.counters["tx_errors"] += 1
+
+    def _heartbeat(self):
+        st = self.loop.status.state
+        sys_state = M.MAV_STATE_CRITICAL if st in ("overriding", "landing") else M.MAV_STATE_ACTIVE
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
+                                           0, 0, sys_state, 3)
+
+    def _command(self, cmd: int, *params):
+        p = list(params) + [0.0] * (7 - len(params))
+        return M.MAVLink_command_long_message(PLANT_SYSID, PLANT_COMPID, cmd, 0, *p)
+
+    def answer_messages(self, frame: SensorFrame, ans) -> list:
+        """Everything we send in answer to one SensorFrame (also used by tests)."""
+        out = []
+        if ans.release:
+            out.append(self._command(M.MAV_CMD_NAV_GUIDED_ENABLE, 0.0))
+        if ans.engage:
+            out.append(self._command(M.MAV_CMD_NAV_GUIDED_ENABLE, 1.0))
+        controls = [0.0] * 8
+        src = ans.command
+        if src is None and frame.motors is not None:
+            src = frame.motors.command  # echo: a valid lockstep answer that moves nothing
+        if src is not None:
+            for i, v in enumerate(np.asarray(src, float)[:8]):
+                controls[i] = float(v) if math.isfinite(v) and (0 <= v <= 1 or v == -1) else 0.0
+        out.append(M.MAVLink_set_actuator_control_target_message(int(frame.time_us), 0,
+                                                                 PLANT_SYSID, PLANT_COMPID,
+                                                                 controls))
+        for action in self.loop.pop_actions():
+            if action == "land":
+                out.append(self._command(M.MAV_CMD_NAV_LAND, 0, 0, 0, float("nan"),
+                                         float("nan"), float("nan"), float("nan")))
+            elif action == "hold":
+                out.append(self._command(M.MAV_CMD_DO_SET_MODE,
+                                         float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 4.0, 3.0))
+        for sev, text in self.loop.pop_statustexts():
+            out.append(M.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0))
+        if self.loop.status_due(frame.time_us):
+            out += status_messages(self.loop.status, frame.time_us)
+        return out
+
+    # ------------------------------------------------------------------ receiving
+    def handle_datagram(self, data: bytes, addr) -> None:
+        frames = self.checker.split(data)
+        msgs = []
+        for f in frames:
+            if f[5] != PLANT_SYSID or f[6] != PLANT_COMPID:
+                self.counters["wrong_source"] += 1
+                continue
+            try:
+                msgs.append(self.dec.decode(bytearray(f)))
+            except Exception:  # pymavlink raises MAVError and struct errors
+                self.counters["decode_error"] += 1
+        if not msgs:
+            return
+        if self.kind == "udpin":
+            self.peer = addr
+        frame = self.frames.frame(msgs)
+        if frame is None:
+            return
+        self._last_rx = self.clock()
+        self.counters["frames"] += 1
+        ans = self.loop.step(frame)
+        self._send(self.answer_messages(frame, ans))
+        if self.loop.converged and not self._converged_said:
+            self._converged_said = True
+            e = self.loop.ekf
+            s = e.sigma()
+            self.log(f"hexftc companion: estimate converged at t={frame.time_us * 1e-6:.2f} s "
+                     f"(σ pos {s['pos_m']:.2f} m, yaw {math.degrees(s['yaw_rad']):.1f}°)")
+
+    def poll(self, timeout_s: float = 0.02) -> None:
+        now = self.clock()
+        if now - self._last_hb >= 1.0:
+            self._last_hb = now
+            self._send([self._heartbeat()])
+        r, _, _ = select.select([self.sock], [], [], timeout_s)
+        if r:
+            for _ in range(256):
+                try:
+                    data, addr = self.sock.recvfrom(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:  # e.g. ICMP port unreachable before the plant is up
+                    self.counters["rx_errors"] += 1
+                    break
+                self.handle_datagram(data, addr)
+        if (self._last_rx is not None and self.clock() - self._last_rx > self.loop.cfg.link_loss_s
+                and self.loop.state != "link-lost"):
+            self.loop.on_link_timeout()
+            self.log("hexftc companion: no sensor frames for "
+                     f"{self.loop.cfg.link_loss_s * 1000:.0f} ms: link lost, override stopped")
+            self._send([M.MAVLink_statustext_message(sev, t.encode()[:50], 0, 0)
+                        for sev, t in self.loop.pop_statustexts()])
+
+    def run(self, duration_s: float | None = None) -> None:
+        t0 = self.clock()
+        while not self.stop:
+            self.poll()
+            if duration_s is not None and self.clock() - t0 >= duration_s:
+                break
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def status_messages(st, time_us: int) -> list:
+    ms = int(time_us // 1000) & 0xFFFFFFFF
+    failed = 0
+    for m in st.failed_motors:
+        failed |= 1 << (m - 1)
+    det = st.detection_time_us
+    det_i = -1 if det < 0 else int(min(det, 2**31 - 1))
+    return [
+        M.MAVLink_named_value_int_message(ms, b"FTC_STATE", STATE_CODES.get(st.state, -1)),
+        M.MAVLink_named_value_int_message(ms, b"FTC_FAILED", failed),
+        M.MAVLink_named_value_int_message(ms, b"FTC_DET_US", det_i),
+        M.MAVLink_named_value_int_message(ms, b"FTC_CLASS", CLASS_CODES.get(st.failure_class, -1)),
+        M.MAVLink_named_value_int_message(ms, b"FTC_STRAT", STRATEGY_CODES.get(st.strategy, -1)),
+        M.MAVLink_named_value_float_message(ms, b"FTC_SAT", float(st.saturation)),
+    ]
