@@ -1,0 +1,262 @@
+"""``hexftc plant`` (also ``python -m sitl_plant``): the simulated vehicle speaking MAVLink.
+
+Starts one process holding the plant's physics and autopilot and serves three UDP links:
+GCS (sends to 127.0.0.1:14550), API (sends to 127.0.0.1:14540, where MAVSDK listens with
+``udpin://0.0.0.0:14540``) and companion (listens on 0.0.0.0:14560, MAVLink 2 signed). When
+it is ready it prints one line starting ``hexftc plant ready:`` to stdout. SIGINT/SIGTERM stop
+it cleanly: logs are flushed and a summary of what was dropped goes to stderr.
+
+Values a user can get wrong are parsed here (not by argparse types) so every mistake is a
+one-line :class:`hexcore.errors.ConfigError` and exit status 2.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+
+from hexcore.errors import ConfigError
+
+__all__ = ["configure", "run", "parse_wind", "parse_fail", "parse_home"]
+
+
+def configure(name: str, parser) -> None:
+    parser.description = (
+        "The SITL vehicle: truth physics, sensors and a PX4-like autopilot, speaking MAVLink "
+        "on a GCS, an API (MAVSDK) and a signed companion link.")
+    g = parser.add_argument_group("vehicle")
+    g.add_argument("--airframe", default=None, metavar="PATH",
+                   help="airframe TOML file or built-in name (default hex-seed000)")
+    g.add_argument("--seed", default="0", metavar="N", help="random seed (default 0)")
+    g.add_argument("--home", default=None, metavar="LAT,LON,ALT",
+                   help="home position, degrees and metres AMSL (default PX4 SITL's Zurich)")
+    g.add_argument("--wind", default=None, metavar="SPEC",
+                   help="wind: SPEED[,FROM_DEG[,TURB_SIGMA[,TAU_S]]] (m/s, meteorological "
+                        "direction), or seed003:SPEED[,FROM_DEG] for seed 003's full model")
+    g.add_argument("--fail", action="append", default=[], metavar="MOTOR@T[:KIND[:EFF]]",
+                   help="schedule a motor failure at simulation time T s; KIND off|partial|"
+                        "stuck (default off), EFF the partial effectiveness (repeatable)")
+    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter before start, e.g. SYS_FAILURE_EN=1 (repeatable)")
+    lk = parser.add_argument_group("links")
+    lk.add_argument("--gcs-host", default="127.0.0.1", help="GCS address (default 127.0.0.1)")
+    lk.add_argument("--gcs-port", default="14550", help="GCS port the plant sends to (14550)")
+    lk.add_argument("--api-host", default="127.0.0.1", help="API address (default 127.0.0.1)")
+    lk.add_argument("--api-port", default="14540",
+                    help="API port the plant sends to (14540; MAVSDK: udpin://0.0.0.0:14540)")
+    lk.add_argument("--companion-bind", default="0.0.0.0",
+                    help="address the companion link listens on (default 0.0.0.0)")
+    lk.add_argument("--companion-port", default="14560",
+                    help="port the companion link listens on (default 14560)")
+    sg = lk.add_mutually_exclusive_group()
+    sg.add_argument("--signing-key", default=None, metavar="PATH",
+                    help="companion link key file: 64 hex characters (openssl rand -hex 32)")
+    sg.add_argument("--no-signing", action="store_true",
+                    help="accept unsigned companion frames (loopback experiments only)")
+    lk.add_argument("--companion-link-id", default="0", metavar="N",
+                    help="MAVLink signing link id of the plant's companion frames (default 0)")
+    lk.add_argument("--companion-timeout", default=None, metavar="S",
+                    help="override loss timeout in seconds (sets COM_OVR_LOSS_T)")
+    tm = parser.add_argument_group("time")
+    tm.add_argument("--speed-factor", default="1", metavar="N",
+                    help="pace simulation at N x wall clock (default 1; 0 = as fast as possible)")
+    tm.add_argument("--lockstep", action="store_true",
+                    help="advance a tick only when the companion answered the last sensor frame")
+    tm.add_argument("--lockstep-timeout", default="0.5", metavar="S",
+                    help="wall seconds to wait for a lockstep answer before going on (0.5)")
+    tm.add_argument("--duration", default=None, metavar="S",
+                    help="stop after S seconds of simulation time (default: run until stopped)")
+    lg = parser.add_argument_group("logs")
+    lg.add_argument("--tlog", default=None, metavar="PATH",
+                    help="write every MAVLink frame on every link to a .tlog (signatures "
+                         "stripped)")
+    lg.add_argument("--truth-log", default=None, metavar="DIR",
+                    help="write DIR/truth.csv (100 Hz) and DIR/events.jsonl for scoring")
+    lg.add_argument("--stats-json", default=None, metavar="PATH",
+                    help="write the final summary (counters, latency) as JSON")
+    lg.add_argument("-q", "--quiet", action="store_true", help="no event lines on stderr")
+
+
+# --------------------------------------------------------------------------- parsing
+def _num(text, what: str, lo: float | None = None, hi: float | None = None,
+         integer: bool = False) -> float:
+    try:
+        v = int(text) if integer else float(text)
+    except (TypeError, ValueError):
+        kind = "an integer" if integer else "a number"
+        raise ConfigError(f"{what}: {text!r} is not {kind}") from None
+    if not math.isfinite(v):
+        raise ConfigError(f"{what}: must be finite (got {text})")
+    if lo is not None and v < lo:
+        raise ConfigError(f"{what}: must be >= {lo:g} (got {text})")
+    if hi is not None and v > hi:
+        raise ConfigError(f"{what}: must be <= {hi:g} (got {text})")
+    return v
+
+
+def _port(text, what: str) -> int:
+    return int(_num(text, what, 0, 65535, integer=True))
+
+
+def parse_home(text: str):
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) != 3:
+        raise ConfigError(f"--home: expected LAT,LON,ALT (got {text!r})")
+    lat = _num(parts[0], "--home latitude", -90, 90)
+    lon = _num(parts[1], "--home longitude", -180, 180)
+    alt = _num(parts[2], "--home altitude", -500, 9000)
+    return lat, lon, alt
+
+
+def parse_wind(text: str):
+    from sitl_plant.config import WindConfig
+
+    s = str(text).strip()
+    if s.lower().startswith("seed003:"):
+        parts = [p.strip() for p in s.split(":", 1)[1].split(",")]
+        if not 1 <= len(parts) <= 2:
+            raise ConfigError(f"--wind: expected seed003:SPEED[,FROM_DEG] (got {text!r})")
+        speed = _num(parts[0], "--wind speed", 0, 60)
+        frm = _num(parts[1], "--wind direction", -360, 360) if len(parts) > 1 else 0.0
+        return WindConfig.seed003(speed, frm)
+    parts = [p.strip() for p in s.split(",")]
+    if not 1 <= len(parts) <= 4:
+        raise ConfigError(f"--wind: expected SPEED[,FROM_DEG[,TURB_SIGMA[,TAU_S]]] (got {text!r})")
+    kw = {"mean_speed_m_s": _num(parts[0], "--wind speed", 0, 60)}
+    if len(parts) > 1:
+        kw["from_direction_deg"] = _num(parts[1], "--wind direction", -360, 360)
+    if len(parts) > 2:
+        kw["turbulence_sigma_m_s"] = _num(parts[2], "--wind turbulence sigma", 0, 30)
+    if len(parts) > 3:
+        kw["turbulence_tau_s"] = _num(parts[3], "--wind turbulence tau", 1e-3, 3600)
+    return WindConfig(**kw)
+
+
+def parse_fail(text: str, n_motors: int):
+    from sitl_plant.config import FAULT_KINDS, FaultSpec
+
+    s = str(text).strip()
+    if "@" not in s:
+        raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]], e.g. 1@20 (got {text!r})")
+    motor_s, rest = s.split("@", 1)
+    motor = int(_num(motor_s, "--fail motor", 1, n_motors, integer=True))
+    parts = rest.split(":")
+    if not 1 <= len(parts) <= 3:
+        raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]] (got {text!r})")
+    at = _num(parts[0], "--fail time", 0)
+    kind = parts[1].strip() if len(parts) > 1 else "off"
+    if kind not in FAULT_KINDS:
+        raise ConfigError(f"--fail: kind {kind!r} unknown (known: {', '.join(FAULT_KINDS)})")
+    eff = _num(parts[2], "--fail effectiveness", 0, 1) if len(parts) > 2 else 0.5
+    return FaultSpec(motor=motor, at_s=at, kind=kind, effectiveness=eff)
+
+
+def _apply_params(store, items: list[str]) -> None:
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--param: expected NAME=VALUE (got {item!r})")
+        name, val = (x.strip() for x in item.split("=", 1))
+        if name not in store:
+            raise ConfigError(f"--param: unknown parameter {name!r}")
+        v = _num(val, f"--param {name}")
+        try:
+            store.set(name, int(v) if store.type_of(name) == "INT32" and v == int(v) else v)
+        except ValueError as e:
+            raise ConfigError(f"--param {e}") from None
+
+
+# --------------------------------------------------------------------------- run
+def build(args):
+    """(vehicle, airframe, ServerConfig) from parsed arguments; raises ConfigError."""
+    from hexcore.airframe import load_airframe
+    from sitl_plant.config import PlantConfig
+    from sitl_plant.link.server import ServerConfig
+    from sitl_plant.link.signing import load_key
+    from sitl_plant.link.transport import resolve
+    from sitl_plant.vehicle import Vehicle
+
+    af = load_airframe(args.airframe)
+    seed = int(_num(args.seed, "--seed", 0, 2**63 - 1, integer=True))
+    kw = {}
+    if args.home is not None:
+        kw["home_lat_deg"], kw["home_lon_deg"], kw["home_alt_m"] = parse_home(args.home)
+    if args.wind is not None:
+        kw["wind"] = parse_wind(args.wind)
+    if args.fail:
+        kw["faults"] = tuple(parse_fail(f, af.n_rotors) for f in args.fail)
+    pcfg = PlantConfig(**kw)
+    speed = _num(args.speed_factor, "--speed-factor", 0, 1000)
+    lockstep_timeout = _num(args.lockstep_timeout, "--lockstep-timeout", 0.001, 60)
+    duration = _num(args.duration, "--duration", 0) if args.duration is not None else None
+    link_id = int(_num(args.companion_link_id, "--companion-link-id", 0, 255, integer=True))
+    key = load_key(args.signing_key) if args.signing_key is not None else None
+    # no key and no --no-signing: no companion link at all (never accept unsigned overrides
+    # by default); the ready line says how to turn it on
+    companion = key is not None or bool(args.no_signing)
+    cfg = ServerConfig(
+        gcs_peer=resolve(args.gcs_host, _port(args.gcs_port, "--gcs-port"), "--gcs-host"),
+        api_peer=resolve(args.api_host, _port(args.api_port, "--api-port"), "--api-host"),
+        companion_bind=resolve(args.companion_bind,
+                               _port(args.companion_port, "--companion-port"),
+                               "--companion-bind"),
+        companion=companion, signing_key=key, companion_link_id=link_id, lockstep=bool(args.lockstep),
+        speed_factor=speed, lockstep_timeout_s=lockstep_timeout, tlog_path=args.tlog,
+        truth_log_dir=args.truth_log, stop_at_s=duration,
+    )
+    if args.quiet:
+        cfg.log = lambda s: None
+    vehicle = Vehicle(af, pcfg, seed=seed)
+    _apply_params(vehicle.params, args.param)
+    if args.companion_timeout is not None:
+        t = _num(args.companion_timeout, "--companion-timeout", 0)
+        _apply_params(vehicle.params, [f"COM_OVR_LOSS_T={t}"])
+    return vehicle, af, cfg
+
+
+def run(name: str, args) -> int:
+    from sitl_plant.link.server import PlantServer
+
+    vehicle, af, cfg = build(args)
+    server = PlantServer(vehicle, af, cfg)
+
+    def _stop(signum, _frame):
+        server.stop()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(server.ready_line(), flush=True)
+        summary = server.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    _print_summary(summary, cfg)
+    if args.stats_json:
+        try:
+            with open(args.stats_json, "w") as f:
+                json.dump(summary, f, indent=1, default=str)
+        except OSError as e:
+            raise ConfigError(f"--stats-json {args.stats_json}: {e.strerror or e}") from None
+    return 0
+
+
+def _print_summary(s: dict, cfg) -> None:
+    lines = [f"hexftc plant: stopped at t={s['sim_time_s']:.2f} s after {s['ticks']} ticks, "
+             f"{s['achieved_speed']:.2f}x real time"]
+    rej = s.get("rejected") or {}
+    if rej:
+        for link, c in rej.items():
+            parts = ", ".join(f"{k} {n}" for k, n in sorted(c.items()))
+            lines.append(f"hexftc plant: {link} link dropped {sum(c.values())}: {parts}")
+    else:
+        lines.append("hexftc plant: no frames dropped")
+    if s.get("lockstep"):
+        lines.append("hexftc plant: lockstep " + ", ".join(
+            f"{k} {v}" for k, v in sorted(s["lockstep"].items())))
+    if s.get("latency_samples"):
+        lines.append(f"hexftc plant: companion answer latency median "
+                     f"{s['latency_median_ms']:.3f} ms, p99 {s['latency_p99_ms']:.3f} ms "
+                     f"({s['latency_samples']} ticks)")
+    for line in lines:
+        print(line, file=sys.stderr, flush=True)

@@ -1,0 +1,697 @@
+"""The plant's MAVLink server: one single-threaded loop around a Vehicle.
+
+Each turn of the loop either advances the vehicle one control tick (when the pacer says the
+tick is due and the lockstep gate is open) or waits in ``select`` on the three non-blocking
+sockets until the next deadline. A tick:
+
+1. ``vehicle.tick()`` -> SensorFrame;
+2. the companion gets the tick's frames in one datagram (signed when signing is on), and the
+   lockstep gate starts waiting for its answer;
+3. GCS and API links get whatever telemetry streams are due, MISSION_ITEM_REACHED /
+   MISSION_CURRENT changes, the vehicle's STATUSTEXTs, and a HEARTBEAT on any mode or arming
+   change; parameter lists and mission retries make progress;
+4. the truth log and the tlog are written.
+
+Incoming datagrams are split into checked frames (:mod:`sitl_plant.link.wire`), the companion
+link's frames are authenticated (:mod:`sitl_plant.link.signing`), then decoded with
+pymavlink and dispatched. Bad input is counted by link and reason, never raised.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import sys
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
+from sitl_plant.link.companion import OverrideGuard, decode_controls, encode_sensor_frame
+from sitl_plant.link.mav import (
+    COMPANION_COMPID,
+    COMPANION_SYSID,
+    PLANT_COMPID,
+    PLANT_SYSID,
+    mavlink,
+    new_codec,
+)
+from sitl_plant.link.mission import MissionProtocol, WireItem
+from sitl_plant.link.pacing import LockstepGate, Pacer
+from sitl_plant.link.params import ParamProtocol
+from sitl_plant.link.signing import SigningGuard
+from sitl_plant.link.telemetry import (
+    STREAMABLE,
+    StreamSchedule,
+    TelemetryBuilder,
+    actuator_output_status,
+    position_target_local_ned,
+)
+from sitl_plant.link.tlog import TlogWriter
+from sitl_plant.link.transport import Addr, UdpLink
+from sitl_plant.link.truthlog import TruthLogWriter
+from sitl_plant.link.wire import split_frames
+
+__all__ = ["ServerConfig", "PlantServer", "COMPANION_RATES_HZ"]
+
+M = mavlink
+
+#: Low-rate messages on the companion link (Hz, simulation time), besides the per-tick ones.
+COMPANION_RATES_HZ = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 1.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 5.0,
+}
+#: Companion messages the plant forwards to the GCS and API links (signature stripped).
+FORWARDED = {"STATUSTEXT", "NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}
+_REJECT_KEYS = ("garbage", "truncated", "unknown_id", "bad_crc", "bad_flags", "unsigned",
+                "bad_signature", "replayed", "old_timestamp", "wrong_source", "wrong_target",
+                "wrong_group", "bad_values", "own_id", "bad_setpoint", "not_for_us",
+                "override_wrong_link", "decode_error", "handler_error")
+_EVENT_ECHO = {"fault", "crash", "touchdown", "takeoff", "override_engaged", "override_released",
+               "override_timeout"}
+
+
+@dataclass
+class ServerConfig:
+    gcs_peer: Addr = ("127.0.0.1", 14550)
+    api_peer: Addr = ("127.0.0.1", 14540)
+    companion_bind: Addr = ("0.0.0.0", 14560)
+    local_bind_host: str = "0.0.0.0"
+    companion: bool = True  # False: no companion link at all (no key and no --no-signing)
+    signing_key: bytes | None = None  # None: companion link unsigned (--no-signing)
+    companion_link_id: int = 0  # link id of the plant's outgoing signed frames
+    lockstep: bool = False
+    speed_factor: float = 1.0  # 0 = unpaced
+    lockstep_timeout_s: float = 0.5
+    companion_alive_s: float = 1.0
+    tlog_path: str | None = None
+    truth_log_dir: str | None = None
+    max_datagram: int = 1400
+    report_period_s: float = 10.0  # simulation time between rejection reports on GCS
+    stop_at_s: float | None = None  # stop when simulation time reaches this
+    log: Callable[[str], None] = field(default=lambda s: print(s, file=sys.stderr, flush=True))
+
+
+class PlantServer:
+    def __init__(self, vehicle, airframe, cfg: ServerConfig, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 unix_clock: Callable[[], float] = time.time):
+        self.vehicle = vehicle
+        self.airframe = airframe
+        self.cfg = cfg
+        self.clock = clock
+        self.start_unix_us = int(unix_clock() * 1e6) - int(vehicle.time_us)
+        self.log = cfg.log
+        self.counters: Counter = Counter()
+        self._stop = False
+
+        self.tlog = TlogWriter(cfg.tlog_path, self.start_unix_us) if cfg.tlog_path else None
+        self.truthlog = (TruthLogWriter(cfg.truth_log_dir, airframe.n_rotors)
+                         if cfg.truth_log_dir else None)
+        now_us = lambda: int(self.vehicle.time_us)  # noqa: E731
+        self.signer = (SigningGuard(cfg.signing_key, cfg.companion_link_id)
+                       if cfg.signing_key is not None else None)
+        mk = dict(tlog=self.tlog, now_us=now_us, max_datagram=cfg.max_datagram)
+        links = []
+        try:
+            self.gcs = UdpLink("gcs", (cfg.local_bind_host, 0), cfg.gcs_peer, **mk)
+            links.append(self.gcs)
+            self.api = UdpLink("api", (cfg.local_bind_host, 0), cfg.api_peer, **mk)
+            links.append(self.api)
+            self.companion = None
+            if cfg.companion:
+                self.companion = UdpLink("companion", cfg.companion_bind, None,
+                                         signer=self.signer, **mk)
+                links.append(self.companion)
+        except Exception:
+            for link in links:
+                link.close()
+            self._close_logs()
+            raise
+        self.links = links
+        self.ground_links = [self.gcs, self.api]
+        self._by_fd = {link.fileno(): link for link in self.links}
+        self._decoders = {link.name: new_codec() for link in self.links}
+
+        mav_type = {4: M.MAV_TYPE_QUADROTOR, 6: M.MAV_TYPE_HEXAROTOR,
+                    8: M.MAV_TYPE_OCTOROTOR}.get(airframe.n_rotors, M.MAV_TYPE_GENERIC)
+        self.telemetry = TelemetryBuilder(vehicle, airframe, self.start_unix_us, mav_type)
+        self.streams = {self.gcs.name: StreamSchedule(), self.api.name: StreamSchedule()}
+        if self.companion is not None:
+            self.streams[self.companion.name] = StreamSchedule(COMPANION_RATES_HZ)
+        self.params = ParamProtocol(vehicle.params, self._send, self._broadcast,
+                                    self._statustext_to)
+        self.mission = MissionProtocol(self._commit_mission, self._send, self._statustext_to)
+        self.commands = CommandDispatcher(self)
+        self.override_guard = OverrideGuard(airframe.n_rotors)
+        self.pacer = Pacer(cfg.speed_factor, clock)
+        self.gate = LockstepGate(cfg.lockstep, clock, cfg.companion_alive_s,
+                                 cfg.lockstep_timeout_s)
+
+        self.frame = None
+        self._mode_key = None
+        self._mission_seq = None
+        self._events_seen = 0
+        self._home_key = None
+        self._sent_at: deque[tuple[int, float]] = deque(maxlen=8)
+        self.latencies_s: list[float] = []
+        self._last_report_us = 0
+        self._reported_rejects: Counter = Counter()
+        self._statustext_id = 0
+        self.ticks = 0
+
+    # ------------------------------------------------------------------ public
+    def stop(self) -> None:
+        self._stop = True
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop
+
+    def is_companion_link(self, link) -> bool:
+        return link is self.companion
+
+    def projection(self):
+        return self.telemetry.proj
+
+    def ready_line(self) -> str:
+        if self.companion is None:
+            comp = "companion off (give --signing-key PATH, or --no-signing)"
+        else:
+            c = self.companion.local
+            sign = (f"signed, link_id {self.cfg.companion_link_id}" if self.signer is not None
+                    else "UNSIGNED (--no-signing)")
+            comp = f"companion udp {c[0]}:{c[1]} ({sign})"
+        speed = "unpaced" if self.cfg.speed_factor == 0 else f"{self.cfg.speed_factor:g}x"
+        return (f"hexftc plant ready: sysid {PLANT_SYSID}, "
+                f"api udp {self.cfg.api_peer[0]}:{self.cfg.api_peer[1]}, "
+                f"gcs udp {self.cfg.gcs_peer[0]}:{self.cfg.gcs_peer[1]}, "
+                f"{comp}, "
+                f"lockstep {'on' if self.cfg.lockstep else 'off'}, speed {speed}, "
+                f"airframe {self.airframe.name}")
+
+    def run(self) -> dict:
+        """Serve until :meth:`stop` (or ``stop_at_s``). Returns the summary."""
+        v = self.vehicle
+        tick_us = int(round(v.tick_dt_s * 1e6))
+        self.pacer.start(v.time_us)
+        next_us = int(v.time_us) + tick_us
+        stop_at_us = (int(self.cfg.stop_at_s * 1e6) if self.cfg.stop_at_s is not None
+                      else None)
+        fds = list(self._by_fd)
+        try:
+            while not self._stop:
+                if stop_at_us is not None and v.time_us >= stop_at_us:
+                    break
+                now = self.clock()
+                if self.gate.is_open(now):
+                    due = self.pacer.due_at(next_us)
+                    if now >= due:
+                        self.pacer.check_lag(next_us, now)
+                        self.tick()
+                        next_us = int(v.time_us) + tick_us
+                        self._service(fds, 0.0)
+                        continue
+                    timeout = due - now
+                else:
+                    timeout = self.gate.wait_deadline() - now
+                self._service(fds, min(max(timeout, 0.0), 0.05))
+        finally:
+            summary = self.summary()
+            self.close()
+        return summary
+
+    def close(self) -> None:
+        for link in self.links:
+            try:
+                link.flush()
+            except OSError:
+                pass
+            link.close()
+        self._close_logs()
+
+    def _close_logs(self) -> None:
+        if self.tlog is not None:
+            self.tlog.close()
+        if self.truthlog is not None:
+            self.truthlog.close()
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self) -> None:
+        """Advance the vehicle one control tick and send what that tick produces."""
+        v = self.vehicle
+        frame = v.tick()
+        self.frame = frame
+        self.ticks += 1
+        tb = self.telemetry
+        tb.update(frame)
+        now_us = int(v.time_us)
+
+        # mode/arming change -> HEARTBEAT now on every link (MAVSDK watches it for OFFBOARD)
+        key = (tuple(v.mode), bool(v.armed))
+        if key != self._mode_key:
+            self._mode_key = key
+            for s in self.streams.values():
+                s.trigger(M.MAVLINK_MSG_ID_HEARTBEAT, now_us)
+        h = v.home
+        hkey = (h.lat_deg, h.lon_deg, h.alt_m)
+        if hkey != self._home_key:
+            self._home_key = hkey
+            for s in self.streams.values():
+                s.trigger(M.MAVLINK_MSG_ID_HOME_POSITION, now_us)
+
+        # companion: the whole tick in one datagram
+        comp = self.companion
+        if comp is not None and comp.peer is not None:
+            for m in encode_sensor_frame(frame):
+                comp.queue_msg(m)
+            comp.queue_msg(actuator_output_status(frame, now_us))
+            comp.queue_msg(position_target_local_ned(frame, tb.time_boot_ms))
+            for mid in self.streams[comp.name].due(now_us):
+                m = tb.build(mid)
+                if m is not None:
+                    comp.queue_msg(m)
+            comp.flush()
+            t_sent = self.clock()
+            self._sent_at.append((int(frame.time_us), t_sent))
+            self.gate.sent(int(frame.time_us), t_sent)
+
+        # GCS / API telemetry
+        for link in self.ground_links:
+            for mid in self.streams[link.name].due(now_us):
+                if mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+                    m = tb.mission_current(len(self.mission.items))
+                else:
+                    m = tb.build(mid)
+                if m is not None:
+                    link.queue_msg(m)
+
+        # mission progress
+        reached = v.mission_reached
+        for seq in reached:
+            self._broadcast_ground(M.MAVLink_mission_item_reached_message(int(seq)))
+        cur = int(getattr(v, "mission_current", 0) or 0)
+        if cur != self._mission_seq or reached:
+            self._mission_seq = cur
+            self._broadcast_ground(tb.mission_current(len(self.mission.items)))
+
+        # status texts and events
+        for sev, text in v.pop_statustexts():
+            self._statustext(int(sev), str(text), self.links)
+        events = v.events
+        for ev in events[self._events_seen:]:
+            if self.truthlog is not None:
+                self.truthlog.event(ev)
+            if ev.kind in _EVENT_ECHO:
+                self.log(f"hexftc plant: t={ev.time_us * 1e-6:.3f} s {ev.kind} "
+                         f"{_fmt_data(ev.data)}")
+        self._events_seen = len(events)
+        if now_us - self._last_report_us >= self.cfg.report_period_s * 1e6:
+            self._last_report_us = now_us
+            self._report_rejections()
+
+        self.params.poll()
+        self.mission.poll(self.clock())
+        for link in self.ground_links:
+            link.flush()
+        if comp is not None and comp.pending:
+            comp.flush()
+        if self.truthlog is not None:
+            self.truthlog.maybe_write(v.truth, frame)
+
+    # ------------------------------------------------------------------ input
+    def service(self, timeout: float = 0.0) -> None:
+        """Handle whatever arrives within ``timeout`` seconds (used by run() and tests)."""
+        self._service(list(self._by_fd), timeout)
+
+    def _service(self, fds, timeout: float) -> None:
+        try:
+            r, _, _ = select.select(fds, [], [], timeout)
+        except InterruptedError:
+            return
+        if not r:
+            return
+        for fd in r:
+            link = self._by_fd[fd]
+            for data, addr in link.recv_all():
+                self._datagram(link, data, addr)
+        for link in self.links:
+            if link.pending:
+                link.flush()
+
+    def _datagram(self, link: UdpLink, data: bytes, addr) -> None:
+        frames = split_frames(data, link.counters)
+        is_comp = link is self.companion and link is not None
+        dec = self._decoders[link.name]
+        for f in frames:
+            if is_comp:
+                if self.signer is not None:
+                    reason = self.signer.check(f)
+                    if reason is not None:
+                        link.counters[reason] += 1
+                        continue
+                if f.sysid != COMPANION_SYSID or f.compid != COMPANION_COMPID:
+                    link.counters["wrong_source"] += 1
+                    continue
+                # only an authenticated frame may (re)direct where sensor data goes
+                link.peer = addr
+                self.gate.companion_seen()
+            elif f.sysid == PLANT_SYSID and f.compid == PLANT_COMPID:
+                link.counters["own_id"] += 1
+                continue
+            try:
+                msg = dec.decode(bytearray(f.buf))
+            except Exception:  # pymavlink raises its own MAVError and struct errors
+                link.counters["decode_error"] += 1
+                continue
+            if self.tlog is not None:
+                self.tlog.write(int(self.vehicle.time_us), f.buf)
+            link.counters["rx_frames"] += 1
+            try:
+                self._handle(msg, link, f)
+            except (ValueError, TypeError, KeyError, IndexError, OverflowError) as e:
+                # a malformed-but-well-framed message must never stop the vehicle
+                link.counters["handler_error"] += 1
+                self.log(f"hexftc plant: {link.name}: {msg.get_type()} rejected ({e})")
+
+    def _for_us(self, msg, link) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if ts not in (0, PLANT_SYSID) or tc not in (0, PLANT_COMPID):
+            link.counters["not_for_us"] += 1
+            return False
+        return True
+
+    def _handle(self, msg, link: UdpLink, frame) -> None:
+        t = msg.get_type()
+        if t == "HEARTBEAT":
+            link.counters["heartbeats"] += 1
+            return
+        if t in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._for_us(msg, link):
+                self._command(msg, link)
+            return
+        if t == "SET_ACTUATOR_CONTROL_TARGET":
+            self._override(msg, link)
+            return
+        if t.startswith("PARAM_"):
+            if self._for_us(msg, link):
+                self.params.handle(msg, link)
+            return
+        if t.startswith("MISSION_"):
+            if t == "MISSION_SET_CURRENT":
+                if self._for_us(msg, link):
+                    result, reason = self.set_mission_current(int(msg.seq))
+                    if result != M.MAV_RESULT_ACCEPTED and reason:
+                        self._statustext_to(M.MAV_SEVERITY_WARNING, reason, link)
+                return
+            if self._for_us(msg, link):
+                self.mission.handle(msg, link, self.clock())
+            return
+        if t in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
+            if self._for_us(msg, link):
+                self._offboard(msg, link)
+            return
+        if t == "TIMESYNC":
+            if msg.tc1 == 0:
+                self._send(link, M.MAVLink_timesync_message(int(self.vehicle.time_us) * 1000,
+                                                            msg.ts1))
+            return
+        if t == "PING":
+            if msg.target_system == 0 and msg.target_component == 0:
+                self._send(link, M.MAVLink_ping_message(msg.time_usec, msg.seq,
+                                                        msg.get_srcSystem(),
+                                                        msg.get_srcComponent()))
+            return
+        if t in FORWARDED and is_companion(link, self.companion):
+            raw = frame.unsigned()
+            for g in self.ground_links:
+                g.queue_frame(raw)
+            self._companion_status(msg)
+            return
+        link.counters[f"ignored_{t}"] += 1
+
+    # ------------------------------------------------------------------ commands
+    def _command(self, msg, link: UdpLink) -> None:
+        args = CommandArgs.from_msg(msg)
+        result, reason = self.commands.dispatch(args, link)
+        self.counters[f"cmd_{args.command}_{result_name(result)}"] += 1
+        self._send(link, M.MAVLink_command_ack_message(
+            args.command, int(result), 0, 0, args.src_system, args.src_component))
+        if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
+            text = reason or f"command {args.command}: {result_name(result)}"
+            self._statustext_to(M.MAV_SEVERITY_WARNING, text, link)
+
+    def set_message_interval(self, link, msgid: int, interval_us: float):
+        sched = self.streams.get(link.name)
+        if link is self.companion:
+            return M.MAV_RESULT_DENIED, "companion link rates are fixed by the contract"
+        if sched is None or not sched.set_interval(msgid, interval_us, int(self.vehicle.time_us)):
+            return M.MAV_RESULT_DENIED, f"message {msgid} cannot be streamed"
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def get_message_interval(self, link, msgid: int):
+        sched = self.streams.get(link.name)
+        iv = sched.get_interval(msgid) if sched is not None else 0
+        self._send(link, M.MAVLink_message_interval_message(msgid, iv))
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def request_message(self, link, msgid: int, args: CommandArgs):
+        if msgid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            m = self.telemetry.mission_current(len(self.mission.items))
+        elif msgid in STREAMABLE:
+            m = self.telemetry.build(msgid)
+        else:
+            return M.MAV_RESULT_DENIED, f"message {msgid} not available"
+        if m is None:
+            return M.MAV_RESULT_DENIED, f"message {msgid} not available now"
+        self._send(link, m)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def start_mission(self, first: float, last: float):
+        if not self.mission.items:
+            return M.MAV_RESULT_DENIED, "no mission uploaded"
+        if math.isfinite(first) and int(first) > 0:
+            r = self.set_mission_current(int(first))
+            if r[0] != M.MAV_RESULT_ACCEPTED:
+                return r
+        cr = self.vehicle.start_mission()
+        return int(cr.result), str(getattr(cr, "reason", "") or "")
+
+    def set_mission_current(self, seq: int):
+        if not 0 <= seq < len(self.mission.items):
+            return M.MAV_RESULT_DENIED, f"mission item {seq} does not exist"
+        fn = getattr(self.vehicle, "set_mission_current", None)
+        if fn is None:
+            return M.MAV_RESULT_UNSUPPORTED, "setting the current mission item not supported"
+        cr = fn(seq)
+        return int(cr.result), str(getattr(cr, "reason", "") or "")
+
+    def _commit_mission(self, items: list[WireItem]):
+        cr = self.vehicle.set_mission([_vehicle_item(it) for it in items])
+        if int(cr.result) != M.MAV_RESULT_ACCEPTED:
+            code = (M.MAV_MISSION_UNSUPPORTED if int(cr.result) == M.MAV_RESULT_UNSUPPORTED
+                    else M.MAV_MISSION_DENIED)
+            return code, str(getattr(cr, "reason", "") or "")
+        return M.MAV_MISSION_ACCEPTED, ""
+
+    # ------------------------------------------------------------------ offboard
+    def _offboard(self, msg, link) -> None:
+        m = int(msg.type_mask)
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            if msg.coordinate_frame not in (M.MAV_FRAME_GLOBAL_INT,
+                                            M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                link.counters["bad_setpoint"] += 1
+                return
+            proj = self.telemetry.proj
+            ned = proj.to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, proj.alt0_m)
+            d = (-msg.alt if msg.coordinate_frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+                 else -(msg.alt - proj.alt0_m))
+            x, y, z = float(ned[0]), float(ned[1]), d
+        else:
+            if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+                link.counters["bad_setpoint"] += 1
+                self._statustext_to(M.MAV_SEVERITY_WARNING,
+                                    "offboard: only MAV_FRAME_LOCAL_NED setpoints", link)
+                return
+            x, y, z = msg.x, msg.y, msg.z
+        pos_ign = m & 0x7
+        vel_ign = m & 0x38
+        if pos_ign not in (0, 0x7) or vel_ign not in (0, 0x38) or (m & 0x1C0) != 0x1C0:
+            # partial position/velocity or acceleration setpoints are not flown
+            link.counters["bad_setpoint"] += 1
+            return
+        pos = None if pos_ign else np.array([x, y, z], dtype=float)
+        vel = None if vel_ign else np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        yaw = math.nan if m & 0x400 else float(msg.yaw)
+        yaw_rate = math.nan if m & 0x800 else float(msg.yaw_rate)
+        if (pos is None and vel is None) or any(
+            a is not None and not np.all(np.isfinite(a)) for a in (pos, vel)
+        ) or (not m & 0x400 and not math.isfinite(yaw)) or (
+            not m & 0x800 and not math.isfinite(yaw_rate)
+        ):
+            link.counters["bad_setpoint"] += 1
+            return
+        ok = self.vehicle.set_offboard_setpoint(pos_N_m=pos, vel_N_m_s=vel, yaw_rad=yaw,
+                                                yaw_rate_rad_s=yaw_rate)
+        if ok is False or (ok is not None and hasattr(ok, "result")
+                           and int(ok.result) != M.MAV_RESULT_ACCEPTED):
+            link.counters["bad_setpoint"] += 1
+
+    # ------------------------------------------------------------------ override
+    def _override(self, msg, link) -> None:
+        if link is not self.companion:
+            link.counters["override_wrong_link"] += 1
+            return
+        reason = self.override_guard.check(msg)
+        if reason is not None:
+            link.counters[reason] += 1
+            return
+        t_rx = self.clock()
+        tu = int(msg.time_usec)
+        for t_us, t_sent in self._sent_at:
+            if t_us == tu:
+                self.latencies_s.append(t_rx - t_sent)
+                break
+        self.gate.answered(tu)
+        v = self.vehicle
+        # the vehicle checks the values (finite, [0, 1] or -1, right length) and counts;
+        # a valid frame moves the motors only while the override is engaged
+        if not v.submit_override(decode_controls(msg, self.airframe.n_rotors)):
+            link.counters["bad_values"] += 1
+            return
+        link.counters["override_accepted" if v.override_engaged else "override_not_engaged"] += 1
+
+    def _companion_status(self, msg) -> None:
+        """Log the companion's status messages as plant events (kind companion_status)."""
+        if msg.get_type() == "STATUSTEXT":
+            data = {"text": _text(msg.text), "severity": int(msg.severity)}
+        else:
+            data = {"name": _text(msg.name), "value": msg.value}
+        self.vehicle.record_event("companion_status", **data)
+
+    # ------------------------------------------------------------------ output helpers
+    def _send(self, link, msg) -> None:
+        link.queue_msg(msg)
+
+    def _broadcast(self, msg) -> None:
+        for link in self.links:
+            if link is self.companion and link.peer is None:
+                continue
+            link.queue_msg(msg)
+
+    def _broadcast_ground(self, msg) -> None:
+        for link in self.ground_links:
+            link.queue_msg(msg)
+
+    def _statustext_to(self, severity: int, text: str, link) -> None:
+        links = [link] if link is self.gcs else [link, self.gcs]
+        self._statustext(severity, text, links)
+
+    def _statustext(self, severity: int, text: str, links) -> None:
+        """STATUSTEXT, split into 50-character chunks with a shared id when longer."""
+        raw = text.encode("utf-8", "replace")
+        chunks = [raw[i:i + 50] for i in range(0, max(len(raw), 1), 50)]
+        if len(chunks) > 1:
+            self._statustext_id = (self._statustext_id % 0xFFFF) + 1
+            sid = self._statustext_id
+        else:
+            sid = 0
+        for link in links:
+            if link is self.companion and link.peer is None:
+                continue
+            for i, c in enumerate(chunks):
+                link.queue_msg(M.MAVLink_statustext_message(severity, c, sid, i))
+            if sid and len(chunks[-1]) == 50:
+                link.queue_msg(M.MAVLink_statustext_message(severity, b"", sid, len(chunks)))
+
+    def rejections(self) -> dict[str, dict[str, int]]:
+        out = {}
+        for link in self.links:
+            c = {k: int(link.counters[k]) for k in _REJECT_KEYS if link.counters[k]}
+            if c:
+                out[link.name] = c
+        return out
+
+    def _report_rejections(self) -> None:
+        for name, c in self.rejections().items():
+            total = sum(c.values())
+            key = name
+            if total == self._reported_rejects[key]:
+                continue
+            new = total - self._reported_rejects[key]
+            self._reported_rejects[key] = total
+            parts = ", ".join(f"{k} {n}" for k, n in sorted(c.items()))
+            self._statustext(M.MAV_SEVERITY_NOTICE,
+                             f"{name} link dropped {new} new, {total} total: {parts}", [self.gcs])
+
+    def summary(self) -> dict:
+        v = self.vehicle
+        lat = np.asarray(self.latencies_s, dtype=float)
+        out = {
+            "sim_time_s": int(v.time_us) * 1e-6,
+            "ticks": self.ticks,
+            "achieved_speed": self.pacer.achieved_speed(int(v.time_us)),
+            "pacer_slips": self.pacer.slips,
+            "lockstep": dict(self.gate.counters),
+            "links": {link.name: dict(link.counters) for link in self.links},
+            "rejected": self.rejections(),
+            "signing": dict(self.signer.counters) if self.signer is not None else None,
+            "params": dict(self.params.counters),
+            "mission": dict(self.mission.counters),
+            "commands": dict(self.counters),
+            "vehicle": dict(getattr(v, "counters", {}) or {}),
+            "latency_samples": int(lat.size),
+        }
+        if lat.size:
+            out["latency_median_ms"] = float(np.median(lat) * 1e3)
+            out["latency_p99_ms"] = float(np.percentile(lat, 99) * 1e3)
+        if self.tlog is not None:
+            out["tlog_frames"] = self.tlog.frames
+        return out
+
+
+_POSITIONAL_CMDS = (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TIME,
+                    M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+
+
+def _vehicle_item(it: WireItem):
+    """A checked wire item as the autopilot's MissionItem (x/y in degrees).
+
+    Fields a command does not use may arrive as NaN (MAVSDK sends NaN for "unset"); they
+    become 0, which the autopilot reads as "no value". Used fields were checked finite by
+    :func:`sitl_plant.link.mission.check_item` before this is called.
+    """
+    from sitl_plant.autopilot import MissionItem
+
+    def f(v: float) -> float:
+        return float(v) if math.isfinite(v) else 0.0
+
+    positional = it.command in _POSITIONAL_CMDS
+    return MissionItem(
+        seq=it.seq, command=it.command, frame=it.frame, param1=f(it.param1), param2=f(it.param2),
+        param3=f(it.param3), param4=float(it.param4), x=it.lat_deg if positional else 0.0,
+        y=it.lon_deg if positional else 0.0, z=f(it.z), autocontinue=bool(it.autocontinue),
+        current=bool(it.current))
+
+
+def is_companion(link, companion) -> bool:
+    return companion is not None and link is companion
+
+
+def _text(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", "replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+def _fmt_data(d) -> str:
+    if not d:
+        return ""
+    return " ".join(f"{k}={v}" for k, v in d.items())

@@ -1,0 +1,430 @@
+"""Telemetry for the GCS and API links: message builders and per-link stream scheduling.
+
+Each link has a :class:`StreamSchedule` of message id -> interval in simulation time. The
+defaults below are PX4-like rates; ``MAV_CMD_SET_MESSAGE_INTERVAL`` changes them per link
+(interval 0 restores the default, -1 stops the stream), ``MAV_CMD_REQUEST_MESSAGE`` sends one
+instance now. Rates are in simulation time, as in PX4 SITL: at ``--speed-factor 4`` a 10 Hz
+stream arrives 40 times per wall-clock second, which is what a client sees from a vehicle
+whose clock runs four times faster.
+
+What is reported: the plant's vehicle state (position, velocity, attitude, rates), which a
+real autopilot would report from its estimator; GPS_RAW_INT carries the simulated receiver's
+fix (with its noise and latency), not the truth. None of this is ever sent to the companion.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hexcore.frames import LocalProjection, euler_from_quat
+from sitl_plant.link.mav import PLANT_SYSID, mavlink, px4_custom_mode
+
+__all__ = ["StreamSchedule", "TelemetryBuilder", "DEFAULT_RATES_HZ", "STREAMABLE"]
+
+M = mavlink
+S = M  # sensor bit names live in the dialect too
+
+#: Default stream rates (Hz, simulation time) on the GCS and API links.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_ALTITUDE: 5.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 5.0,
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 0.0,  # available on request
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.0,
+}
+#: Messages that can be streamed or requested on GCS/API links.
+STREAMABLE = set(DEFAULT_RATES_HZ) | {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
+
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_PREARM_CHECK
+)
+
+
+class StreamSchedule:
+    """Which messages one link streams, and when each is next due (simulation µs)."""
+
+    def __init__(self, rates_hz: dict[int, float] | None = None):
+        rates = DEFAULT_RATES_HZ if rates_hz is None else rates_hz
+        self.default_us = {mid: _interval_us(hz) for mid, hz in rates.items()}
+        self.interval_us = dict(self.default_us)
+        self.next_us: dict[int, int] = {mid: 0 for mid in self.interval_us}
+
+    def set_interval(self, msgid: int, interval_us: float, now_us: int) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: 0 = default, -1 = off, > 0 = that interval."""
+        if msgid not in self.default_us:
+            return False
+        if interval_us == 0:
+            iv = self.default_us[msgid]
+        elif interval_us < 0:
+            iv = 0
+        else:
+            iv = max(int(interval_us), 1000)  # at most 1 kHz: one message per physics step
+        self.interval_us[msgid] = iv
+        self.next_us[msgid] = now_us
+        return True
+
+    def get_interval(self, msgid: int) -> int:
+        """MESSAGE_INTERVAL semantics: -1 off, 0 not available, else µs."""
+        if msgid not in self.interval_us:
+            return 0
+        iv = self.interval_us[msgid]
+        return iv if iv > 0 else -1
+
+    def due(self, now_us: int) -> list[int]:
+        out = []
+        for mid, iv in self.interval_us.items():
+            if iv > 0 and now_us >= self.next_us[mid]:
+                out.append(mid)
+                nxt = self.next_us[mid] + iv
+                # never schedule into the past (after a pause or a big step): re-anchor
+                self.next_us[mid] = nxt if nxt > now_us else now_us + iv
+        return out
+
+    def trigger(self, msgid: int, now_us: int) -> None:
+        """Make a stream due now (e.g. HEARTBEAT on a mode change)."""
+        if msgid in self.next_us:
+            self.next_us[msgid] = now_us
+
+
+def _interval_us(hz: float) -> int:
+    return int(round(1e6 / hz)) if hz > 0 else 0
+
+
+class TelemetryBuilder:
+    """Builds telemetry messages from the vehicle's current state.
+
+    ``vehicle`` is a :class:`sitl_plant.vehicle.Vehicle` (or anything with the same API);
+    ``frame`` the latest SensorFrame (for the GPS fix and the path target);
+    ``start_unix_us`` anchors SYSTEM_TIME.time_unix_usec to simulation time.
+    """
+
+    def __init__(self, vehicle, airframe, start_unix_us: int, mav_type: int):
+        self.v = vehicle
+        self.airframe = airframe
+        self.start_unix_us = int(start_unix_us)
+        self.mav_type = mav_type
+        self.frame = None
+        self.last_gps = None
+        self._proj: LocalProjection | None = None
+        self._home_key = None
+
+    # ------------------------------------------------------------------ state helpers
+    def update(self, frame) -> None:
+        self.frame = frame
+        if frame is not None and frame.gps is not None:
+            self.last_gps = frame.gps
+
+    @property
+    def proj(self) -> LocalProjection:
+        h = self.v.home
+        key = (h.lat_deg, h.lon_deg, h.alt_m)
+        if key != self._home_key:
+            self._proj = LocalProjection(h.lat_deg, h.lon_deg, h.alt_m)
+            self._home_key = key
+        return self._proj
+
+    @property
+    def time_us(self) -> int:
+        return int(self.v.time_us)
+
+    @property
+    def time_boot_ms(self) -> int:
+        return (int(self.v.time_us) // 1000) & 0xFFFFFFFF
+
+    def state(self):
+        """(pos_N_m, vel_N_m_s, q_NB, omega_B_rad_s) the autopilot reports: its estimate."""
+        est = getattr(self.v, "estimate", None)
+        if est is None:
+            s = self.v.truth
+            return s.pos_N_m, s.vel_N_m_s, s.q_NB, s.omega_B_rad_s
+        return est.pos, est.vel, est.q, est.omega
+
+    def base_mode(self) -> int:
+        bm = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        main, _ = self.v.mode
+        if self.v.armed:
+            bm |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        if main in (2, 3, 4, 6, 7):  # ALTCTL POSCTL AUTO OFFBOARD STABILIZED
+            bm |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if main in (3, 4, 6):
+            bm |= M.MAV_MODE_FLAG_GUIDED_ENABLED
+        if main == 4:
+            bm |= M.MAV_MODE_FLAG_AUTO_ENABLED
+        return bm
+
+    def system_status(self) -> int:
+        if getattr(self.v, "crashed", False):
+            return M.MAV_STATE_EMERGENCY
+        return M.MAV_STATE_ACTIVE if self.v.armed else M.MAV_STATE_STANDBY
+
+    # ------------------------------------------------------------------ builders
+    def build(self, msgid: int):
+        fn = _BUILDERS.get(msgid)
+        return None if fn is None else fn(self)
+
+    def heartbeat(self):
+        main, sub = self.v.mode
+        return M.MAVLink_heartbeat_message(
+            self.mav_type, M.MAV_AUTOPILOT_PX4, self.base_mode(), px4_custom_mode(main, sub),
+            self.system_status(), 3,
+        )
+
+    def sys_status(self):
+        gps = self.last_gps
+        health = _SENSORS
+        if gps is None or gps.fix_type < 3:
+            health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
+        if getattr(self.v, "failed_motors", ()):
+            health &= ~M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        return M.MAVLink_sys_status_message(
+            _SENSORS, _SENSORS, health, 0, 0xFFFF, -1, -1, 0, 0, 0, 0, 0, 0,
+        )
+
+    def extended_sys_state(self):
+        return M.MAVLink_extended_sys_state_message(
+            M.MAV_VTOL_STATE_UNDEFINED, int(self.v.landed_state))
+
+    def home_position(self):
+        h = self.v.home
+        return M.MAVLink_home_position_message(
+            int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1000)),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.time_us,
+        )
+
+    def attitude(self):
+        _, _, q, w = self.state()
+        rpy = euler_from_quat(np.asarray(q, dtype=float))
+        return M.MAVLink_attitude_message(
+            self.time_boot_ms, float(rpy[0]), float(rpy[1]), float(rpy[2]),
+            float(w[0]), float(w[1]), float(w[2]),
+        )
+
+    def attitude_quaternion(self):
+        _, _, q, w = self.state()
+        return M.MAVLink_attitude_quaternion_message(
+            self.time_boot_ms, float(q[0]), float(q[1]), float(q[2]), float(q[3]),
+            float(w[0]), float(w[1]), float(w[2]), [0.0, 0.0, 0.0, 0.0],
+        )
+
+    def global_position_int(self):
+        p, v, q, _ = self.state()
+        lat, lon, alt = self.proj.to_geodetic(float(p[0]), float(p[1]), float(p[2]))
+        yaw = float(euler_from_quat(np.asarray(q, dtype=float))[2])
+        hdg = int(round(math.degrees(yaw) * 100)) % 36000
+        return M.MAVLink_global_position_int_message(
+            self.time_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
+            int(round(alt * 1000)), int(round(-float(p[2]) * 1000)),
+            _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg,
+        )
+
+    def local_position_ned(self):
+        p, v, _, _ = self.state()
+        return M.MAVLink_local_position_ned_message(
+            self.time_boot_ms, float(p[0]), float(p[1]), float(p[2]),
+            float(v[0]), float(v[1]), float(v[2]),
+        )
+
+    def gps_raw_int(self):
+        g = self.last_gps
+        if g is None:
+            return M.MAVLink_gps_raw_int_message(
+                self.time_us, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 0)
+        vn, ve = float(g.vel_N_m_s[0]), float(g.vel_N_m_s[1])
+        speed = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if speed > 0.2 else 0xFFFF
+        return M.MAVLink_gps_raw_int_message(
+            int(g.time_us), int(g.fix_type), int(round(g.lat_deg * 1e7)),
+            int(round(g.lon_deg * 1e7)), int(round(g.alt_m * 1000)),
+            _u16(g.eph_m * 100), _u16(g.epv_m * 100), _u16(speed * 100), cog,
+            int(g.satellites), int(round(g.alt_m * 1000)), _u32(g.eph_m * 1000),
+            _u32(g.epv_m * 1000), _u32(g.sacc_m_s * 1000), 0, 0,
+        )
+
+    def battery_status(self):
+        # The plant models no battery: voltage and charge are reported as unknown.
+        cells = [0xFFFF] * 10
+        return M.MAVLink_battery_status_message(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 0x7FFF, cells, -1, -1, -1,
+            -1, 0, M.MAV_BATTERY_CHARGE_STATE_UNDEFINED, [0, 0, 0, 0], 0, 0,
+        )
+
+    def vfr_hud(self):
+        p, v, q, _ = self.state()
+        # airspeed needs the wind, which an autopilot without an airspeed sensor estimates;
+        # the plant reports the true air-relative speed
+        air = np.asarray(v, dtype=float) - np.asarray(self.v.truth.wind_N_m_s, dtype=float)
+        yaw = float(euler_from_quat(np.asarray(q, dtype=float))[2])
+        hdg = int(round(math.degrees(yaw))) % 360
+        alt = self.v.home.alt_m - float(p[2])
+        throttle = 0
+        fr = self.frame
+        if fr is not None and fr.motors is not None and len(fr.motors.command):
+            c = np.clip(np.asarray(fr.motors.command, dtype=float), 0.0, 1.0)
+            throttle = int(round(100 * float(np.mean(c))))
+        return M.MAVLink_vfr_hud_message(
+            float(np.linalg.norm(air)), float(math.hypot(v[0], v[1])), hdg, throttle,
+            float(alt), float(-v[2]),
+        )
+
+    def altitude(self):
+        p, _, _, _ = self.state()
+        rel = -float(p[2])
+        amsl = self.v.home.alt_m + rel
+        return M.MAVLink_altitude_message(self.time_us, amsl, amsl, rel, rel, math.nan,
+                                          math.nan)
+
+    def system_time(self):
+        return M.MAVLink_system_time_message(self.start_unix_us + self.time_us,
+                                             self.time_boot_ms)
+
+    def mission_current(self, total: int = 0):
+        seq = int(getattr(self.v, "mission_current", 0) or 0)
+        main, sub = self.v.mode
+        if total == 0:
+            state = M.MISSION_STATE_NO_MISSION
+        elif main == 4 and sub == 4:
+            state = M.MISSION_STATE_ACTIVE
+        elif seq >= total:
+            state = M.MISSION_STATE_COMPLETE
+        else:
+            state = M.MISSION_STATE_NOT_STARTED if seq == 0 else M.MISSION_STATE_PAUSED
+        return M.MAVLink_mission_current_message(max(0, min(seq, 0xFFFF)), total, state, 0)
+
+    def orbit_execution_status(self):
+        t = self.frame.target if self.frame is not None else None
+        if t is None or t.kind != "orbit" or not np.all(np.isfinite(t.orbit_center_N_m)):
+            return None
+        c = t.orbit_center_N_m
+        lat, lon, alt = self.proj.to_geodetic(float(c[0]), float(c[1]), float(c[2]))
+        return M.MAVLink_orbit_execution_status_message(
+            self.time_us, float(t.orbit_radius_m), M.MAV_FRAME_GLOBAL_INT,
+            int(round(lat * 1e7)), int(round(lon * 1e7)), float(alt),
+        )
+
+    def actuator_output_status(self):
+        return actuator_output_status(self.frame, self.time_us)
+
+    def position_target_local_ned(self):
+        return position_target_local_ned(self.frame, self.time_boot_ms)
+
+    def autopilot_version(self):
+        caps = (
+            M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+        )
+        # flight_sw_version encodes "1.15.0 dev" the PX4 way (major<<24|minor<<16|patch<<8|type)
+        sw = (1 << 24) | (15 << 16) | (0 << 8) | 0
+        uid = (0x4845584654430000 | PLANT_SYSID)  # "HEXFTC" + sysid
+        return M.MAVLink_autopilot_version_message(
+            caps, sw, 0, 0, 0, bytes(8), bytes(8), bytes(8), 0, 0, uid, bytes(18),
+        )
+
+
+def actuator_output_status(frame, time_us: int):
+    """ACTUATOR_OUTPUT_STATUS from a SensorFrame's MotorOutputs (unused slots NaN)."""
+    vals = [math.nan] * 32
+    active = 0
+    if frame is not None and frame.motors is not None:
+        cmd = frame.motors.command
+        n = len(cmd)
+        for i in range(min(n, 32)):
+            vals[i] = float(cmd[i])
+        if frame.motors.source == "override":
+            active = (1 << n) - 1
+    return M.MAVLink_actuator_output_status_message(int(time_us), active, vals)
+
+
+_IGN_POS = 0x7
+_IGN_VEL = 0x38
+_IGN_ACC = 0x1C0
+_IGN_YAW = 0x400
+_IGN_YAW_RATE = 0x800
+
+
+def position_target_local_ned(frame, time_boot_ms: int):
+    """POSITION_TARGET_LOCAL_NED from a SensorFrame's PathTarget; type_mask marks what is valid."""
+    t = frame.target if frame is not None else None
+    if t is None:
+        mask = _IGN_POS | _IGN_VEL | _IGN_ACC | _IGN_YAW | _IGN_YAW_RATE
+        return M.MAVLink_position_target_local_ned_message(
+            time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    p = np.asarray(t.pos_N_m, dtype=float)
+    v = np.asarray(t.vel_N_m_s, dtype=float)
+    mask = _IGN_ACC | _IGN_YAW_RATE
+    if not np.all(np.isfinite(p)):
+        mask |= _IGN_POS
+        p = np.zeros(3)
+    if not np.all(np.isfinite(v)):
+        mask |= _IGN_VEL
+        v = np.zeros(3)
+    yaw = float(t.yaw_rad)
+    if not math.isfinite(yaw):
+        mask |= _IGN_YAW
+        yaw = 0.0
+    return M.MAVLink_position_target_local_ned_message(
+        time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, float(p[0]), float(p[1]), float(p[2]),
+        float(v[0]), float(v[1]), float(v[2]), 0.0, 0.0, 0.0, yaw, 0.0)
+
+
+def _i16(x: float) -> int:
+    return int(max(-32768, min(32767, round(float(x)))))
+
+
+def _u16(x: float) -> int:
+    return int(max(0, min(65534, round(float(x)))))
+
+
+def _u32(x: float) -> int:
+    return int(max(0, min(0xFFFFFFFE, round(float(x)))))
+
+
+_BUILDERS = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: TelemetryBuilder.heartbeat,
+    M.MAVLINK_MSG_ID_SYS_STATUS: TelemetryBuilder.sys_status,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: TelemetryBuilder.extended_sys_state,
+    M.MAVLINK_MSG_ID_HOME_POSITION: TelemetryBuilder.home_position,
+    M.MAVLINK_MSG_ID_ATTITUDE: TelemetryBuilder.attitude,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: TelemetryBuilder.attitude_quaternion,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: TelemetryBuilder.global_position_int,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: TelemetryBuilder.local_position_ned,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: TelemetryBuilder.gps_raw_int,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: TelemetryBuilder.battery_status,
+    M.MAVLINK_MSG_ID_VFR_HUD: TelemetryBuilder.vfr_hud,
+    M.MAVLINK_MSG_ID_ALTITUDE: TelemetryBuilder.altitude,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: TelemetryBuilder.system_time,
+    M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: TelemetryBuilder.orbit_execution_status,
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: TelemetryBuilder.actuator_output_status,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: TelemetryBuilder.position_target_local_ned,
+    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: TelemetryBuilder.autopilot_version,
+}

@@ -1,0 +1,88 @@
+"""Truth log for scoring: ``truth.csv`` (100 Hz) and ``events.jsonl`` (docs/ARCHITECTURE.md).
+
+Ground truth goes to files for scoring only; it is never sent on any MAVLink link.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hexcore.errors import ConfigError
+from hexcore.frames import euler_from_quat
+
+__all__ = ["TruthLogWriter"]
+
+
+class TruthLogWriter:
+    def __init__(self, directory: str | Path, n_motors: int, rate_hz: float = 100.0):
+        self.dir = Path(directory)
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            self._csv = open(self.dir / "truth.csv", "w", buffering=1 << 16)  # noqa: SIM115
+            self._ev = open(self.dir / "events.jsonl", "w", buffering=1)  # noqa: SIM115
+        except OSError as e:
+            raise ConfigError(f"{self.dir}: cannot write truth log ({e.strerror or e})") from None
+        self.n = int(n_motors)
+        self.period_us = int(round(1e6 / rate_hz))
+        self._next_us = 0
+        cols = ["t_s", "pos_n_m", "pos_e_m", "pos_d_m", "vel_n_m_s", "vel_e_m_s", "vel_d_m_s",
+                "q_w", "q_x", "q_y", "q_z", "roll_deg", "pitch_deg", "yaw_deg",
+                "p_rad_s", "q_rad_s", "r_rad_s"]
+        cols += [f"omega{i + 1}_rpm" for i in range(self.n)]
+        cols += [f"cmd{i + 1}" for i in range(self.n)]
+        cols += ["override", "wind_n_m_s", "wind_e_m_s", "wind_d_m_s"]
+        self._csv.write(",".join(cols) + "\n")
+
+    def maybe_write(self, truth, frame) -> None:
+        """Write one row if the 100 Hz schedule says so."""
+        t = int(truth.time_us)
+        if t < self._next_us:
+            return
+        self._next_us = t - (t % self.period_us) + self.period_us
+        q = np.asarray(truth.q_NB, dtype=float)
+        rpy = np.degrees(euler_from_quat(q))
+        cmd = (np.asarray(frame.motors.command, dtype=float)
+               if frame is not None and frame.motors is not None else np.full(self.n, math.nan))
+        override = int(bool(frame is not None and frame.motors is not None
+                            and frame.motors.source == "override"))
+        wind = getattr(truth, "wind_N_m_s", None)
+        wind = np.zeros(3) if wind is None else np.asarray(wind, dtype=float)
+        vals = [t * 1e-6, *truth.pos_N_m, *truth.vel_N_m_s, *q, *rpy, *truth.omega_B_rad_s,
+                *np.asarray(truth.omega_rpm, dtype=float)[: self.n], *cmd[: self.n], override,
+                *wind]
+        self._csv.write(",".join(_fmt(v) for v in vals) + "\n")
+
+    def event(self, ev) -> None:
+        rec = {"t_s": int(ev.time_us) * 1e-6, "kind": ev.kind}
+        rec.update(_jsonable(ev.data))
+        self._ev.write(json.dumps(rec) + "\n")
+
+    def close(self) -> None:
+        for f in (self._csv, self._ev):
+            if not f.closed:
+                f.close()
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f"{float(v):.6g}"
+
+
+def _jsonable(d: dict) -> dict:
+    out = {}
+    for k, v in (d or {}).items():
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        elif isinstance(v, np.generic):
+            v = v.item()
+        elif isinstance(v, tuple):
+            v = list(v)
+        if isinstance(v, float) and not math.isfinite(v):
+            v = None
+        out[str(k)] = v
+    return out

@@ -1,0 +1,231 @@
+"""The autopilot surface at byte level: heartbeat, commands and ACKs, params, telemetry.
+
+A real Vehicle behind a real PlantServer on loopback; clients speak raw pymavlink frames.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sitl_plant.link.mav import mavlink as M
+from sitl_plant.link.mav import px4_custom_mode
+from sitl_plant.link.params import INT32, decode_value, encode_value
+from tests.link.rig import Rig, texts
+
+
+@pytest.fixture
+def rig():
+    r = Rig()
+    yield r
+    r.close()
+
+
+def test_heartbeat_is_px4_hexarotor_with_custom_mode_encoding(rig):
+    rig.tick()
+    (hb,) = rig.api.of_type("HEARTBEAT", rig.api.drain())
+    assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
+    assert hb.autopilot == M.MAV_AUTOPILOT_PX4 and hb.type == M.MAV_TYPE_HEXAROTOR
+    main, sub = rig.vehicle.mode
+    assert hb.custom_mode == (main << 16) | (sub << 24) == px4_custom_mode(main, sub)
+    assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert rig.gcs.of_type("HEARTBEAT", rig.gcs.drain())
+
+
+def test_autopilot_version_capabilities_on_request(rig):
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_REQUEST_MESSAGE, 148)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert (ack.target_system, ack.target_component) == (245, 190)
+    (av,) = rig.api.of_type("AUTOPILOT_VERSION", msgs)
+    for cap in ("MISSION_INT", "COMMAND_INT", "PARAM_FLOAT", "MAVLINK2",
+                "SET_POSITION_TARGET_LOCAL_NED", "PARAM_ENCODE_BYTEWISE"):
+        assert av.capabilities & getattr(M, f"MAV_PROTOCOL_CAPABILITY_{cap}"), cap
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and rig.api.of_type("AUTOPILOT_VERSION", msgs)
+
+
+def test_request_message_of_something_not_produced_is_denied(rig):
+    ack, _ = rig.command(rig.api, M.MAV_CMD_REQUEST_MESSAGE, 395)  # COMPONENT_INFORMATION
+    assert ack.result == M.MAV_RESULT_DENIED
+
+
+def test_unknown_command_is_unsupported(rig):
+    ack, msgs = rig.command(rig.gcs, 31000, 1, 2, 3)
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
+    assert any("31000" in t for t in texts(msgs))
+
+
+def test_takeoff_while_disarmed_is_refused_with_a_reason(rig):
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
+    assert ack.result in (M.MAV_RESULT_DENIED, M.MAV_RESULT_TEMPORARILY_REJECTED)
+    assert any("arm" in t.lower() for t in texts(msgs))
+
+
+def test_failure_injection_refused_while_sys_failure_en_is_0(rig):
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_INJECT_FAILURE, 101, 1, 1)
+    assert ack.result == M.MAV_RESULT_DENIED
+    assert any("SYS_FAILURE_EN" in t for t in texts(msgs))
+    assert rig.vehicle.failed_motors == ()
+
+
+def test_failure_injection_when_enabled(rig):
+    rig.vehicle.params.set("SYS_FAILURE_EN", 1)
+    ack, _ = rig.command(rig.api, M.MAV_CMD_INJECT_FAILURE, 101, M.FAILURE_TYPE_OFF, 3)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert rig.vehicle.failed_motors == (3,)
+    ack, _ = rig.command(rig.api, M.MAV_CMD_INJECT_FAILURE, 101, M.FAILURE_TYPE_OK, 3)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and rig.vehicle.failed_motors == ()
+    ack, _ = rig.command(rig.api, M.MAV_CMD_INJECT_FAILURE, 101, M.FAILURE_TYPE_OFF, 7)
+    assert ack.result == M.MAV_RESULT_DENIED
+    ack, _ = rig.command(rig.api, M.MAV_CMD_INJECT_FAILURE, 0, M.FAILURE_TYPE_OFF, 0)
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED  # gyro failures are not simulated
+    ack, _ = rig.command(rig.api, M.MAV_CMD_INJECT_FAILURE, 101, M.FAILURE_TYPE_GARBAGE, 1)
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_arm_takeoff_land_through_commands(rig):
+    rig.tick(10)
+    rig.api.drain()
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)  # + one tick
+    assert ack.result == M.MAV_RESULT_ACCEPTED and rig.vehicle.armed
+    (hb,) = rig.api.of_type("HEARTBEAT", msgs)  # sent at once on arming, not a second later
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    # NaN altitude -> MIS_TAKEOFF_ALT (set to 4 m here)
+    rig.vehicle.params.set("MIS_TAKEOFF_ALT", 4.0)
+    ack, _ = rig.command(rig.api, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    rig.run_s(8.0)
+    alt = -rig.vehicle.truth.pos_N_m[2]
+    assert alt == pytest.approx(4.0, abs=0.3)
+    ess = rig.api.of_type("EXTENDED_SYS_STATE", rig.api.drain())
+    assert ess[-1].landed_state == M.MAV_LANDED_STATE_IN_AIR
+    ack, _ = rig.command(rig.api, M.MAV_CMD_NAV_LAND)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    rig.run_s(12.0)
+    assert not rig.vehicle.armed  # landed and auto-disarmed
+    assert not rig.vehicle.crashed
+
+
+def test_takeoff_param7_is_amsl(rig):
+    rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    home = rig.vehicle.home.alt_m
+    ack, _ = rig.command(rig.api, M.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan,
+                         math.nan, home + 3.0)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    rig.run_s(7.0)
+    assert -rig.vehicle.truth.pos_N_m[2] == pytest.approx(3.0, abs=0.3)
+
+
+def test_command_for_another_system_is_not_answered(rig):
+    ack, _ = rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(7, 1))
+    assert ack is None and not rig.vehicle.armed
+    assert rig.counters("api")["not_for_us"] == 1
+    ack, _ = rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(1, 191))
+    assert ack is None and not rig.vehicle.armed
+    ack, _ = rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(0, 0))
+    assert ack.result == M.MAV_RESULT_ACCEPTED  # broadcast is for us
+
+
+def test_set_message_interval_changes_the_rate(rig):
+    rig.tick(10)
+    rig.api.drain()
+    ack, _ = rig.command(rig.api, M.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 20_000)  # 50 Hz
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    rig.api.drain()
+    rig.tick(250)  # 1 s of simulation
+    n = len(rig.api.of_type("LOCAL_POSITION_NED", rig.api.drain()))
+    assert 49 <= n <= 51
+    ack, _ = rig.command(rig.api, M.MAV_CMD_SET_MESSAGE_INTERVAL, 32, -1)  # off
+    rig.api.drain()
+    rig.tick(250)
+    assert not rig.api.of_type("LOCAL_POSITION_NED", rig.api.drain())
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_GET_MESSAGE_INTERVAL, 32)
+    (mi,) = rig.api.of_type("MESSAGE_INTERVAL", msgs)
+    assert mi.message_id == 32 and mi.interval_us == -1
+    # the GCS link keeps its own rates
+    rig.gcs.drain()
+    rig.tick(250)
+    assert 9 <= len(rig.gcs.of_type("LOCAL_POSITION_NED", rig.gcs.drain())) <= 11
+    ack, _ = rig.command(rig.api, M.MAV_CMD_SET_MESSAGE_INTERVAL, 12345, 1000)
+    assert ack.result == M.MAV_RESULT_DENIED
+
+
+def test_telemetry_messages_are_consistent_with_the_vehicle(rig):
+    rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.command(rig.api, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, rig.vehicle.home.alt_m + 5)
+    rig.run_s(8.0)
+    rig.api.drain()
+    rig.tick(100)
+    msgs = rig.api.drain()
+    t_ms = rig.vehicle.time_us / 1000
+    gpi = rig.api.of_type("GLOBAL_POSITION_INT", msgs)[-1]
+    lpn = rig.api.of_type("LOCAL_POSITION_NED", msgs)[-1]
+    att = rig.api.of_type("ATTITUDE", msgs)[-1]
+    attq = rig.api.of_type("ATTITUDE_QUATERNION", msgs)[-1]
+    assert t_ms - 200 <= lpn.time_boot_ms <= t_ms  # simulation time, not wall clock
+    assert lpn.z == pytest.approx(-5.0, abs=0.3)
+    assert gpi.relative_alt == pytest.approx(-lpn.z * 1000, abs=100)
+    assert gpi.alt == pytest.approx((rig.vehicle.home.alt_m - lpn.z) * 1000, abs=100)
+    # the lat/lon of GLOBAL_POSITION_INT maps back to LOCAL_POSITION_NED's north/east
+    ned = rig.server.projection().to_ned(gpi.lat * 1e-7, gpi.lon * 1e-7, gpi.alt * 1e-3)
+    assert ned[0] == pytest.approx(lpn.x, abs=0.05) and ned[1] == pytest.approx(lpn.y, abs=0.05)
+    # ATTITUDE's Euler angles agree with ATTITUDE_QUATERNION
+    from hexcore.frames import euler_from_quat
+
+    rpy = euler_from_quat(np.array([attq.q1, attq.q2, attq.q3, attq.q4]))
+    if att.time_boot_ms == attq.time_boot_ms:
+        assert rpy[0] == pytest.approx(att.roll, abs=1e-5)
+        assert rpy[2] == pytest.approx(att.yaw, abs=1e-5)
+    home = rig.api.of_type("HOME_POSITION", rig.api.inbox)[-1]
+    assert home.latitude == round(rig.vehicle.home.lat_deg * 1e7)
+    gps = rig.api.of_type("GPS_RAW_INT", msgs)[-1]
+    assert gps.fix_type == 3 and gps.satellites_visible > 5
+    ss = rig.api.of_type("SYS_STATUS", rig.api.inbox)[-1]
+    for bit in ("3D_GYRO", "3D_ACCEL", "3D_MAG", "GPS"):
+        b = getattr(M, f"MAV_SYS_STATUS_SENSOR_{bit}")
+        assert ss.onboard_control_sensors_present & b and ss.onboard_control_sensors_health & b
+    assert ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def test_param_protocol_over_udp(rig):
+    rig.api.send(M.MAVLink_param_request_list_message(1, 1))
+    rig.pump()
+    for _ in range(10):
+        rig.tick()
+    vals = rig.api.of_type("PARAM_VALUE", rig.api.drain())
+    store = rig.vehicle.params
+    assert sorted(v.param_index for v in vals) == list(range(len(store)))
+    rig.api.send(M.MAVLink_param_set_message(1, 1, b"SYS_FAILURE_EN", encode_value(1, INT32),
+                                             INT32))
+    rig.pump()
+    rig.tick()
+    echo = [v for v in rig.api.of_type("PARAM_VALUE", rig.api.drain())
+            if v.param_id == "SYS_FAILURE_EN"]
+    assert echo and decode_value(echo[-1].param_value, INT32) == 1
+    assert store.get("SYS_FAILURE_EN") == 1
+    # the GCS hears the change too (PARAM_SET is answered with a broadcast)
+    assert any(v.param_id == "SYS_FAILURE_EN" for v in rig.gcs.of_type("PARAM_VALUE",
+                                                                        rig.gcs.drain()))
+
+
+def test_timesync_and_system_time_carry_simulation_time(rig):
+    rig.tick(250)
+    rig.api.send(M.MAVLink_timesync_message(0, 123456789))
+    rig.pump()
+    msgs = rig.api.drain()
+    (ts,) = rig.api.of_type("TIMESYNC", msgs)
+    assert ts.ts1 == 123456789 and ts.tc1 == rig.vehicle.time_us * 1000
+    st = rig.api.of_type("SYSTEM_TIME", rig.api.inbox)[-1]
+    assert st.time_boot_ms <= rig.vehicle.time_us // 1000
+    assert st.time_unix_usec - st.time_boot_ms * 1000 == pytest.approx(
+        rig.server.start_unix_us, abs=1000)
+
+
+def test_ping_is_answered(rig):
+    rig.gcs.send(M.MAVLink_ping_message(42, 7, 0, 0))
+    rig.pump()
+    (p,) = rig.gcs.of_type("PING", rig.gcs.drain())
+    assert (p.time_usec, p.seq, p.target_system, p.target_component) == (42, 7, 255, 190)
