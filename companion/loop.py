@@ -244,6 +244,10 @@ class CompanionLoop:
             self.controller = CascadeController(self.af, s, self._tick_s)
             if isinstance(old, CascadeController):
                 self.controller.int_N = old.int_N.copy()
+                self.controller.ref_offset_N = old.ref_offset_N.copy()
+            elif frame.target is not None and np.all(np.isfinite(frame.target.pos_N_m)):
+                self.controller.ref_offset_N = self.ekf.pos_N_m - np.asarray(
+                    frame.target.pos_N_m, float)
         self._released = False
         if self.state not in ("landing",):
             self.state = "overriding"

@@ -127,17 +127,23 @@ class CascadeController:
         self.tau = af.motor.time_constant_s
         self.k_att = attitude_gains(self.tau)
         self.k_yaw = np.array([4.0, 3.0])  # heading PD (rad/s² per rad, per rad/s)
-        self.k_pos = position_gains()
+        self.k_pos = position_gains(max_int_m_s=0.8, max_pos_m=0.25, max_vel_m_s=0.8,
+                                    max_acc_m_s2=3.0)
         self.k_z = position_gains(max_int_m_s=0.3, max_pos_m=0.08, max_vel_m_s=0.4,
                                   max_acc_m_s2=5.0)
         self.int_N = np.zeros(3)
         self.max_tilt_rad = math.radians(35.0)
-        self.max_acc_h = 4.0
+        self.max_acc_h = 3.0
+        # bumpless transfer: the estimate's offset from the path when the override starts
+        # (the autopilot was flying the path on its own estimate) fades out over offset_tau_s
+        self.ref_offset_N = np.zeros(3)
+        self.offset_tau_s = 1.5
 
     # ------------------------------------------------------------------ pieces
     def _desired_accel(self, x: ControlInput) -> np.ndarray:
         dt = self.tick_s
-        ep = x.pos_ref_N_m - x.pos_N_m
+        self.ref_offset_N *= math.exp(-dt / self.offset_tau_s)
+        ep = x.pos_ref_N_m + self.ref_offset_N - x.pos_N_m
         ev = x.vel_ref_N_m_s - x.vel_N_m_s
         if self.s.descend:
             ep[2] = 0.0
@@ -180,7 +186,7 @@ class CascadeController:
         if x.omega_pred_rpm is not None:
             u_now = np.asarray(x.omega_pred_rpm, float) ** 2
             M_now = self.B[0:3] @ np.where(self.alloc.running, u_now, 0.0)
-            a_now = self.Jinv @ (M_now - np.cross(om, self.J @ om))
+            a_now = self.Jinv @ (M_now - _cross(om, self.J @ om))
         else:
             a_now = np.zeros(3)
         k = self.k_att
@@ -191,7 +197,7 @@ class CascadeController:
         phi = -r * (self.tau + 0.5 * self.tick_s)
         c, sn = math.cos(phi), math.sin(phi)
         alpha[0], alpha[1] = c * alpha[0] - sn * alpha[1], sn * alpha[0] + c * alpha[1]
-        M = self.J @ alpha + np.cross(om, self.J @ om)
+        M = self.J @ alpha + _cross(om, self.J @ om)
         ym = self.s.yaw_mode
         if ym == "held" and math.isfinite(x.yaw_ref_rad):
             yaw = math.atan2(R[1, 0], R[0, 0])
@@ -216,3 +222,8 @@ class CascadeController:
         return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=res.achieved,
                              saturation=sat, tilt_err_rad=float(math.hypot(e_B[0], e_B[1])),
                              info={"a_N": a_N})
+
+
+def _cross(a, b) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])

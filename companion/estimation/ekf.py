@@ -66,6 +66,10 @@ class EkfConfig:
     init_vel_sigma_m_s: float = 0.5
     init_tilt_sigma_rad: float = math.radians(2.0)
     init_yaw_sigma_rad: float = math.radians(10.0)
+    # the barometer is the height reference (as PX4's EKF2 by default): its offset from the
+    # home altitude is known to a few decimetres, GPS height (which drifts) corrects it slowly
+    init_baro_bias_sigma_m: float = 0.3
+    gps_vertical_sigma_m: float = 3.0
     converged_pos_sigma_m: float = 0.5
     converged_vel_sigma_m_s: float = 0.2
     converged_att_sigma_rad: float = math.radians(2.0)
@@ -118,7 +122,10 @@ class ErrorStateEkf:
         self._q_ba = max(s.imu.accel_bias_random_walk_m_s3_rthz, 1e-5) ** 2
         self._q_bb = max(s.baro.bias_random_walk_m_rthz, 1e-4) ** 2
         gh = s.gps.horizontal_noise_m ** 2 + s.gps.drift_sigma_m ** 2
-        gv = s.gps.vertical_noise_m ** 2 + s.gps.drift_sigma_m ** 2
+        # GPS height drifts (Gauss-Markov, minutes): with the barometer as the height reference
+        # it only corrects the baro offset slowly, so its variance is taken large
+        gv = max(s.gps.vertical_noise_m ** 2 + s.gps.drift_sigma_m ** 2,
+                 self.cfg.gps_vertical_sigma_m ** 2)
         self._R_gps_pos = np.diag([gh, gh, gv])
         self._R_gps_vel = np.eye(3) * max(s.gps.velocity_noise_m_s, 0.02) ** 2
         self._R_baro = np.array([[max(s.baro.noise_m, 0.02) ** 2]])
@@ -207,7 +214,7 @@ class ErrorStateEkf:
                                                       1e-3) ** 2
         P[IBA:IBA + 3, IBA:IBA + 3] = np.eye(3) * max(2 * s.imu.accel_bias_initial_m_s2,
                                                       1e-2) ** 2
-        P[IBB, IBB] = 1.0 ** 2
+        P[IBB, IBB] = self.cfg.init_baro_bias_sigma_m ** 2
         self.kf.P = P
         self.kf.x = np.zeros((N_ERR, 1))
         self.b_baro = 0.0
@@ -423,8 +430,6 @@ class ErrorStateEkf:
         Rp = self._R_gps_pos.copy()
         if math.isfinite(gps.eph_m) and gps.eph_m > 0:
             Rp[0, 0] = Rp[1, 1] = max(Rp[0, 0], gps.eph_m ** 2)
-        if math.isfinite(gps.epv_m) and gps.epv_m > 0:
-            Rp[2, 2] = max(Rp[2, 2], gps.epv_m ** 2)
         reject_long = (self._gps_reject_since_us >= 0 and
                        now_us - self._gps_reject_since_us > self.cfg.gps_reset_s * 1e6)
         if reject_long:

@@ -43,9 +43,53 @@ import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.effectiveness import hover_effectiveness
+from hexcore.jit import njit
 from hexcore.messages import MOTOR_STOP
 
-__all__ = ["DetectorConfig", "Detection", "FailureDetector", "MotorModel", "commands_to_rpm"]
+__all__ = ["DetectorConfig", "Detection", "FailureDetector", "MotorModel", "commands_to_rpm",
+           "glr_bank"]
+
+
+@njit
+def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table):
+    """Best GLR statistic and loss estimate per motor over the sliding windows.
+
+    ``r_ring`` (Kmax, 4) residuals and ``sig_ring`` (Kmax, 4, n) signatures, newest at
+    ``head − 1``; ``sd_table[K − 1]`` the 1σ of a K-tick window sum per row. For each window K
+    the loss estimate of motor i is η = (s̃ᵢ·z̃)/(s̃ᵢ·s̃ᵢ) and the statistic g = (s̃ᵢ·z̃)²/(s̃ᵢ·s̃ᵢ)
+    for η > 0 (a loss), else 0; the window with the largest g wins.
+    """
+    kmax = r_ring.shape[0]
+    n = sig_ring.shape[2]
+    g_best = np.zeros(n)
+    eta_best = np.zeros(n)
+    for wi in range(windows.shape[0]):
+        K = windows[wi]
+        if K > filled:
+            break
+        z = np.zeros(4)
+        s = np.zeros((4, n))
+        for j in range(K):
+            idx = (head - 1 - j) % kmax
+            for row in range(4):
+                z[row] += r_ring[idx, row] - dist[row]
+                for i in range(n):
+                    s[row, i] += sig_ring[idx, row, i]
+        for i in range(n):
+            num = 0.0
+            den = 0.0
+            for row in range(4):
+                sd = sd_table[K - 1, row]
+                st = s[row, i] / sd
+                num += st * z[row] / sd
+                den += st * st
+            if den > 1e-12:
+                eta = num / den
+                g = num * num / den if eta > 0.0 else 0.0
+                if g > g_best[i]:
+                    g_best[i] = g
+                    eta_best[i] = eta
+    return g_best, eta_best
 
 
 def commands_to_rpm(af: Airframe, command: np.ndarray) -> np.ndarray:
@@ -151,6 +195,9 @@ class FailureDetector:
         sa = imu.accel_noise_density_m_s2_rthz * math.sqrt(imu.rate_hz)
         self._sg, self._sa = sg, sa
         self._Kmax = max(self.cfg.windows)
+        self._windows = np.array(sorted(self.cfg.windows), dtype=np.int64)
+        self._sd_dt = -1.0
+        self._sd = np.zeros((self._Kmax, 4))
         self._r = np.zeros((self._Kmax, 4))
         self._sig = np.zeros((self._Kmax, 4, n))
         self._filled = 0
@@ -214,7 +261,7 @@ class FailureDetector:
         wdt = w * dt_all
         imp = wdt @ u_all  # (n,) weighted rpm²·s
         om = 0.5 * (gyro_mean_B + self._prev_omega)
-        gyro_term = np.cross(om, self.J @ om) * float(np.sum(wdt))
+        gyro_term = _cross(om, self.J @ om) * float(np.sum(wdt))
         r = np.empty(4)
         r[0:3] = self.J @ (gyro_mean_B - self._prev_omega) - (self.B_rot @ imp - gyro_term)
         T_dt = float(np.sum(dts))
@@ -255,6 +302,12 @@ class FailureDetector:
         s = self._sig[idx].sum(axis=0)
         return z, s
 
+    def _sd_table(self, dt: float) -> np.ndarray:
+        if self._sd_dt != dt:
+            self._sd_dt = dt
+            self._sd = np.array([self._sigma(K, dt) for K in range(1, self._Kmax + 1)])
+        return self._sd
+
     def _sigma(self, K: int, dt: float) -> np.ndarray:
         c = self.cfg
         Jd = np.diag(self.J)
@@ -263,33 +316,12 @@ class FailureDetector:
         acc_var = K * (self.m * self._sa / 2.0 * dt) ** 2 + (K * dt * c.mismatch_thrust_N) ** 2
         return np.sqrt(np.concatenate([gyro_var + mm, [acc_var]]))
 
-    def _glr(self, K: int, dt: float):
-        z, s = self._window(K)
-        sd = self._sigma(K, dt)
-        zt = z / sd
-        st_ = s / sd[:, None]
-        num = st_.T @ zt  # (n,)
-        den = np.einsum("ij,ij->j", st_, st_)
-        eta = np.zeros(self.n)
-        g = np.zeros(self.n)
-        ok = den > 1e-12
-        eta[ok] = num[ok] / den[ok]
-        g[ok] = np.where(eta[ok] > 0, num[ok] ** 2 / den[ok], 0.0)
-        return g, eta
-
     def _test(self, time_us: int, dt: float) -> list[Detection]:
         c = self.cfg
         st = self.state
         out: list[Detection] = []
-        g_best = np.zeros(self.n)
-        eta_best = np.zeros(self.n)
-        for K in c.windows:
-            if K > self._filled:
-                break
-            g, eta = self._glr(K, dt)
-            better = g > g_best
-            g_best = np.where(better, g, g_best)
-            eta_best = np.where(better, eta, eta_best)
+        g_best, eta_best = glr_bank(self._r, self._sig, self._head, self._filled,
+                                    self._windows, self._dist, self._sd_table(dt))
         self.last_g, self.last_eta = g_best, eta_best
         for m in list(self._tracking):
             out += self._track(time_us, m, dt)
@@ -378,3 +410,8 @@ class FailureDetector:
             if self.effectiveness[i] > 0:
                 out.append(self._declare(time_us, int(i) + 1, 0.0, float("inf"), "rpm", True))
         return out
+
+
+def _cross(a, b) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
