@@ -41,6 +41,7 @@ from mission.common import (
     DEFAULT_CONNECT,
     MissionAborted,
     VehicleWatch,
+    cancel_tasks,
     connect,
     quiet_mavsdk_logs,
     wait_until_ready,
@@ -252,6 +253,8 @@ class CircleMission:
         self._progress_rad = 0.0
         self._last_az = None
         self._circling = False
+        self._done = False
+        self._done_law = False
 
     # -- helpers
     def _t(self) -> float:
@@ -306,7 +309,7 @@ class CircleMission:
 
     async def _status_lines(self):
         comp_seen = None
-        while True:
+        while not self._done:
             await asyncio.sleep(1.0)
             s = self.watch.pos
             if s is None:
@@ -419,11 +422,8 @@ class CircleMission:
                 self.result.outcome, self.result.reason = "aborted", f"{type(e).__name__}: {e}"
                 self.event(f"mission aborted: {type(e).__name__}: {e}")
         finally:
-            for t in tasks:
-                t.cancel()
-            for t in tasks:
-                with contextlib.suppress(asyncio.CancelledError, Exception):
-                    await t
+            self._done = True
+            await cancel_tasks(tasks)
             if self.watch is not None:
                 await self.watch.stop()
                 self.result.texts = list(self.watch.texts)
@@ -519,8 +519,10 @@ class CircleMission:
 
         period = 1.0 / self.o.law_rate_hz
         next_t = -math.inf
-        while True:
+        while not (self._done or self._done_law):
             s = await self.watch.wait_sample()
+            if self._done_law:
+                break
             if s.t_s < next_t:
                 continue
             next_t = s.t_s + period
@@ -531,11 +533,31 @@ class CircleMission:
             await self._offboard.set_velocity_ned(
                 VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), math.degrees(sp.yaw_rad)))
 
-    async def _stop_offboard(self) -> None:
+    async def _stop_offboard(self, decel_m_s2: float = 1.5) -> None:
+        """Brake to a hover in offboard (a ramp at ``decel_m_s2``), then leave offboard.
+
+        Leaving offboard at speed would hand the autopilot a position hold at 3 m/s, which
+        it brakes much harder than this ramp.
+        """
+        from mavsdk.asyncio.plugins.offboard import VelocityNedYaw
+
+        self._done_law = True
         f = getattr(self, "follower", None)
         if f is not None:
             self.result.follower_stats = {"updates": f.updates, "rejected": f.rejected,
                                           "restarts": f.restarts}
+        v0 = self.watch.pos.vel_N_m_s.copy()
+        v0[2] = 0.0
+        yaw = float(self.watch.euler_deg[2])
+        ramp_s = float(np.linalg.norm(v0)) / decel_m_s2
+        t0 = self._t()
+        while True:
+            k = max(0.0, 1.0 - (self._t() - t0) / ramp_s) if ramp_s > 0 else 0.0
+            await self._offboard.set_velocity_ned(
+                VelocityNedYaw(float(k * v0[0]), float(k * v0[1]), 0.0, yaw))
+            if self._t() - t0 > ramp_s + 1.0:
+                break
+            await self.watch.wait_sample()
         with contextlib.suppress(Exception):
             await self._offboard.stop()
 

@@ -97,7 +97,8 @@ async def wait_until_ready(telemetry, timeout_s: float = 30.0) -> None:
                 return
 
     try:
-        await asyncio.wait_for(_wait(), timeout_s)
+        async with asyncio.timeout(timeout_s):
+            await _wait()
     except TimeoutError:
         missing = []
         if last is None:
@@ -111,6 +112,15 @@ async def wait_until_ready(telemetry, timeout_s: float = 30.0) -> None:
                 missing.append("armable")
         raise MissionAborted(f"vehicle not ready after {timeout_s:g} s: missing "
                              + ", ".join(missing)) from None
+
+
+async def cancel_tasks(tasks, timeout_s: float = 3.0) -> None:
+    """Cancel background tasks and wait (bounded) for them to finish."""
+    tasks = [t for t in tasks if not t.done()]
+    for t in tasks:
+        t.cancel()
+    if tasks:
+        await asyncio.wait(tasks, timeout=timeout_s)
 
 
 # --------------------------------------------------------------------------- state watch
@@ -183,11 +193,7 @@ class VehicleWatch:
             self._tasks.append(asyncio.create_task(coro))
 
     async def stop(self) -> None:
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await t
+        await cancel_tasks(self._tasks)
         self._tasks.clear()
 
     def on_sample(self, fn) -> None:
@@ -202,7 +208,10 @@ class VehicleWatch:
         fut = asyncio.get_running_loop().create_future()
         self._waiters.append(fut)
         try:
-            return await asyncio.wait_for(fut, stall_s)
+            # asyncio.timeout, not wait_for: in 3.11 wait_for can swallow a cancellation that
+            # races with the future completing, which leaves a cancelled task running.
+            async with asyncio.timeout(stall_s):
+                return await fut
         except TimeoutError:
             raise MissionAborted(f"no telemetry from the vehicle for {stall_s:g} s "
                                  "(wall clock): plant stopped or link lost") from None
@@ -213,7 +222,8 @@ class VehicleWatch:
     async def heartbeat_type(self, timeout_s: float = 5.0) -> int | None:
         """MAV_TYPE of the autopilot's heartbeat (None if none arrives in time)."""
         with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._heartbeat.wait(), timeout_s)
+            async with asyncio.timeout(timeout_s):
+                await self._heartbeat.wait()
         return self.mav_type
 
     async def sleep_sim(self, duration_s: float, stall_s: float = 5.0) -> None:

@@ -28,6 +28,10 @@ from mission.scoring import Event, Track
 
 COMPANION_COMPID = 191
 
+#: Fault kinds the plant logs; a record whose ``kind`` is one of these (with a motor) is a
+#: fault whose own ``kind`` field overwrote the event kind when the data was flattened.
+_FAULT_KINDS = ("off", "partial", "stuck", "slow")
+
 
 class LogError(HexftcError):
     """A log file is missing or unreadable."""
@@ -91,6 +95,8 @@ def read_events(directory: str | Path) -> tuple[list[Event], int]:
     """``events.jsonl`` → (events sorted by time, lines skipped).
 
     Each line is ``{"t_s": …, "kind": …, <data>}``; the data keys become ``Event.data``.
+    A fault record flattened as ``{"kind": "off", "motor": 1, …}`` (its data's ``kind``
+    replacing the event's) is read back as kind ``fault`` with ``type`` ``off``.
     """
     path = Path(directory) / "events.jsonl"
     out, skipped = [], 0
@@ -109,6 +115,9 @@ def read_events(directory: str | Path) -> tuple[list[Event], int]:
             if not math.isfinite(t):
                 skipped += 1
                 continue
+            if kind in _FAULT_KINDS and "motor" in d:
+                d["type"] = kind
+                kind = "fault"
             out.append(Event(t, kind, d))
     out.sort(key=lambda e: e.t_s)
     return out, skipped

@@ -230,7 +230,7 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
         else:
             td_speed = touchdown_speed_m_s(track, touch.t_s)
 
-    max_tilt = float(np.max(tilt)) if tilt.size else math.nan
+    max_tilt = float(np.nanmax(tilt)) if np.any(np.isfinite(tilt)) else math.nan
     tipped = bool(np.any(tilt >= cfg.crash_tilt_deg))
     crashed = crash_s is not None or tipped or (td_speed is not None and td_speed > cfg.max_touchdown_m_s)
     survived = (not crashed) and touch_s is not None
@@ -260,7 +260,7 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
         alt_excursion_before_m=_maxabs(alt[mb]),
         alt_excursion_after_m=_maxabs(alt[ma]),
         max_tilt_deg=max_tilt,
-        max_tilt_after_fault_deg=float(np.max(tilt[mtilt_after])) if np.any(mtilt_after) else math.nan,
+        max_tilt_after_fault_deg=(float(np.nanmax(tilt[mtilt_after])) if np.any(np.isfinite(tilt[mtilt_after])) else math.nan),
         recovered_s=recovered,
         time_to_recover_s=None if recovered is None else float(recovered - fault_s),
         touchdown_s=touch_s,

@@ -89,9 +89,11 @@ def test_companion_status_from_a_tlog(tmp_path):
 def test_events_with_bad_lines_are_skipped(tmp_path):
     (tmp_path / "events.jsonl").write_text(
         json.dumps({"t_s": 2.0, "kind": "crash"}) + "\n{not json\n"
-        + json.dumps({"t_s": 1.0, "kind": "fault", "motor": 2}) + "\n" + json.dumps({"kind": "x"}) + "\n")
+        + json.dumps({"t_s": 1.0, "kind": "fault", "motor": 2}) + "\n" + json.dumps({"kind": "x"}) + "\n"
+        + json.dumps({"t_s": 3.0, "kind": "off", "motor": 1, "source": "command"}) + "\n")
     ev, bad = read_events(tmp_path)
-    assert bad == 2 and [e.kind for e in ev] == ["fault", "crash"] and ev[0].data == {"motor": 2}
+    assert bad == 2 and [e.kind for e in ev] == ["fault", "crash", "fault"] and ev[0].data == {"motor": 2}
+    assert ev[2].data == {"motor": 1, "source": "command", "type": "off"}
 
 
 def test_mission_telemetry(tmp_path):

@@ -1,0 +1,524 @@
+"""``hexftc run``: the main job, what ``make run`` calls.
+
+Flies seed 004's circle twice, each time with the plant, the companion and the mission as
+separate processes on loopback:
+
+1. **with the companion**: ``hexftc plant --lockstep`` + ``hexftc companion`` +
+   ``python -m mission.circle`` (motor 1 fails half-way round by default);
+2. **baseline**: the same scenario without the companion, which the plant's own controller
+   cannot survive.
+
+It shows progress while they fly (one line per second and per event), stops every process
+cleanly (also on Ctrl-C), and writes ``runs/<timestamp>/``: ``report.html`` with both
+flights side by side, ``summary.json`` with their scores, and per flight the plant's
+``flight.tlog``, ``truth.csv``/``events.jsonl``, the mission's ``mission.json`` /
+``telemetry.csv`` and each process's log. A fresh companion-link signing key is made for
+every run (0600 file in the run directory, removed at the end, never printed).
+
+Exit status: 0 only if the flight with the companion survived; 1 otherwise; 2 bad input or
+a process that would not start; 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import queue
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from hexcore.errors import ConfigError, HexftcError
+
+PLANT_READY = "hexftc plant ready"
+COMPANION_READY = "hexftc companion ready"
+
+
+class StartupError(HexftcError):
+    """A process of the run did not start or did not become ready."""
+
+
+# --------------------------------------------------------------------------- options
+def configure(name: str, parser: argparse.ArgumentParser) -> None:
+    m = parser.add_argument_group("scenario (seed 004's circle; defaults are its case)")
+    m.add_argument("--follower", choices=("orbit", "offboard"), default="orbit",
+                   help="orbit: the autopilot's DO_ORBIT; offboard: seed 004's law (default orbit)")
+    m.add_argument("--radius", type=float, default=10.0, help="circle radius, m (default 10)")
+    m.add_argument("--speed", type=float, default=3.0, help="tangential speed, m/s (default 3)")
+    m.add_argument("--altitude", type=float, default=20.0, help="circle height, m (default 20)")
+    m.add_argument("--yaw", default="0", help="yaw: degrees, 'center' or 'tangent' (default 0)")
+    m.add_argument("--direction", choices=("cw", "ccw"), default="cw", help="default cw")
+    m.add_argument("--laps", type=float, default=1.0, help="laps (default 1)")
+    m.add_argument("--fail-motor", type=int, default=1, metavar="N",
+                   help="motor that fails (default 1; 0 for no failure)")
+    m.add_argument("--fail-at", type=float, default=None, metavar="S",
+                   help="failure time after the circle starts, simulation s (default half a lap)")
+    m.add_argument("--fail-type", choices=("off", "stuck", "slow"), default="off")
+    m.add_argument("--start-offset", type=float, default=0.0, metavar="M",
+                   help="home this far outside the circle (default 0)")
+    m.add_argument("--force", action="store_true", help="fly a circle that breaks the speed bound")
+    p = parser.add_argument_group("plant and run")
+    p.add_argument("--airframe", default="hex-seed000", help="airframe (default hex-seed000)")
+    p.add_argument("--seed", type=int, default=0, help="plant random seed (default 0)")
+    p.add_argument("--wind", default=None, metavar="SPEC", help="wind, as hexftc plant --wind")
+    p.add_argument("--speed-factor", type=float, default=4.0,
+                   help="simulation speed over wall clock (default 4)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the flight without companion")
+    p.add_argument("--runs-dir", default="runs", help="where run directories go (default runs)")
+    p.add_argument("--gcs-port", type=int, default=14550,
+                   help="the plant's GCS link sends here, for QGroundControl/MAVProxy (default 14550)")
+    p.add_argument("--flight-timeout", type=float, default=300.0, metavar="S",
+                   help="wall-clock limit per flight (default 300)")
+
+
+@dataclass
+class RunOptions:
+    mission_argv: list[str]
+    circle: object
+    fail_motor: int | None
+    speed_factor: float
+    baseline: bool
+    runs_dir: Path
+    airframe: str
+    seed: int
+    wind: str | None
+    gcs_port: int
+    flight_timeout_s: float
+    mission_opts: object = None
+
+
+def _options(args: argparse.Namespace) -> RunOptions:
+    from mission.circle import CircleOptions, validate
+
+    if not (math.isfinite(args.speed_factor) and 0.2 <= args.speed_factor <= 20):
+        raise ConfigError(f"--speed-factor must be in [0.2, 20] (got {args.speed_factor:g})")
+    if not 1 <= args.gcs_port <= 65535:
+        raise ConfigError(f"--gcs-port must be a UDP port (got {args.gcs_port})")
+    if not (math.isfinite(args.flight_timeout) and args.flight_timeout > 10):
+        raise ConfigError("--flight-timeout must be > 10 s")
+    fail = None if args.fail_motor == 0 else args.fail_motor
+    if fail is None and args.fail_at is not None:
+        raise ConfigError("--fail-at needs a failing motor (--fail-motor N, N > 0)")
+    mo = validate(CircleOptions(
+        radius_m=args.radius, speed_m_s=args.speed, altitude_m=args.altitude, yaw=args.yaw,
+        clockwise=args.direction == "cw", follower=args.follower, fail_motor=fail,
+        fail_at_s=args.fail_at, fail_type=args.fail_type, laps=args.laps,
+        start_offset_m=args.start_offset, airframe=args.airframe, force=args.force))
+    argv = ["--radius", repr(mo.radius_m), "--speed", repr(mo.speed_m_s),
+            "--altitude", repr(mo.altitude_m), "--yaw", mo.yaw,
+            "--direction", "cw" if mo.clockwise else "ccw", "--follower", mo.follower,
+            "--laps", repr(mo.laps), "--start-offset", repr(mo.start_offset_m),
+            "--airframe", mo.airframe]
+    if fail is not None:
+        argv += ["--fail-motor", str(fail), "--fail-at", repr(mo.fail_at_s),
+                 "--fail-type", mo.fail_type]
+    if mo.force:
+        argv.append("--force")
+    return RunOptions(argv, mo.circle, fail, args.speed_factor, not args.no_baseline,
+                      Path(args.runs_dir), args.airframe, args.seed, args.wind, args.gcs_port,
+                      args.flight_timeout, mo)
+
+
+# --------------------------------------------------------------------------- processes
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Proc:
+    """A child process whose merged output goes to a log file and a line queue."""
+
+    def __init__(self, name: str, cmd: list[str], log_path: Path, lines: queue.Queue):
+        self.name = name
+        self.cmd = cmd
+        self.log_path = log_path
+        self._lines = lines
+        self._log = open(log_path, "w", buffering=1)  # noqa: SIM115
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        try:
+            self.p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, text=True, bufsize=1, env=env,
+                                      start_new_session=True)
+        except OSError as e:
+            self._log.close()
+            raise StartupError(f"cannot start {name}: {e}") from None
+        self.ready = threading.Event()
+        self._t = threading.Thread(target=self._pump, daemon=True)
+        self._t.start()
+
+    def _pump(self):
+        for line in self.p.stdout:
+            line = line.rstrip("\n")
+            self._log.write(line + "\n")
+            self._lines.put((self.name, line))
+        self._lines.put((self.name, None))
+
+    @property
+    def returncode(self) -> int | None:
+        return self.p.poll()
+
+    def stop(self, grace_s: float = 8.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL; returns the exit status."""
+        for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if self.p.poll() is not None:
+                break
+            try:
+                self.p.send_signal(sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.p.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        self._t.join(timeout=2.0)
+        if not self._log.closed:
+            self._log.close()
+        return self.p.poll()
+
+
+@dataclass
+class Flight:
+    key: str  # "companion" | "baseline"
+    label: str
+    directory: Path
+    mission_rc: int | None = None
+    wall_s: float = 0.0
+    procs: dict = field(default_factory=dict)
+    exit_codes: dict = field(default_factory=dict)
+    error: str = ""
+
+
+class Display:
+    """Forwards the children's lines worth seeing; everything goes to the logs anyway."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stdout
+        self.lock = threading.Lock()
+
+    def say(self, prefix: str, text: str) -> None:
+        with self.lock:
+            print(f"[{prefix:<9}] {text}", file=self.stream, flush=True)
+
+    def child_line(self, flight: str, name: str, line: str) -> None:
+        if name == "mission":
+            if line.startswith("mavsdk debug") or line.startswith("mavsdk info"):
+                return
+            self.say(flight, line)
+        elif name == "plant":
+            low = line.lower()
+            if line.startswith(PLANT_READY):
+                self.say(flight, "plant ready: " + line.split(":", 1)[1].strip())
+            elif any(k in low for k in ("fault", "crash", "touchdown", "override", "error",
+                                        "traceback", "stopped at", "dropped")):
+                self.say(flight, "plant: " + line.removeprefix("hexftc plant: "))
+        elif name == "companion":
+            low = line.lower()
+            if line.startswith(COMPANION_READY):
+                self.say(flight, "companion ready: " + line.split(":", 1)[-1].strip())
+            elif any(k in low for k in ("error", "traceback", "failed", "detect")):
+                self.say(flight, "companion: " + line.removeprefix("hexftc companion: "))
+
+
+def _write_key(run_dir: Path) -> Path:
+    path = run_dir / "signing.key"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(32) + "\n")
+    return path
+
+
+def _run_dir(base: Path) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"--runs-dir {base}: {e.strerror or e}") from None
+    for i in range(100):
+        d = base / (stamp if i == 0 else f"{stamp}-{i + 1}")
+        try:
+            d.mkdir()
+            return d
+        except FileExistsError:
+            continue
+    raise ConfigError(f"{base}: cannot make a run directory")
+
+
+def _wait_ready(proc: Proc, marker: str, timeout_s: float, lines: queue.Queue,
+                display: Display, flight: str) -> None:
+    """Drain lines until ``marker`` appears from ``proc``; StartupError on exit or timeout."""
+    t_end = time.monotonic() + timeout_s
+    while True:
+        left = t_end - time.monotonic()
+        if left <= 0:
+            raise StartupError(f"{proc.name} not ready after {timeout_s:g} s "
+                               f"(see {proc.log_path})")
+        try:
+            name, line = lines.get(timeout=min(left, 0.5))
+        except queue.Empty:
+            if proc.returncode is not None:
+                raise StartupError(f"{proc.name} exited with status {proc.returncode} before "
+                                   f"it was ready (see {proc.log_path})") from None
+            continue
+        if line is None:
+            if name == proc.name:
+                proc.p.wait(5)
+                raise StartupError(f"{proc.name} exited with status {proc.returncode} before "
+                                   f"it was ready (see {proc.log_path})")
+            continue
+        display.child_line(flight, name, line)
+        if name == proc.name and line.startswith(marker):
+            return
+
+
+def fly(flight: Flight, o: RunOptions, key: Path, display: Display) -> Flight:
+    """Start plant (+ companion) + mission for one flight, wait for the mission, stop all."""
+    py = sys.executable
+    d = flight.directory
+    d.mkdir(parents=True, exist_ok=True)
+    api, comp = free_udp_port(), free_udp_port()
+    lines: queue.Queue = queue.Queue()
+    with_companion = flight.key == "companion"
+    plant_cmd = [py, "-m", "hexftc.cli", "plant", "--airframe", o.airframe, "--seed", str(o.seed),
+                 "--api-port", str(api), "--gcs-port", str(o.gcs_port),
+                 "--companion-bind", "127.0.0.1", "--companion-port", str(comp),
+                 "--signing-key", str(key), "--speed-factor", repr(o.speed_factor),
+                 "--tlog", str(d / "flight.tlog"), "--truth-log", str(d),
+                 "--stats-json", str(d / "plant_stats.json")]
+    if with_companion:
+        plant_cmd.append("--lockstep")
+    if o.wind:
+        plant_cmd += ["--wind", o.wind]
+    t0 = time.monotonic()
+    try:
+        flight.procs["plant"] = Proc("plant", plant_cmd, d / "plant.log", lines)
+        _wait_ready(flight.procs["plant"], PLANT_READY, 60.0, lines, display, flight.key)
+        if with_companion:
+            comp_cmd = [py, "-m", "hexftc.cli", "companion", "--airframe", o.airframe,
+                        "--connect", f"udpout:127.0.0.1:{comp}", "--signing-key", str(key)]
+            flight.procs["companion"] = Proc("companion", comp_cmd, d / "companion.log", lines)
+            _wait_ready(flight.procs["companion"], COMPANION_READY, 120.0, lines, display,
+                        flight.key)
+        mission_cmd = [py, "-m", "mission.circle", "--connect", f"udpin://127.0.0.1:{api}",
+                       "--report", str(d), "--timeout", "20", *o.mission_argv]
+        flight.procs["mission"] = m = Proc("mission", mission_cmd, d / "mission.log", lines)
+        t_end = time.monotonic() + o.flight_timeout_s
+        mission_done = False
+        while not mission_done:
+            try:
+                name, line = lines.get(timeout=0.5)
+            except queue.Empty:
+                name, line = None, None
+            if line is not None:
+                display.child_line(flight.key, name, line)
+            elif name == "mission":
+                mission_done = True
+            for pname in ("plant", "companion"):
+                p = flight.procs.get(pname)
+                if p is not None and p.returncode is not None and not mission_done:
+                    flight.error = f"{pname} exited with status {p.returncode} mid-flight"
+                    display.say(flight.key, flight.error + f" (see {p.log_path})")
+                    mission_done = True
+            if time.monotonic() > t_end:
+                flight.error = f"flight timed out after {o.flight_timeout_s:g} s wall clock"
+                display.say(flight.key, flight.error)
+                break
+        if not mission_done:
+            m.stop()
+        else:
+            m.p.wait(10)
+        flight.mission_rc = m.returncode
+    finally:
+        for pname in ("mission", "companion", "plant"):
+            p = flight.procs.get(pname)
+            if p is not None:
+                flight.exit_codes[pname] = p.stop()
+        # Drain what the children said last (the plant's summary).
+        while True:
+            try:
+                name, line = lines.get_nowait()
+            except queue.Empty:
+                break
+            if line is not None:
+                display.child_line(flight.key, name, line)
+        flight.wall_s = time.monotonic() - t0
+    return flight
+
+
+# --------------------------------------------------------------------------- scoring
+def score(flight: Flight, o: RunOptions):
+    """(FlightData, extra dict) for one flown flight, from its logs."""
+    from hexftc.report import FlightData
+    from mission.logs import (
+        LogError,
+        companion_status_from_events,
+        read_companion_status,
+        read_events,
+        read_mission_telemetry,
+        read_truth,
+    )
+    from mission.scoring import Timeline, score_flight
+
+    d = flight.directory
+    extra: dict = {"wall_s": round(flight.wall_s, 2), "mission_exit": flight.mission_rc,
+                   "exit_codes": flight.exit_codes, "error": flight.error}
+    try:
+        mission = json.loads((d / "mission.json").read_text())
+    except (OSError, ValueError):
+        mission = {}
+    extra["mission_outcome"] = mission.get("outcome")
+    extra["mission_reason"] = mission.get("reason")
+    tl = mission.get("timeline_s") or {}
+    track, skipped = read_truth(d)
+    events, bad = read_events(d)
+    extra["truth_rows_skipped"] = skipped
+    extra["event_lines_skipped"] = bad
+    if "circle_start_s" not in tl:
+        raise LogError(f"{flight.label}: the mission never reached the circle "
+                       f"({mission.get('outcome', 'no mission.json')}: {mission.get('reason', '')})")
+    end = tl.get("circle_end_s") or tl.get("lost_s") or float(track.t_s[-1])
+    timeline = Timeline(circle_start_s=tl["circle_start_s"], circle_end_s=end,
+                        takeoff_s=tl.get("takeoff_s", math.nan), land_s=tl.get("land_s", math.nan))
+    comp = None
+    tlog = d / "flight.tlog"
+    if tlog.exists():
+        try:
+            comp = read_companion_status(tlog)
+        except LogError:
+            comp = None
+    if comp is None or (not comp.values and not comp.statustexts):
+        comp = companion_status_from_events(events)
+    det = comp.detection_s if flight.key == "companion" else None
+    s = score_flight(track, o.circle, timeline, events, detection_s=det,
+                     isolated_motors=comp.failed_motors if flight.key == "companion" else [])
+    extra["companion_status_source"] = comp.source
+    fd = FlightData(flight.key, flight.label, track, s, timeline, events=[
+        e for e in events if e.kind != "companion_status"], statustexts=comp.statustexts,
+        telemetry=read_mission_telemetry(d))
+    return fd, extra
+
+
+def _scenario(o: RunOptions, run_dir: Path, argv: list[str]) -> dict:
+    c = o.circle
+    fail = (f"motor {o.fail_motor} {o.mission_opts.fail_type}, {o.mission_opts.fail_at_s:.1f} s "
+            "after the circle starts") if o.fail_motor else "none"
+    return {
+        "title": "seed 004's circle with a motor failure",
+        "started": run_dir.name,
+        "circle": f"radius {c.radius_m:g} m, {c.speed_m_s:g} m/s "
+                  f"({'clockwise' if c.clockwise else 'counter-clockwise'}), {c.altitude_m:g} m "
+                  f"above home, yaw {o.mission_opts.yaw}, {o.mission_opts.laps:g} lap(s)",
+        "follower": o.mission_opts.follower,
+        "failure": fail,
+        "airframe": o.airframe,
+        "plant": f"seed {o.seed}, {o.speed_factor:g}x real time"
+                 + (f", wind {o.wind}" if o.wind else ", no wind"),
+        "command": "hexftc run " + " ".join(argv),
+    }
+
+
+# --------------------------------------------------------------------------- main
+def run(name: str, args: argparse.Namespace) -> int:
+    o = _options(args)
+    display = Display()
+    run_dir = _run_dir(o.runs_dir)
+    key = _write_key(run_dir)
+    argv = sys.argv[2:] if len(sys.argv) > 2 and sys.argv[1] == "run" else []
+    flights = [Flight("companion", "with the companion", run_dir / "companion")]
+    if o.baseline:
+        flights.append(Flight("baseline", "without the companion", run_dir / "baseline"))
+    c = o.circle
+    display.say("run", f"{run_dir}: circle r {c.radius_m:g} m at {c.speed_m_s:g} m/s, follower "
+                       f"{o.mission_opts.follower}, "
+                       + (f"motor {o.fail_motor} fails {o.mission_opts.fail_at_s:.1f} s into the circle"
+                          if o.fail_motor else "no failure")
+                       + f"; plant at {o.speed_factor:g}x; GCS link on udp {o.gcs_port}")
+
+    def _sigterm(_s, _f):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, _sigterm)
+    t0 = time.monotonic()
+    try:
+        for fl in flights:
+            display.say(fl.key, f"--- flight {fl.label} ---")
+            fly(fl, o, key, display)
+    except KeyboardInterrupt:
+        display.say("run", f"interrupted: every process stopped; partial logs in {run_dir}")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        key.unlink(missing_ok=True)
+    wall = time.monotonic() - t0
+    return _finish(run_dir, flights, o, display, argv, wall)
+
+
+def _finish(run_dir: Path, flights: list[Flight], o: RunOptions, display: Display,
+            argv: list[str], wall_s: float) -> int:
+    from hexftc.report import write_report
+    from mission.logs import LogError
+    from mission.scoring import verdict
+
+    data, extras = [], {}
+    for fl in flights:
+        try:
+            fd, extra = score(fl, o)
+        except (LogError, OSError) as e:
+            display.say(fl.key, f"cannot score: {e}")
+            extras[fl.key] = {"error": str(e), "wall_s": round(fl.wall_s, 2)}
+            continue
+        data.append(fd)
+        extras[fl.key] = extra
+    comp = next((d for d in data if d.key == "companion"), None)
+    base = next((d for d in data if d.key == "baseline"), None)
+    ok = comp is not None and comp.scores.survived
+    if comp is not None:
+        headline = verdict(comp.scores, base.scores if base else None)
+    else:
+        headline = "The flight with the companion could not be scored: " + extras.get(
+            "companion", {}).get("error", "unknown error")
+    summary = {
+        "schema": 1,
+        "run": run_dir.name,
+        "ok": ok,
+        "verdict": headline,
+        "scenario": _scenario(o, run_dir, argv),
+        "wall_s": round(wall_s, 2),
+        "flights": {fl.key: {**({} if not any(d.key == fl.key for d in data) else
+                                next(d for d in data if d.key == fl.key).scores.to_dict()),
+                             **extras.get(fl.key, {})} for fl in flights},
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    if data:
+        af_max = None
+        try:
+            from hexcore.airframe import load_airframe
+
+            af_max = load_airframe(o.airframe).motor.omega_max_rpm
+        except HexftcError:
+            pass
+        files = {"summary.json": "scores of both flights"}
+        for fl in flights:
+            for fname, what in (("flight.tlog", "MAVLink log of every link (signatures stripped)"),
+                                ("truth.csv", "plant truth at 100 Hz"),
+                                ("events.jsonl", "plant events"),
+                                ("mission.json", "mission timeline and telemetry scores"),
+                                ("telemetry.csv", "what the mission saw"),
+                                ("plant.log", "plant output"), ("companion.log", "companion output"),
+                                ("mission.log", "mission output")):
+                if (fl.directory / fname).exists():
+                    files[f"{fl.key}/{fname}"] = what
+        write_report(run_dir, data, o.circle, _scenario(o, run_dir, argv), headline, ok,
+                     files=files, omega_max_rpm=af_max)
+    display.say("run", headline)
+    display.say("run", f"report: {run_dir / 'report.html'}  ({wall_s:.0f} s wall clock)")
+    return 0 if ok else 1
