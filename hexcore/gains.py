@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from hexcore.airframe import Airframe
 from hexcore.errors import ConfigError
@@ -125,6 +124,8 @@ def place_seed000(af: Airframe, failed, poles=SEED000_POLES):
 # --------------------------------------------------------------------------- generic
 def place(A, B, poles) -> np.ndarray:
     """``scipy.signal.place_poles`` gain (robust method): eig(A − B K) = poles."""
+    import scipy.signal  # 0.5 s to import: only when asked for
+
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     p = check_poles(poles, A.shape[0])

@@ -29,6 +29,8 @@ All functions are pure: no I/O, no clock, no randomness.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hexcore.airframe import Airframe
@@ -122,14 +124,52 @@ def full_u(af: Airframe, failed, u_remaining_rpm2) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- seed 000 model
-def rotational_rhs(af: Airframe, x, u_rpm2, B6: np.ndarray | None = None) -> np.ndarray:
-    """Seed 000 eq. 2.17: d/dt (ψ, θ, φ, ψ̇, θ̇, φ̇) for squared speeds ``u_rpm2`` (all motors)."""
-    x = np.asarray(x, dtype=float)
+def _euler_accel(I, I_inv, psi_d, theta, theta_d, phi, phi_d, Mx, My, Mz):
+    """(ψ̈, θ̈, φ̈) = Y + Z M in plain floats (the same equations as the matrix forms, ~10× faster).
+
+    ``I``, ``I_inv``: 3×3 nested tuples. Used by the ODE right-hand sides.
+    """
+    st, ct = math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(phi), math.cos(phi)
+    p = phi_d - st * psi_d
+    q = cp * theta_d + sp * ct * psi_d
+    r = -sp * theta_d + cp * ct * psi_d
+    hx = I[0][0] * p + I[0][1] * q + I[0][2] * r
+    hy = I[1][0] * p + I[1][1] * q + I[1][2] * r
+    hz = I[2][0] * p + I[2][1] * q + I[2][2] * r
+    tx = Mx - (q * hz - r * hy)
+    ty = My - (r * hx - p * hz)
+    tz = Mz - (p * hy - q * hx)
+    wx = I_inv[0][0] * tx + I_inv[0][1] * ty + I_inv[0][2] * tz
+    wy = I_inv[1][0] * tx + I_inv[1][1] * ty + I_inv[1][2] * tz
+    wz = I_inv[2][0] * tx + I_inv[2][1] * ty + I_inv[2][2] * tz
+    # subtract Ė η̇, then invert E
+    ax = wx + ct * theta_d * psi_d
+    ay = wy - ((cp * ct * phi_d - sp * st * theta_d) * psi_d - sp * phi_d * theta_d)
+    az = wz - ((-sp * ct * phi_d - cp * st * theta_d) * psi_d - cp * phi_d * theta_d)
+    psi_dd = (sp * ay + cp * az) / ct
+    theta_dd = cp * ay - sp * az
+    phi_dd = ax + st * psi_dd
+    return psi_dd, theta_dd, phi_dd
+
+
+def _inertia_tuples(af: Airframe):
+    I = _inertia(af)
+    return tuple(map(tuple, I)), tuple(map(tuple, np.linalg.inv(I)))
+
+
+def rotational_rhs(af: Airframe, x, u_rpm2, B6: np.ndarray | None = None,
+                   inertia=None) -> np.ndarray:
+    """Seed 000 eq. 2.17: d/dt (ψ, θ, φ, ψ̇, θ̇, φ̇) for squared speeds ``u_rpm2`` (all motors).
+
+    ``inertia``: ``_inertia_tuples(af)`` precomputed, for speed inside an ODE solver.
+    """
     B6 = effectiveness_matrix(af) if B6 is None else B6
-    M_B = B6[0:3] @ np.asarray(u_rpm2, dtype=float)
-    eta, eta_dot = x[0:3], x[3:6]
-    acc = euler_bias_accel(af, eta, eta_dot) + euler_accel_matrix(af, eta) @ M_B
-    return np.concatenate([eta_dot, acc])
+    M = B6[0:3] @ np.asarray(u_rpm2, dtype=float)
+    I, I_inv = _inertia_tuples(af) if inertia is None else inertia
+    _, th, ph, psd, thd, phd = (float(v) for v in x)
+    acc = _euler_accel(I, I_inv, psd, th, thd, ph, phd, float(M[0]), float(M[1]), float(M[2]))
+    return np.array([psd, thd, phd, *acc])
 
 
 def translational_accel_N(af: Airframe, eta, u_rpm2, B6: np.ndarray | None = None) -> np.ndarray:

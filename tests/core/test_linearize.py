@@ -58,6 +58,20 @@ def test_Z_at_level_maps_moments_to_yaw_pitch_roll(hexa):
     assert np.allclose(Z, [[0, 0, 1 / IZZ], [0, 1 / IYY, 0], [1 / IXX, 0, 0]])
 
 
+def test_fast_rhs_equals_the_matrix_forms_Y_and_Z(hexa):
+    """rotational_rhs (plain floats) against seed 000's Y(η, η̇) + Z(η) S_rot u (eqs. 2.14-2.15)."""
+    from hexcore.effectiveness import seed000_S_rot
+    from hexcore.linearize import euler_bias_accel
+
+    rng = np.random.default_rng(7)
+    S_rot = seed000_S_rot(hexa)
+    for _ in range(10):
+        x = np.concatenate([rng.uniform([-3, -1.3, -1.3], [3, 1.3, 1.3]), rng.normal(size=3)])
+        u = rng.uniform(0, 7000.0**2, 6)
+        ref = euler_bias_accel(hexa, x[0:3], x[3:6]) + euler_accel_matrix(hexa, x[0:3]) @ S_rot @ u
+        assert np.allclose(rotational_rhs(hexa, x, u)[3:6], ref, rtol=1e-10, atol=1e-10)
+
+
 def test_torque_free_rigid_body_conserves_momentum_and_energy(hexa):
     """rotational_rhs with no rotor input: world angular momentum and energy stay constant."""
     I = hexa.body.inertia_B_kg_m2
