@@ -2,7 +2,13 @@
 and a mixer built from the airframe with desaturation (hexcore's bounded allocator).
 
 It has **no motor-failure handling**: it allocates over all motors as if they all worked.
-Without the companion a dead motor ends in a crash; that is the baseline.
+Note what truthful physics says about that baseline (docs/plant.md, "Failure baseline"):
+with the default mixer (bounded allocation, roll/pitch before thrust before yaw, like PX4's
+desaturation) the seed 000 hexarotor usually *survives* one dead motor — the integrators
+push the opposite motor to idle, the operating point seed 000 computes on purpose, and yaw
+drifts uncontrolled; with ``MC_MIXER_MODE = 1`` (pseudo-inverse + per-motor clipping, no
+desaturation) it flips within about a second and a half; two adjacent dead motors flip it
+with either mixer.
 
 Loops (gains are :mod:`sitl_plant.params` values read live each tick):
 
@@ -29,7 +35,7 @@ import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
-from hexcore.frames import dcm_to_quat
+from hexcore.effectiveness import hover_effectiveness
 
 __all__ = ["Setpoint", "Estimate", "CascadeController"]
 
@@ -43,11 +49,11 @@ class Setpoint:
 
     def __init__(self, pos=(NAN, NAN, NAN), vel=(NAN, NAN, NAN), acc=(0.0, 0.0, 0.0),
                  yaw=NAN, yaw_rate=0.0):
-        self.pos = tuple(float(v) for v in pos)
-        self.vel = tuple(float(v) for v in vel)
-        self.acc = tuple(float(v) for v in acc)
-        self.yaw = float(yaw)
-        self.yaw_rate = float(yaw_rate)
+        self.pos = pos  # 3-tuples of floats (the trajectories produce them)
+        self.vel = vel
+        self.acc = acc
+        self.yaw = yaw
+        self.yaw_rate = yaw_rate
 
 
 class Estimate:
@@ -106,6 +112,8 @@ class CascadeController:
         self.mass = af.body.mass_kg
         self.g = af.gravity_m_s2
         self.I = af.body.inertia_B_kg_m2.copy()
+        self.I_flat = tuple(float(v) for v in self.I.ravel())
+        self._wrench = np.zeros(4)
         self.allocator = Allocator(af)
         mo = af.motor
         self.w_min = mo.omega_min_rpm
@@ -113,7 +121,52 @@ class CascadeController:
         self.T_max = 0.92 * af.max_thrust_N  # keep some headroom for attitude control
         self.T_min = 0.12 * af.weight_N
         self.n = af.n_rotors
+        self._identify_mixer()
         self.reset()
+
+    def _identify_mixer(self) -> None:
+        """Affine map of the allocator away from its bounds, found through its public API.
+
+        While no motor bound is active, the allocator's weighted least-squares solution is an
+        affine function of the wrench, ``u = u0 + J (v − v0)``. We measure it at the hover
+        wrench and four perturbations; :meth:`mix` uses it when its answer lies strictly
+        inside the bounds (then it *is* the allocator's answer) and calls the allocator
+        otherwise. tests/plant checks the two against each other.
+        """
+        a = self.allocator
+        v0 = np.array([0.0, 0.0, 0.0, self.af.weight_N])
+        u0 = a.allocate(v0, warm_start=False).u_rpm2
+        steps = (0.05, 0.05, 0.02, 0.5)
+        J = np.empty((self.n, 4))
+        for k in range(4):
+            v = v0.copy()
+            v[k] += steps[k]
+            J[:, k] = (a.allocate(v, warm_start=False).u_rpm2 - u0) / steps[k]
+        self._pinv = np.linalg.pinv(hover_effectiveness(self.af))
+        self._mix_v0 = v0
+        self._mix_u0 = u0
+        self._mix_J = J
+        span = a.hi_rpm2 - a.lo_rpm2
+        self._mix_lo = a.lo_rpm2 + 1e-6 * span
+        self._mix_hi = a.hi_rpm2 - 1e-6 * span
+        self.mixer_fast = 0
+        self.mixer_full = 0
+
+    def mix(self, wrench) -> tuple[np.ndarray, bool]:
+        """Squared speeds (rpm²) for [Mx, My, Mz, T] and whether a motor sits on a limit."""
+        if self.params.get("MC_MIXER_MODE") == 1:
+            # pseudo-inverse and clip each motor: what a mixer without desaturation does
+            u = self._pinv @ wrench
+            lo, hi = self.allocator.lo_rpm2, self.allocator.hi_rpm2
+            sat = bool((u < lo).any() or (u > hi).any())
+            return np.clip(u, lo, hi), sat
+        u = self._mix_u0 + self._mix_J @ (wrench - self._mix_v0)
+        if (u > self._mix_lo).all() and (u < self._mix_hi).all():
+            self.mixer_fast += 1
+            return u, False
+        self.mixer_full += 1
+        res = self.allocator.allocate(wrench)
+        return res.u_rpm2, bool(res.saturated_low.any() or res.saturated_high.any())
 
     def reset(self) -> None:
         """Zero the integrators and filters (on arming, mode switches, override release)."""
@@ -132,149 +185,186 @@ class CascadeController:
     # ------------------------------------------------------------------ loops
     def update(self, dt: float, est: Estimate, sp: Setpoint) -> np.ndarray:
         """One control step; returns the normalised motor commands (n,) in [0, 1]."""
-        p = self.params
+        p = self.params.snapshot()
+        sqrt = math.sqrt
         # ---------------- position → velocity
+        kxy, kz = p["MPC_XY_P"], p["MPC_Z_P"]
+        epos = est.pos
         vsp = [0.0, 0.0, 0.0]
-        kp = (p.get("MPC_XY_P"), p.get("MPC_XY_P"), p.get("MPC_Z_P"))
         for i in range(3):
             vff = sp.vel[i]
             v = 0.0 if vff != vff else vff
             ps = sp.pos[i]
             if ps == ps:
-                v += kp[i] * (ps - est.pos[i])
+                v += (kz if i == 2 else kxy) * (ps - epos[i])
             vsp[i] = v
-        vmax = p.get("MPC_XY_VEL_MAX")
+        vmax = p["MPC_XY_VEL_MAX"]
         vh = math.hypot(vsp[0], vsp[1])
         if vh > vmax:
             vsp[0] *= vmax / vh
             vsp[1] *= vmax / vh
-        vsp[2] = min(max(vsp[2], -p.get("MPC_Z_VEL_MAX_UP")), p.get("MPC_Z_VEL_MAX_DN"))
+        vsp[2] = min(max(vsp[2], -p["MPC_Z_VEL_MAX_UP"]), p["MPC_Z_VEL_MAX_DN"])
         # ---------------- velocity → acceleration
-        kvp = (p.get("MPC_XY_VEL_P_ACC"), p.get("MPC_XY_VEL_P_ACC"), p.get("MPC_Z_VEL_P_ACC"))
-        kvi = (p.get("MPC_XY_VEL_I_ACC"), p.get("MPC_XY_VEL_I_ACC"), p.get("MPC_Z_VEL_I_ACC"))
-        kvd = (p.get("MPC_XY_VEL_D_ACC"), p.get("MPC_XY_VEL_D_ACC"), p.get("MPC_Z_VEL_D_ACC"))
-        err = [vsp[i] - est.vel[i] for i in range(3)]
-        if self.prev_vel_err is None:
-            self.prev_vel_err = err
+        kvp = (p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_P_ACC"], p["MPC_Z_VEL_P_ACC"])
+        kvi = (p["MPC_XY_VEL_I_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_I_ACC"])
+        kvd = (p["MPC_XY_VEL_D_ACC"], p["MPC_XY_VEL_D_ACC"], p["MPC_Z_VEL_D_ACC"])
+        ev = est.vel
+        err = (vsp[0] - ev[0], vsp[1] - ev[1], vsp[2] - ev[2])
+        prev = self.prev_vel_err if self.prev_vel_err is not None else err
         alpha_v = dt / (dt + 1.0 / (2.0 * math.pi * 5.0))
         acc = [0.0, 0.0, 0.0]
+        ved = self.vel_err_dot
+        vint = self.vel_int
         for i in range(3):
-            d = (err[i] - self.prev_vel_err[i]) / dt
-            self.vel_err_dot[i] += alpha_v * (d - self.vel_err_dot[i])
+            ved[i] += alpha_v * ((err[i] - prev[i]) / dt - ved[i])
             a = sp.acc[i]
             a = 0.0 if a != a else a
-            acc[i] = a + kvp[i] * err[i] + self.vel_int[i] + kvd[i] * self.vel_err_dot[i]
+            acc[i] = a + kvp[i] * err[i] + vint[i] + kvd[i] * ved[i]
         self.prev_vel_err = err
         # ---------------- acceleration → thrust vector (vertical first, then tilt)
         m = self.mass
         fx, fy, fz = acc[0], acc[1], acc[2] - self.g
         fz_max = -self.T_min / m  # least upward specific force
         fz_min = -self.T_max / m
-        sat_z = False
+        sat_z = 0
         if fz > fz_max:
             fz = fz_max
-            sat_z = True
+            sat_z = 1
         elif fz < fz_min:
             fz = fz_min
-            sat_z = True
-        tilt_max = math.radians(p.get("MPC_TILTMAX_AIR"))
+            sat_z = -1
+        tilt_max = math.radians(p["MPC_TILTMAX_AIR"])
         fh = math.hypot(fx, fy)
-        fh_lim = min(-fz * math.tan(tilt_max), math.sqrt(max((self.T_max / m) ** 2 - fz * fz, 0.0)))
-        sat_xy = False
-        if fh > fh_lim:
+        fh_lim = min(-fz * math.tan(tilt_max), sqrt(max((self.T_max / m) ** 2 - fz * fz, 0.0)))
+        sat_xy = fh > fh_lim
+        if sat_xy:
             fx *= fh_lim / fh
             fy *= fh_lim / fh
-            sat_xy = True
-        # integrate velocity error unless the output saturated in that direction
-        ih = 3.0
-        for i in range(2):
-            if not sat_xy:
-                self.vel_int[i] = min(max(self.vel_int[i] + kvi[i] * err[i] * dt, -ih), ih)
-        if not sat_z or (fz == fz_max and err[2] < 0) or (fz == fz_min and err[2] > 0):
-            self.vel_int[2] = min(max(self.vel_int[2] + kvi[2] * err[2] * dt, -6.0), 6.0)
-        fn = math.sqrt(fx * fx + fy * fy + fz * fz)
-        zd = (-fx / fn, -fy / fn, -fz / fn)  # desired body z (down) in NED
-        # ---------------- desired attitude
+        # integrate the velocity error unless the output saturated in that direction
+        if not sat_xy:
+            vint[0] = min(max(vint[0] + kvi[0] * err[0] * dt, -3.0), 3.0)
+            vint[1] = min(max(vint[1] + kvi[1] * err[1] * dt, -3.0), 3.0)
+        if sat_z == 0 or (sat_z > 0 and err[2] < 0) or (sat_z < 0 and err[2] > 0):
+            vint[2] = min(max(vint[2] + kvi[2] * err[2] * dt, -6.0), 6.0)
+        fn = sqrt(fx * fx + fy * fy + fz * fz)
+        zd0, zd1, zd2 = -fx / fn, -fy / fn, -fz / fn  # desired body z (down) in NED
+        # ---------------- desired attitude (yaw about the desired thrust axis)
         q = est.q
+        qw, qx, qy, qz = q
         yaw_sp = sp.yaw
         if yaw_sp != yaw_sp:
-            yaw_sp = est.yaw
-        xc = (math.cos(yaw_sp), math.sin(yaw_sp), 0.0)
-        yd = (zd[1] * xc[2] - zd[2] * xc[1], zd[2] * xc[0] - zd[0] * xc[2], zd[0] * xc[1] - zd[1] * xc[0])
-        yn = math.sqrt(yd[0] ** 2 + yd[1] ** 2 + yd[2] ** 2)
-        if yn < 1e-6:  # thrust horizontal along the heading: pick any y
-            yd = (0.0, 1.0, 0.0)
+            yaw_sp = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        xc0, xc1 = math.cos(yaw_sp), math.sin(yaw_sp)
+        # y_d = z_d × x_c (x_c horizontal)
+        y0, y1, y2 = -zd2 * xc1, zd2 * xc0, zd0 * xc1 - zd1 * xc0
+        yn = sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+        if yn < 1e-6:
+            y0, y1, y2 = 0.0, 1.0, 0.0
         else:
-            yd = (yd[0] / yn, yd[1] / yn, yd[2] / yn)
-        xd = (yd[1] * zd[2] - yd[2] * zd[1], yd[2] * zd[0] - yd[0] * zd[2], yd[0] * zd[1] - yd[1] * zd[0])
-        Rd = np.array([[xd[0], yd[0], zd[0]], [xd[1], yd[1], zd[1]], [xd[2], yd[2], zd[2]]])
-        qd = tuple(float(v) for v in dcm_to_quat(Rd))
+            y0, y1, y2 = y0 / yn, y1 / yn, y2 / yn
+        x0 = y1 * zd2 - y2 * zd1
+        x1 = y2 * zd0 - y0 * zd2
+        x2 = y0 * zd1 - y1 * zd0
+        qd = _dcm_to_quat(x0, y0, zd0, x1, y1, zd1, x2, y2, zd2)
         self.last_q_sp = qd
-        # collective thrust: projection of the desired specific force on the current thrust axis
-        w, x, y, z = q
-        ez = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))  # body z in NED
-        T = m * -(fx * ez[0] + fy * ez[1] + fz * ez[2])
+        # collective thrust: the desired specific force projected on the current thrust axis
+        ez0 = 2.0 * (qx * qz + qw * qy)
+        ez1 = 2.0 * (qy * qz - qw * qx)
+        ez2 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        T = -m * (fx * ez0 + fy * ez1 + fz * ez2)
         T = min(max(T, self.T_min), self.T_max)
         # ---------------- attitude error (PX4 style: tilt first, weighted yaw)
-        yaw_w = p.get("MC_YAW_WEIGHT")
-        c = ez[0] * zd[0] + ez[1] * zd[1] + ez[2] * zd[2]
-        ax = (ez[1] * zd[2] - ez[2] * zd[1], ez[2] * zd[0] - ez[0] * zd[2], ez[0] * zd[1] - ez[1] * zd[0])
+        yaw_w = p["MC_YAW_WEIGHT"]
+        c = ez0 * zd0 + ez1 * zd1 + ez2 * zd2
         if c > -0.999:
-            qr = (1.0 + c, ax[0], ax[1], ax[2])
+            qr = (1.0 + c, ez1 * zd2 - ez2 * zd1, ez2 * zd0 - ez0 * zd2, ez0 * zd1 - ez1 * zd0)
         else:  # opposite: rotate about the body x axis
             qr = (0.0, 1.0, 0.0, 0.0)
-        nr = math.sqrt(sum(v * v for v in qr))
-        qr = tuple(v / nr for v in qr)
+        nr = sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
+        qr = (qr[0] / nr, qr[1] / nr, qr[2] / nr, qr[3] / nr)
         qd_red = _qmul(qr, q)
         qmix = _qmul(_qconj(qd_red), qd)
         if qmix[0] < 0:
-            qmix = tuple(-v for v in qmix)
-        ang = 2.0 * math.atan2(qmix[3], qmix[0])
+            ang = 2.0 * math.atan2(-qmix[3], -qmix[0])
+        else:
+            ang = 2.0 * math.atan2(qmix[3], qmix[0])
         ang *= yaw_w
         qd_final = _qmul(qd_red, (math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)))
         qe = _qmul(_qconj(q), qd_final)
-        s = 2.0 if qe[0] >= 0 else -2.0
-        kyaw = p.get("MC_YAW_P") / yaw_w if yaw_w > 1e-4 else 0.0
-        rate_sp = [s * qe[1] * p.get("MC_ROLL_P"), s * qe[2] * p.get("MC_PITCH_P"), s * qe[3] * kyaw]
+        sg = 2.0 if qe[0] >= 0 else -2.0
+        kyaw = p["MC_YAW_P"] / yaw_w if yaw_w > 1e-4 else 0.0
+        r0 = sg * qe[1] * p["MC_ROLL_P"]
+        r1 = sg * qe[2] * p["MC_PITCH_P"]
+        r2 = sg * qe[3] * kyaw
         yr = sp.yaw_rate
         if yr == yr and yr != 0.0:
             ff = _qrot_inv(q, (0.0, 0.0, yr))
-            rate_sp[0] += ff[0]
-            rate_sp[1] += ff[1]
-            rate_sp[2] += ff[2]
-        lim = (math.radians(p.get("MC_ROLLRATE_MAX")), math.radians(p.get("MC_PITCHRATE_MAX")),
-               math.radians(p.get("MC_YAWRATE_MAX")))
-        for i in range(3):
-            rate_sp[i] = min(max(rate_sp[i], -lim[i]), lim[i])
-        self.last_rate_sp = tuple(rate_sp)
+            r0 += ff[0]
+            r1 += ff[1]
+            r2 += ff[2]
+        lr = math.radians(p["MC_ROLLRATE_MAX"])
+        lp = math.radians(p["MC_PITCHRATE_MAX"])
+        ly = math.radians(p["MC_YAWRATE_MAX"])
+        rate_sp = (min(max(r0, -lr), lr), min(max(r1, -lp), lp), min(max(r2, -ly), ly))
+        self.last_rate_sp = rate_sp
         # ---------------- rate loop
         om = est.omega
-        if self.prev_omega is None:
-            self.prev_omega = tuple(om)
-        fc = p.get("MC_DTERM_CUTOFF")
+        po = self.prev_omega if self.prev_omega is not None else om
+        fc = p["MC_DTERM_CUTOFF"]
         alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc)) if fc > 0 else 1.0
-        rp = (p.get("MC_ROLLRATE_P"), p.get("MC_PITCHRATE_P"), p.get("MC_YAWRATE_P"))
-        ri = (p.get("MC_ROLLRATE_I"), p.get("MC_PITCHRATE_I"), p.get("MC_YAWRATE_I"))
-        rd = (p.get("MC_ROLLRATE_D"), p.get("MC_PITCHRATE_D"), 0.0)
-        ang_acc = [0.0, 0.0, 0.0]
+        rp = (p["MC_ROLLRATE_P"], p["MC_PITCHRATE_P"], p["MC_YAWRATE_P"])
+        ri = (p["MC_ROLLRATE_I"], p["MC_PITCHRATE_I"], p["MC_YAWRATE_I"])
+        rd = (p["MC_ROLLRATE_D"], p["MC_PITCHRATE_D"], 0.0)
+        od = self.omega_dot
+        rint = self.rate_int
+        aa = [0.0, 0.0, 0.0]
         er = [0.0, 0.0, 0.0]
         for i in range(3):
-            d = (om[i] - self.prev_omega[i]) / dt
-            self.omega_dot[i] += alpha * (d - self.omega_dot[i])
+            od[i] += alpha * ((om[i] - po[i]) / dt - od[i])
             er[i] = rate_sp[i] - om[i]
-            ang_acc[i] = rp[i] * er[i] + self.rate_int[i] - rd[i] * self.omega_dot[i]
-        self.prev_omega = tuple(om)
-        I = self.I
-        Iw = I @ np.asarray(om, dtype=float)
-        tau = I @ np.asarray(ang_acc) + np.cross(np.asarray(om, dtype=float), Iw)
-        wrench = np.array([tau[0], tau[1], tau[2], T])
-        res = self.allocator.allocate(wrench)
-        self.saturated = res.saturated
-        self.last_wrench = wrench
+            aa[i] = rp[i] * er[i] + rint[i] - rd[i] * od[i]
+        self.prev_omega = om
+        # torque = I α + ω × I ω
+        I = self.I_flat
+        w0, w1, w2 = om
+        i0 = I[0] * w0 + I[1] * w1 + I[2] * w2
+        i1 = I[3] * w0 + I[4] * w1 + I[5] * w2
+        i2 = I[6] * w0 + I[7] * w1 + I[8] * w2
+        wr = self._wrench
+        wr[0] = I[0] * aa[0] + I[1] * aa[1] + I[2] * aa[2] + (w1 * i2 - w2 * i1)
+        wr[1] = I[3] * aa[0] + I[4] * aa[1] + I[5] * aa[2] + (w2 * i0 - w0 * i2)
+        wr[2] = I[6] * aa[0] + I[7] * aa[1] + I[8] * aa[2] + (w0 * i1 - w1 * i0)
+        wr[3] = T
+        u, sat = self.mix(wr)
+        self.saturated = sat
+        self.last_wrench = wr.copy()
         self.last_thrust_N = T
         # rate integrator with anti-windup: hold while the mixer is saturated
-        if not res.saturated:
+        if not sat:
             for i in range(3):
-                self.rate_int[i] = min(max(self.rate_int[i] + ri[i] * er[i] * dt, -20.0), 20.0)
-        omega_cmd = np.sqrt(np.maximum(res.u_rpm2, 0.0))
-        return np.clip((omega_cmd - self.w_min) / self.w_span, 0.0, 1.0)
+                rint[i] = min(max(rint[i] + ri[i] * er[i] * dt, -20.0), 20.0)
+        omega_cmd = np.sqrt(np.maximum(u, 0.0))
+        c = (omega_cmd - self.w_min) / self.w_span
+        np.clip(c, 0.0, 1.0, out=c)
+        return c
+
+
+def _dcm_to_quat(r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """Unit quaternion (w >= 0) of a rotation matrix given by its entries (Shepperd)."""
+    tr = r00 + r11 + r22
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif r00 > r11 and r00 > r22:
+        s = math.sqrt(1.0 + r00 - r11 - r22) * 2.0
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif r11 > r22:
+        s = math.sqrt(1.0 + r11 - r00 - r22) * 2.0
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = math.sqrt(1.0 + r22 - r00 - r11) * 2.0
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0:
+        n = -n
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)

@@ -89,6 +89,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("MC_YAWRATE_P", 10.0, 0, 400, "1/s", "yaw rate P"),
     _f("MC_YAWRATE_I", 5.0, 0, 400, "1/s^2", "yaw rate I"),
     _f("MC_DTERM_CUTOFF", 30.0, 0, 1000, "Hz", "rate D-term low-pass cut-off"),
+    _i("MC_MIXER_MODE", 0, 0, 1, "",
+       "mixer: 0 bounded allocation, roll/pitch before thrust before yaw (PX4-like "
+       "desaturation); 1 pseudo-inverse with per-motor clipping (no desaturation)", px4=False),
     # commander
     _f("COM_OF_LOSS_T", 0.5, 0, 60, "s", "offboard setpoints older than this -> hold"),
     _f("COM_OVR_LOSS_T", 0.1, 0.004, 10,
@@ -110,6 +113,8 @@ class ParamStore:
         self._order = [s.name for s in specs]
         self._values: dict[str, float] = {s.name: s.default for s in specs}
         self.version = 0  # increments on every successful set
+        self._snap: dict[str, float] = {}
+        self._snap_version = -1
 
     def __contains__(self, name: str) -> bool:
         return name in self._specs
@@ -164,6 +169,13 @@ class ParamStore:
 
     def items(self):
         return [(n, self._values[n]) for n in self._order]
+
+    def snapshot(self) -> dict[str, float]:
+        """All values as a dict, rebuilt only after a change (cheap to call every tick)."""
+        if self._snap_version != self.version:
+            self._snap = dict(self._values)
+            self._snap_version = self.version
+        return self._snap
 
     def reset(self, name: str | None = None) -> None:
         for n in ([name] if name else self._order):

@@ -109,7 +109,11 @@ A_UPSET_COUNT = 29  # tilt past crash_tilt in the air
 A_UPSET_T = 30
 A_WIND = 31  # 3: wind NED during the last step
 A_SF = 34  # 3: true specific force (body) averaged over the last step
+A_TD_PENDING = 37  # 1 while a touchdown record waits to be read (later ones only count)
 A_SIZE = 40
+#: Net upward acceleration needed to leave the ground (m/s²): a stand-in for the landing
+#: gear's preload that stops a vehicle at hover thrust from hopping by micrometres.
+LIFTOFF_ACCEL_M_S2 = 0.2
 
 # per-step record columns (after the state)
 OUT_EXTRA = 3  # wind NED
@@ -337,7 +341,7 @@ def tick_kernel(x, A, P, R, noise_imu, noise_wind, out, imu_out, step0, n_steps)
         if on_ground and A[A_LOCK] < 0.5:
             # lift off when the net force points up
             _rhs(x, P, R, wind, ap, fext, mext, k1, s1)
-            if k1[5] < -1e-9:
+            if k1[5] < -LIFTOFF_ACCEL_M_S2:
                 on_ground = False
                 A[A_ONGROUND] = 0.0
                 A[A_LO_COUNT] += 1.0
@@ -401,11 +405,13 @@ def tick_kernel(x, A, P, R, noise_imu, noise_wind, out, imu_out, step0, n_steps)
                 sp = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
                 crash = vd > P[P_CRASH_V] or tilt > P[P_TD_TILT] or A[A_UPSET_COUNT] > 0.5
                 A[A_TD_COUNT] += 1.0
-                A[A_TD_T] = t + dt
-                A[A_TD_VD] = vd
-                A[A_TD_SPEED] = sp
-                A[A_TD_TILT] = tilt
-                A[A_TD_CRASH] = 1.0 if crash else 0.0
+                if A[A_TD_PENDING] < 0.5:
+                    A[A_TD_PENDING] = 1.0
+                    A[A_TD_T] = t + dt
+                    A[A_TD_VD] = vd
+                    A[A_TD_SPEED] = sp
+                    A[A_TD_TILT] = tilt
+                    A[A_TD_CRASH] = 1.0 if crash else 0.0
                 x[2] = P[P_GROUND_D]
                 for j in range(3, 6):
                     x[j] = 0.0
@@ -532,7 +538,8 @@ class Physics:
                  disturbance: str = "none", disturbance_scale: float = 1.0,
                  aero: bool = True, gyroscopic: bool = True, ideal_actuators: bool = False,
                  imu_noise: bool = True, crash_speed_m_s: float = 2.0,
-                 crash_tilt_deg: float = 90.0, touchdown_tilt_max_deg: float = 35.0):
+                 crash_tilt_deg: float = 90.0, touchdown_tilt_max_deg: float = 35.0,
+                 imu_rate_hz: float | None = None):
         validate_airframe_physics(af)
         self.airframe = af
         n = af.n_rotors
@@ -541,9 +548,11 @@ class Physics:
         dt = 1.0 / float(physics_rate_hz)
         self.dt_s = dt
         imu = af.sensors.imu
-        dec = physics_rate_hz / imu.rate_hz
+        imu_rate = imu.rate_hz if imu_rate_hz is None else float(imu_rate_hz)
+        self.imu_rate_hz = imu_rate
+        dec = physics_rate_hz / imu_rate
         if abs(dec - round(dec)) > 1e-9 or round(dec) < 1:
-            raise ConfigError(f"sensors.imu.rate_hz ({imu.rate_hz}) must divide the physics rate "
+            raise ConfigError(f"IMU rate ({imu_rate} Hz) must divide the physics rate "
                               f"({physics_rate_hz} Hz)")
         self.imu_decimation = int(round(dec))
         P = np.zeros(P_SIZE)
@@ -613,6 +622,8 @@ class Physics:
         self.step_index = 0
         self.rejected_commands = 0
         self.fault_kind = ["ok"] * n
+        self._any_fault = False
+        self._omega_max = float(af.motor.omega_max_rpm)
         self._zeros_wind = None
         self._zeros_imu = None
 
@@ -674,20 +685,21 @@ class Physics:
         their command (target 0), stuck motors keep their speed.
         """
         c = np.asarray(omega_cmd_rpm, dtype=float)
-        if c.shape != (self.n,) or not np.all(np.isfinite(c)):
+        if c.shape != (self.n,) or not np.isfinite(c).all():
             self.rejected_commands += 1
             return False
-        if not self.ideal:
-            c = np.clip(c, 0.0, self.airframe.motor.omega_max_rpm)
         R = self.R
-        for i in range(self.n):
-            kind = self.fault_kind[i]
-            if kind == "off":
-                R[i, R_TARGET] = 0.0
-            elif kind == "stuck":
-                R[i, R_TARGET] = self.x[13 + i]
-            else:
-                R[i, R_TARGET] = c[i]
+        if self.ideal:
+            R[:, R_TARGET] = c
+        else:
+            np.clip(c, 0.0, self._omega_max, out=R[:, R_TARGET])
+        if self._any_fault:
+            for i in range(self.n):
+                kind = self.fault_kind[i]
+                if kind == "off":
+                    R[i, R_TARGET] = 0.0
+                elif kind == "stuck":
+                    R[i, R_TARGET] = self.x[13 + i]
         return True
 
     def set_fault(self, motor: int, kind: str, effectiveness: float = 1.0) -> None:
@@ -699,6 +711,7 @@ class Physics:
         R = self.R
         tau_inv = 1.0 / self.airframe.motor.time_constant_s
         self.fault_kind[i] = kind
+        self._any_fault = any(k != "ok" for k in self.fault_kind)
         R[i, R_EFF] = 1.0
         R[i, R_LAGINV] = tau_inv
         if kind == "off":

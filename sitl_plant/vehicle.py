@@ -53,6 +53,7 @@ from .physics import (
     A_LO_T,
     A_TD_COUNT,
     A_TD_CRASH,
+    A_TD_PENDING,
     A_TD_SPEED,
     A_TD_T,
     A_TD_TILT,
@@ -158,6 +159,8 @@ class Vehicle:
         self.estimator = EstimateModel(cfg.estimate, r_est, dt_tick, gyro_sigma)
         self.params = ParamStore()
         self.autopilot = Autopilot(af, self.params, self.projection, dt_tick)
+        self._w_min = float(af.motor.omega_min_rpm)
+        self._w_span = float(af.motor.omega_max_rpm - af.motor.omega_min_rpm)
         # buffers
         self._out = np.empty((self.substeps, self.physics.nx + OUT_EXTRA))
         self._imu = np.empty((self.substeps, 7))
@@ -454,9 +457,9 @@ class Vehicle:
 
     # ------------------------------------------------------------------ tick
     def _commands_to_rpm(self, c: np.ndarray) -> np.ndarray:
-        mo = self.airframe.motor
-        w = mo.omega_min_rpm + c * (mo.omega_max_rpm - mo.omega_min_rpm)
-        return np.where(c == MOTOR_STOP, 0.0, w)
+        w = self._w_min + c * self._w_span
+        w[c == MOTOR_STOP] = 0.0
+        return w
 
     def tick(self) -> SensorFrame:
         """Advance one control tick; return the sensors of that tick."""
@@ -529,7 +532,8 @@ class Vehicle:
         if A[A_UPSET_COUNT] > self._seen_upset:
             self._seen_upset = int(A[A_UPSET_COUNT])
             self._crash(int(round(A[A_UPSET_T] * 1e6)), "tilt", None)
-        if A[A_TD_COUNT] > self._seen_td:
+        if A[A_TD_PENDING] > 0.5:
+            A[A_TD_PENDING] = 0.0
             self._seen_td = int(A[A_TD_COUNT])
             td = {"speed_m_s": float(A[A_TD_SPEED]), "v_down_m_s": float(A[A_TD_VD]),
                   "tilt_deg": math.degrees(A[A_TD_TILT]), "crash": bool(A[A_TD_CRASH] > 0.5)}

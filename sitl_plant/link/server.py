@@ -296,7 +296,8 @@ class PlantServer:
         reached = v.mission_reached
         for seq in reached:
             self._broadcast_ground(M.MAVLink_mission_item_reached_message(int(seq)))
-        cur = int(getattr(v, "mission_current", 0) or 0)
+        cur = (int(getattr(v, "mission_current", 0) or 0),
+               bool(getattr(v, "mission_finished", False)), tuple(v.mode))
         if cur != self._mission_seq or reached:
             self._mission_seq = cur
             self._broadcast_ground(tb.mission_current(len(self.mission.items)))
@@ -447,6 +448,10 @@ class PlantServer:
         if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
             text = reason or f"command {args.command}: {result_name(result)}"
             self._statustext_to(M.MAV_SEVERITY_WARNING, text, link)
+        elif args.command == M.MAV_CMD_INJECT_FAILURE:
+            kind = {0: "repaired", 1: "off", 2: "stuck", 5: "partial"}.get(int(args.p2), "?")
+            self._statustext_to(M.MAV_SEVERITY_CRITICAL,
+                                f"Failure injected: motor {int(args.p3)} {kind}", link)
 
     def set_message_interval(self, link, msgid: int, interval_us: float):
         sched = self.streams.get(link.name)

@@ -304,14 +304,15 @@ class TelemetryBuilder:
                                              self.time_boot_ms)
 
     def mission_current(self, total: int = 0):
+        """MISSION_CURRENT: current item, total and the mission state machine's state."""
         seq = int(getattr(self.v, "mission_current", 0) or 0)
         main, sub = self.v.mode
         if total == 0:
             state = M.MISSION_STATE_NO_MISSION
+        elif getattr(self.v, "mission_finished", False):
+            state = M.MISSION_STATE_COMPLETE
         elif main == 4 and sub == 4:
             state = M.MISSION_STATE_ACTIVE
-        elif seq >= total:
-            state = M.MISSION_STATE_COMPLETE
         else:
             state = M.MISSION_STATE_NOT_STARTED if seq == 0 else M.MISSION_STATE_PAUSED
         return M.MAVLink_mission_current_message(max(0, min(seq, 0xFFFF)), total, state, 0)
