@@ -46,22 +46,39 @@ class FlightData:
     telemetry: Track | None = None  # what the mission script saw
 
 
-def _marks(ax, fl: FlightData, with_labels: bool = True):
-    s = fl.scores
+def t_ref(fl: FlightData) -> float:
+    """Time origin of a flight's plots: the failure, or the start of the circle."""
+    if fl.scores.fault_s is not None:
+        return float(fl.scores.fault_s)
+    return float(fl.timeline.circle_start_s)
+
+
+def _xlabel(flights: list[FlightData]) -> str:
+    s = flights[0].scores
     if s.fault_s is not None:
-        ax.axvline(s.fault_s, color=FAULT_C, lw=1.5, ls="-",
+        return f"time since motor {s.failed_motor} failed (simulation s)"
+    return "time since the circle started (simulation s)"
+
+
+def _marks(ax, fl: FlightData, with_labels: bool = True):
+    s, t0 = fl.scores, t_ref(fl)
+    if s.fault_s is not None:
+        ax.axvline(s.fault_s - t0, color=FAULT_C, lw=1.5, ls="-",
                    label=f"motor {s.failed_motor} fails" if with_labels else None)
     if s.detection_s is not None:
-        ax.axvline(s.detection_s, color=DETECT_C, lw=1.5, ls="--",
-                   label="companion detects" if with_labels else None)
+        ax.axvline(s.detection_s - t0, color=DETECT_C, lw=1.5, ls="--",
+                   label=(f"companion detects (+{1000 * (s.detection_s - t0):.0f} ms)"
+                          if with_labels and s.fault_s is not None else
+                          "companion detects" if with_labels else None))
     if s.crash_s is not None:
-        ax.axvline(s.crash_s, color=CRASH_C, lw=1.5, ls=":",
-                   label="crash" if with_labels else None)
+        ax.axvline(s.crash_s - t0, color=CRASH_C, lw=1.5, ls=":",
+                   label=f"crash, {fl.label}" if with_labels else None)
 
 
-def _shade_circle(ax, tl: Timeline):
+def _shade_circle(ax, fl: FlightData):
+    tl, t0 = fl.timeline, t_ref(fl)
     if math.isfinite(tl.circle_start_s) and math.isfinite(tl.circle_end_s):
-        ax.axvspan(tl.circle_start_s, tl.circle_end_s, color="#f0f0f0", zorder=0)
+        ax.axvspan(tl.circle_start_s - t0, tl.circle_end_s - t0, color="#f0f0f0", zorder=0)
 
 
 def _interp_point(track: Track, t: float | None) -> np.ndarray | None:
@@ -121,18 +138,18 @@ def plot_top_view(flights: list[FlightData], circle: Circle) -> Figure:
 def plot_altitude(flights: list[FlightData], circle: Circle) -> Figure:
     fig = Figure(figsize=(10, 3.8), layout="constrained")
     ax = fig.subplots()
-    _shade_circle(ax, flights[0].timeline)
+    _shade_circle(ax, flights[0])
     ax.axhline(circle.altitude_m, color="0.6", ls="--", lw=1, label=f"circle altitude {circle.altitude_m:g} m")
     for i, fl in enumerate(flights):
-        ax.plot(fl.track.t_s, -fl.track.pos_N_m[:, 2], color=COLOURS.get(fl.key, f"C{i}"), lw=1.5,
-                label=fl.label)
-        _marks(ax, fl, with_labels=(i == 0))
-    ax.set_xlabel("simulation time (s)")
+        ax.plot(fl.track.t_s - t_ref(fl), -fl.track.pos_N_m[:, 2], color=COLOURS.get(fl.key, f"C{i}"),
+                lw=1.5, label=fl.label)
+        _marks(ax, fl, with_labels=(i == 0) or fl.scores.crash_s is not None)
+    ax.set_xlabel(_xlabel(flights))
     ax.set_ylabel("altitude above home (m)")
     ax.set_ylim(bottom=-1.0)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="lower center", ncol=3)
-    ax.set_title("Altitude (grey band: on the circle)")
+    ax.set_title(f"Altitude (grey band: {flights[0].label} on the circle)")
     return fig
 
 
@@ -141,22 +158,23 @@ def plot_attitude(flights: list[FlightData]) -> Figure:
     axes = fig.subplots(3, len(flights), squeeze=False, sharex="col")
     names = ("roll", "pitch", "yaw")
     for j, fl in enumerate(flights):
+        t = fl.track.t_s - t_ref(fl)
+        eul = fl.track.euler_deg.copy()
+        eul[:, 2] = np.degrees(np.unwrap(np.radians(eul[:, 2])))
         for i in range(3):
             ax = axes[i, j]
-            _shade_circle(ax, fl.timeline)
-            ax.plot(fl.track.t_s, fl.track.euler_deg[:, i], color=COLOURS.get(fl.key, "C0"), lw=1.2)
+            _shade_circle(ax, fl)
+            ax.plot(t, eul[:, i], color=COLOURS.get(fl.key, "C0"), lw=1.2)
             _marks(ax, fl, with_labels=(i == 0))
-            ax.set_ylabel(f"{names[i]} (deg)")
+            ax.set_ylabel(f"{names[i]} (deg)" if i < 2 else "yaw (deg, unwrapped)")
             ax.grid(True, alpha=0.3)
             if i < 2:
-                lim = max(15.0, min(180.0, 1.1 * np.max(np.abs(fl.track.euler_deg[:, i]))))
+                lim = max(15.0, min(180.0, 1.1 * np.max(np.abs(eul[:, i]))))
                 ax.set_ylim(-lim, lim)
-            else:
-                ax.set_ylim(-185, 185)
         axes[0, j].set_title(f"Attitude, {fl.label}")
         if axes[0, j].get_legend_handles_labels()[0]:
             axes[0, j].legend(fontsize=7, loc="upper left")
-        axes[2, j].set_xlabel("simulation time (s)")
+        axes[2, j].set_xlabel(_xlabel([fl]))
     return fig
 
 
@@ -165,57 +183,60 @@ def plot_motors(flights: list[FlightData], omega_max_rpm: float | None = None) -
     axes = fig.subplots(1, len(flights), squeeze=False)[0]
     for ax, fl in zip(axes, flights, strict=True):
         tr = fl.track
+        t = tr.t_s - t_ref(fl)
         if tr.omega_rpm is None:
             ax.text(0.5, 0.5, "no rotor speeds in this log", ha="center", transform=ax.transAxes)
             continue
         if tr.override is not None and np.any(tr.override > 0.5):
             on = tr.override > 0.5
-            t_on = tr.t_s[on]
-            ax.axvspan(t_on[0], t_on[-1], color="#e8f4e8", zorder=0, label="companion override")
+            ax.axvspan(t[on][0], t[on][-1], color="#e8f4e8", zorder=0, label="companion override")
         for k in range(tr.omega_rpm.shape[1]):
-            ax.plot(tr.t_s, tr.omega_rpm[:, k], color=MOTOR_COLOURS[k % len(MOTOR_COLOURS)], lw=1.0,
+            ax.plot(t, tr.omega_rpm[:, k], color=MOTOR_COLOURS[k % len(MOTOR_COLOURS)], lw=1.0,
                     label=f"motor {k + 1}")
         if omega_max_rpm:
             ax.axhline(omega_max_rpm, color="0.5", ls=":", lw=1, label="top speed")
         _marks(ax, fl)
         ax.set_title(f"Rotor speeds, {fl.label}")
-        ax.set_xlabel("simulation time (s)")
+        ax.set_xlabel(_xlabel([fl]))
         ax.set_ylabel("rotor speed (rpm)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=3, loc="lower left")
         if fl.scores.fault_s is not None:  # zoom on the failure: 3 s before, 10 s after
-            t0 = fl.scores.fault_s
-            ax.set_xlim(max(tr.t_s[0], t0 - 3.0), min(tr.t_s[-1], t0 + 10.0))
+            ax.set_xlim(max(t[0], -3.0), min(t[-1], 10.0))
     return fig
 
 
 def plot_cross_track(flights: list[FlightData], circle: Circle) -> Figure:
     fig = Figure(figsize=(10, 3.8), layout="constrained")
     ax = fig.subplots()
-    tl = flights[0].timeline
-    _shade_circle(ax, tl)
+    first = flights[0]
+    _shade_circle(ax, first)
     top = 1.0
     for i, fl in enumerate(flights):
         tr = fl.track
-        m = tr.window(fl.timeline.circle_start_s, math.inf) & (-tr.pos_N_m[:, 2] > 0.3)
+        end = fl.timeline.circle_end_s if fl.scores.crash_s is None else fl.scores.crash_s
+        m = tr.window(fl.timeline.circle_start_s, end) & (-tr.pos_N_m[:, 2] > 0.3)
+        t = tr.t_s[m] - t_ref(fl)
         e = cross_track_m(circle, tr.pos_N_m[m])
         dz = altitude_error_m(circle, tr.pos_N_m[m])
         col = COLOURS.get(fl.key, f"C{i}")
-        ax.plot(tr.t_s[m], e, color=col, lw=1.5, label=f"cross-track, {fl.label}")
-        ax.plot(tr.t_s[m], dz, color=col, lw=1.0, ls="--", alpha=0.7, label=f"altitude error, {fl.label}")
-        _marks(ax, fl, with_labels=(i == 0))
-        if i == 0 and e.size:
-            top = max(top, 1.3 * float(np.max(np.abs(e[tr.t_s[m] <= tl.circle_end_s]))))
+        ax.plot(t, e, color=col, lw=1.5, label=f"cross-track, {fl.label}")
+        ax.plot(t, dz, color=col, lw=1.0, ls="--", alpha=0.7, label=f"altitude error, {fl.label}")
+        _marks(ax, fl, with_labels=(i == 0) or fl.scores.crash_s is not None)
+        inside = tr.t_s[m] <= end
+        if np.any(inside):
+            top = max(top, 1.15 * float(np.max(np.abs(np.concatenate([e[inside], dz[inside]])))))
     top = min(top, 10.0)
     ax.set_ylim(-top, top)
     ax.axhline(0.0, color="0.5", lw=0.8)
-    ax.set_xlim(tl.circle_start_s - 2.0, tl.circle_end_s + 5.0)
-    ax.set_xlabel("simulation time (s)")
+    t0 = t_ref(first)
+    ax.set_xlim(first.timeline.circle_start_s - t0 - 2.0, first.timeline.circle_end_s - t0 + 3.0)
+    ax.set_xlabel(_xlabel(flights))
     ax.set_ylabel("error (m)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=3, loc="lower left")
-    ax.set_title("Distance from the circle (+ outside) and from its altitude (+ above); "
-                 "curves leaving the frame went off the scale")
+    ax.set_title("Distance from the circle (+ outside) and from its altitude (+ above), "
+                 "while on the circle" + (" (clipped at 10 m)" if top >= 10.0 else ""))
     return fig
 
 
@@ -264,6 +285,9 @@ ROWS = (
     ("alt_excursion_after_m", "altitude excursion after", "m"),
     ("max_tilt_deg", "max tilt", "deg"),
     ("max_tilt_after_fault_deg", "max tilt after the failure", "deg"),
+    ("yaw_error_max_before_deg", "yaw-specification error max before", "deg"),
+    ("yaw_error_max_after_deg", "yaw-specification error max after", "deg"),
+    ("yaw_rate_max_after_deg_s", "yaw rate max after the failure", "deg/s"),
     ("time_to_recover_s", "time to recover", "s"),
     ("time_fault_to_crash_s", "time from failure to crash", "s"),
     ("touchdown_speed_m_s", "touchdown speed", "m/s"),

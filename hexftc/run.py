@@ -40,7 +40,7 @@ from pathlib import Path
 from hexcore.errors import ConfigError, HexftcError
 
 PLANT_READY = "hexftc plant ready"
-COMPANION_READY = "hexftc companion ready"
+COMPANION_READY = "hexftc companion: estimate converged"
 
 
 class StartupError(HexftcError):
@@ -167,9 +167,9 @@ class Proc:
     def returncode(self) -> int | None:
         return self.p.poll()
 
-    def stop(self, grace_s: float = 8.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL; returns the exit status."""
-        for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+    def stop(self, grace_s: float = 8.0, first=signal.SIGINT) -> int | None:
+        """``first`` (SIGINT), then SIGTERM, then SIGKILL; returns the exit status."""
+        for sig, wait in ((first, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
             if self.p.poll() is not None:
                 break
             try:
@@ -224,7 +224,7 @@ class Display:
         elif name == "companion":
             low = line.lower()
             if line.startswith(COMPANION_READY):
-                self.say(flight, "companion ready: " + line.split(":", 1)[-1].strip())
+                self.say(flight, "companion ready: " + line.removeprefix("hexftc companion: "))
             elif any(k in low for k in ("error", "traceback", "failed", "detect")):
                 self.say(flight, "companion: " + line.removeprefix("hexftc companion: "))
 
@@ -340,8 +340,9 @@ def fly(flight: Flight, o: RunOptions, key: Path, display: Display) -> Flight:
     finally:
         for pname in ("mission", "companion", "plant"):
             p = flight.procs.get(pname)
-            if p is not None:
-                flight.exit_codes[pname] = p.stop()
+            if p is not None:  # the companion stops cleanly on SIGTERM, the others on SIGINT
+                first = signal.SIGTERM if pname == "companion" else signal.SIGINT
+                flight.exit_codes[pname] = p.stop(first=first)
         # Drain what the children said last (the plant's summary).
         while True:
             try:

@@ -6,9 +6,10 @@ here opens a file.
 
 Windows (all times are simulation seconds since the plant started):
 
-- *before the failure*: from the moment the vehicle has converged to the circle (its
-  cross-track error stayed within ``converge_tol_m`` for ``hold_s``; the circle start when
-  it never did) to the fault;
+- *before the failure*: from the moment the vehicle has converged to seed 004's
+  path-following manifold (cross-track error within ``converge_tol_m`` and tangential speed
+  within ``converge_speed_m_s`` of the specification, held for ``hold_s``; the circle start
+  when it never did) to the fault;
 - *after the failure*: from the fault to the end of the circle phase (or the crash),
   including the transient the failure causes;
 - *recovered*: the first time after the fault from which cross-track and altitude errors
@@ -25,7 +26,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from mission.pathfollow import Circle, altitude_error_m, cross_track_m, tangential_speed_m_s
+from mission.pathfollow import (
+    Circle,
+    altitude_error_m,
+    cross_track_m,
+    tangential_speed_m_s,
+    yaw_spec_rad,
+)
 
 
 @dataclass
@@ -87,6 +94,7 @@ class Timeline:
 @dataclass(frozen=True)
 class ScoreConfig:
     converge_tol_m: float = 0.5
+    converge_speed_m_s: float = 0.3
     hold_s: float = 2.0
     recover_xtrack_m: float = 1.0
     recover_alt_m: float = 0.5
@@ -118,6 +126,9 @@ class Scores:
     alt_excursion_after_m: float
     max_tilt_deg: float
     max_tilt_after_fault_deg: float
+    yaw_error_max_before_deg: float
+    yaw_error_max_after_deg: float
+    yaw_rate_max_after_deg_s: float
     recovered_s: float | None
     time_to_recover_s: float | None
     touchdown_s: float | None
@@ -138,6 +149,11 @@ def _rms(x: np.ndarray) -> float:
 
 def _maxabs(x: np.ndarray) -> float:
     return float(np.max(np.abs(x))) if x.size else math.nan
+
+
+def _nanmax(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.max(x)) if x.size else math.nan
 
 
 def first_hold_time(t_s: np.ndarray, ok: np.ndarray, hold_s: float) -> float | None:
@@ -191,6 +207,17 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
     alt = altitude_error_m(circle, track.pos_N_m)
     spd = tangential_speed_m_s(circle, track.pos_N_m, track.vel_N_m_s) - circle.speed_m_s
     tilt = track.tilt_deg
+    yaw = np.radians(track.euler_deg[:, 2])
+    if circle.yaw_mode == "fixed":
+        beta = np.full_like(yaw, circle.yaw_rad)
+    else:
+        beta = np.array([yaw_spec_rad(circle, p) for p in track.pos_N_m])
+    yaw_err = np.degrees(np.abs(np.arctan2(np.sin(yaw - beta), np.cos(yaw - beta))))
+    ok_yaw = np.isfinite(yaw)
+    yaw_rate = np.full_like(yaw, np.nan)
+    if np.count_nonzero(ok_yaw) > 2:
+        yu = np.unwrap(yaw[ok_yaw])
+        yaw_rate[ok_yaw] = np.degrees(np.gradient(yu, t[ok_yaw]))
 
     fault = first_event(events, "fault")
     crash = first_event(events, "crash")
@@ -206,7 +233,9 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
 
     # Convergence to the circle, then the window before the failure.
     m_circle = track.window(c0, t_fault)
-    conv = first_hold_time(t[m_circle], np.abs(xt[m_circle]) <= cfg.converge_tol_m, cfg.hold_s)
+    on_manifold = ((np.abs(xt[m_circle]) <= cfg.converge_tol_m)
+                   & (np.abs(spd[m_circle]) <= cfg.converge_speed_m_s))
+    conv = first_hold_time(t[m_circle], on_manifold, cfg.hold_s)
     b0 = conv if conv is not None else c0
     mb = track.window(b0, t_fault)
     if fault_s is not None:
@@ -261,6 +290,9 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
         alt_excursion_after_m=_maxabs(alt[ma]),
         max_tilt_deg=max_tilt,
         max_tilt_after_fault_deg=(float(np.nanmax(tilt[mtilt_after])) if np.any(np.isfinite(tilt[mtilt_after])) else math.nan),
+        yaw_error_max_before_deg=_nanmax(yaw_err[mb]),
+        yaw_error_max_after_deg=_nanmax(yaw_err[ma]),
+        yaw_rate_max_after_deg_s=_nanmax(np.abs(yaw_rate[ma])),
         recovered_s=recovered,
         time_to_recover_s=None if recovered is None else float(recovered - fault_s),
         touchdown_s=touch_s,

@@ -62,6 +62,7 @@ def test_scores_of_a_known_flight():
     assert s.max_tilt_deg == pytest.approx(math.degrees(math.acos(math.cos(math.radians(30)) * math.cos(math.radians(20)))), abs=1e-9)
     assert s.max_tilt_after_fault_deg == pytest.approx(s.max_tilt_deg)
     assert s.detection_latency_s == pytest.approx(0.06)
+    assert s.yaw_error_max_before_deg == pytest.approx(0.0) and s.yaw_error_max_after_deg == pytest.approx(0.0)
     assert s.failed_motor == 1 and s.isolated_motors == [1]
     assert s.touchdown_speed_m_s == pytest.approx(0.8)
     assert s.survived and not s.crashed and s.crash_s is None
@@ -103,6 +104,27 @@ def test_no_failure_injected():
     # The before window runs to the end of the circle phase.
     assert s.xtrack_max_before_m == pytest.approx(0.8, abs=1e-4)
     assert s.survived
+
+
+def test_yaw_scores_see_a_spinning_vehicle():
+    tr = synthetic_flight()
+    spin = tr.t_s >= FAULT_S
+    # Spinning at 90°/s after the fault, wrapped into (−180, 180] as ATTITUDE reports it.
+    yaw = 90.0 * (tr.t_s[spin] - FAULT_S)
+    tr.euler_deg[spin, 2] = (yaw + 180.0) % 360.0 - 180.0
+    s = score_flight(tr, CIRCLE, TIMELINE, EVENTS)
+    assert s.yaw_rate_max_after_deg_s == pytest.approx(90.0, rel=1e-3)
+    assert s.yaw_error_max_after_deg == pytest.approx(180.0, abs=1.0)
+    assert s.yaw_error_max_before_deg == pytest.approx(0.0)
+
+
+def test_convergence_needs_the_speed_too():
+    tr = synthetic_flight()
+    slow = (tr.t_s >= 10.0) & (tr.t_s < 14.0)  # on the path but still accelerating
+    tr.vel_N_m_s[slow] *= 0.5
+    s = score_flight(tr, CIRCLE, TIMELINE, EVENTS)
+    assert s.time_to_converge_s == pytest.approx(4.0, abs=0.011)
+    assert s.speed_rms_error_before_m_s == pytest.approx(0.0, abs=1e-9)
 
 
 def test_first_hold_time():
