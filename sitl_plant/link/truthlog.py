@@ -57,8 +57,15 @@ class TruthLogWriter:
         self._csv.write(",".join(_fmt(v) for v in vals) + "\n")
 
     def event(self, ev) -> None:
+        """One line ``{"t_s", "kind", <data>}``. A data key that would overwrite ``kind``
+        (a fault's own kind: off/partial/stuck/ok) is written as ``type``."""
         rec = {"t_s": int(ev.time_us) * 1e-6, "kind": ev.kind}
-        rec.update(_jsonable(ev.data))
+        for k, v in _jsonable(ev.data).items():
+            if k == "kind":
+                k = "type"
+            elif k == "t_s":
+                k = "data_t_s"
+            rec[k] = v
         self._ev.write(json.dumps(rec) + "\n")
 
     def close(self) -> None:
