@@ -6,9 +6,8 @@ One plant process, one MAVSDK connection, two flights (the acceptance list in is
    simulation), orbit r = 10 m at 3 m/s for a full lap (radius error RMS <= 0.3 m), a
    4-waypoint mission reported item by item, offboard position setpoints reached within
    0.3 m, land and disarm;
-2. arm, take off, inject motor failures through the failure plugin: the baseline autopilot
-   (no failure handling) crashes and the plant reports it. (With one failed motor this
-   hexarotor's baseline survives by letting yaw go, so a second, adjacent motor fails too.)
+2. arm, take off, inject a motor failure through the failure plugin: the baseline autopilot
+   (no failure handling, plain mixer MC_MIXER_MODE = 1) crashes and the plant reports it.
 
 Times are simulation times, read from LOCAL_POSITION_NED.time_boot_ms (the plant stamps it
 with its simulation clock), so a slow machine makes the test slower, never flaky. The plant
@@ -255,19 +254,18 @@ async def flights(plant: PlantProcess) -> dict:
         await par.set_param_int("SYS_FAILURE_EN", 1)
         fail = FailureAsync(system)
         await par.set_param_float("MIS_TAKEOFF_ALT", 6.0)
+        # the plain baseline mixer (pseudo-inverse + clipping, no desaturation): with PX4's
+        # desaturating mixer (MC_MIXER_MODE 0) this hexarotor survives one dead motor by
+        # idling the opposite one, which tests/plant covers
+        await par.set_param_int("MC_MIXER_MODE", 1)
         await act.arm()
         await act.takeoff()
         await track.until(lambda t, p: -p[2] >= 5.5, 20.0, "second take-off")
         await track.sleep_sim(1.0)
         await fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
-        # the baseline autopilot has no failure handling; on this hexarotor it survives one
-        # motor by giving up yaw (it spins), so a second, adjacent motor is failed as well
-        await track.sleep_sim(3.0)
-        out["alt_after_one_failure_m"] = float(-track.pos[2])
-        await fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 2)
         t_fail = track.t
         await track.until(lambda t, p: any("Crash" in x for x in track.texts), 20.0,
-                          "crash report after the motor failures")
+                          "crash report after the motor failure")
         out["crash_after_s"] = track.t - t_fail
         out["texts"] = list(track.texts)
         await track.sleep_sim(2.0)
@@ -324,6 +322,6 @@ def test_mavsdk_flies_the_acceptance_sequence(tmp_path):
               "GLOBAL_POSITION_INT"):
         assert k in kinds, k
     events = [json.loads(x) for x in (tmp_path / "truth" / "events.jsonl").read_text().splitlines()]
-    assert {e["motor"] for e in events if e["kind"] == "fault"} == {1, 2}
+    assert [e["motor"] for e in events if e["kind"] == "fault"] == [1]
     assert any(e["kind"] == "crash" for e in events)
     print(f"e2e wall time {wall:.1f} s")
