@@ -380,7 +380,8 @@ def _plot_du(ax, r: Run, title: str, limits: Actuator | None = None, actual: boo
     ax.grid(alpha=0.3)
 
 
-def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None):
+def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None,
+                reference_max_rpm: float | None = None):
     col = _motor_colors(r.motors)
     for j, mm in enumerate(r.motors):
         ax.plot(r.t_s, r.omega_act_rpm[:, j], color=col[mm], lw=1.3, label=rf"$\omega_{mm}$")
@@ -390,10 +391,14 @@ def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None):
                 transform=ax.transAxes, fontsize=6, color="crimson")
     if limits is not None and np.isfinite(limits.omega_hi_rpm):
         ax.axhline(limits.omega_hi_rpm, color="k", lw=0.8, ls=":")
+    elif reference_max_rpm is not None:
+        ax.axhline(reference_max_rpm, color="k", lw=0.8, ls=":")
+        ax.text(0.98, reference_max_rpm, "airframe omega_max (not applied)", fontsize=6,
+                ha="right", va="bottom", transform=ax.get_yaxis_transform())
     ax.set_xlabel("time [s]")
     ax.set_ylabel("motor speed [rpm]")
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=6, ncol=3)
+    ax.legend(fontsize=6, ncol=3, loc="center right")
     ax.grid(alpha=0.3)
 
 
@@ -417,6 +422,7 @@ def write_outputs(summary: dict, runs: dict[str, Run], out_dir: str | Path) -> l
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     IDEAL = "IDEAL actuator (seed 000)"
+    omega_max = summary["limits_real"]["omega_hi_rpm"]
 
     # ---- paper figure groups, ideal actuator
     a = runs["a_ideal"]
@@ -434,7 +440,8 @@ def write_outputs(summary: dict, runs: dict[str, Run], out_dir: str | Path) -> l
         _plot_pos(ax[0, 2], r, f"Fig. {figs[2]} ({key}): position change")
         _plot_vel(ax[1, 0], r, f"Fig. {figs[3]} ({key}): velocity")
         _plot_du(ax[1, 1], r, f"Fig. {figs[4]} ({key}): motor signals, K of eq. 4.6")
-        _plot_omega(ax[1, 2], r, f"({key}): the motor speeds this asks for")
+        _plot_omega(ax[1, 2], r, f"({key}): the motor speeds this asks for",
+                    reference_max_rpm=omega_max)
         fig.suptitle(f"Seed 000 example ({key}), {what}, motor 1 failed, motor 4 stopped, "
                      f"psi(0) = 0.1 deg — {IDEAL}", fontsize=10)
         _save(fig, out / f"fig{figs[0]}-{figs[-1]}_example_{key}_ideal.png", files)
@@ -476,7 +483,7 @@ def write_outputs(summary: dict, runs: dict[str, Run], out_dir: str | Path) -> l
                 ax[1, col].text(0.02, 0.02, "dotted: what real motors can give",
                                 transform=ax[1, col].transAxes, fontsize=6)
             _plot_omega(ax[2, col], r, f"({key}) motor speeds", None if r.actuator.ideal
-                        else r.actuator)
+                        else r.actuator, reference_max_rpm=omega_max)
         fig.suptitle(f"Example ({key}) with K of eq. 4.6: ideal actuator vs the airframe's "
                      f"real motors", fontsize=11)
         _save(fig, out / f"compare_{key}_ideal_vs_real.png", files)
