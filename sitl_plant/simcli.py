@@ -1,0 +1,283 @@
+"""``hexftc sim``: headless, in-process runs of the plant with its nominal autopilot.
+
+    hexftc sim --scenario hover|failure|circle --duration S [--fail MOTOR@T] \\
+               [--wind MEAN[,DIR]] [--turbulence] [--gust] [--seed N] [--json]
+
+Scenarios (simulation time starts on the ground, disarmed):
+
+- ``hover``: arm, take off to 10 m, hold over home.
+- ``failure``: as hover, with a complete failure of motor 1 at 15 s unless ``--fail`` says
+  otherwise (the no-companion baseline).
+- ``circle``: seed 004's circle: take off to 20 m, face north, orbit a centre 10 m north of
+  home at radius 10 m and 3 m/s holding yaw 0.
+
+The summary (text, or one JSON object with ``--json``) gives the final position error
+(distance to the hold point; for the circle, distance to the circle at 20 m), RMS errors,
+the largest tilt, whether and how it crashed, touchdown speed, wall time and real-time factor.
+No companion runs here; ``hexftc run`` flies the full stack.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from hexcore.errors import ConfigError
+
+SCENARIOS = ("hover", "failure", "circle")
+HOVER_ALT_M = 10.0
+CIRCLE = {"center_N_m": (10.0, 0.0, -20.0), "radius_m": 10.0, "speed_m_s": 3.0, "alt_m": 20.0}
+
+
+def configure(name: str, parser) -> None:
+    parser.add_argument("--scenario", default="hover", metavar="NAME",
+                        help=f"one of {', '.join(SCENARIOS)} (default hover)")
+    parser.add_argument("--duration", type=float, default=30.0, metavar="S",
+                        help="simulated seconds from the ground (default 30)")
+    parser.add_argument("--fail", action="append", default=[], metavar="MOTOR@T",
+                        help="complete failure of MOTOR (1-based) at T s; repeatable")
+    parser.add_argument("--fail-kind", default="off", choices=("off", "partial", "stuck"),
+                        help="kind of the --fail faults (default off)")
+    parser.add_argument("--effectiveness", type=float, default=0.5,
+                        help="thrust factor of a partial failure (default 0.5)")
+    parser.add_argument("--wind", default=None, metavar="MEAN[,DIR]",
+                        help="mean wind m/s, from DIR degrees (meteorological, default 0 = north)")
+    parser.add_argument("--turbulence", action="store_true",
+                        help="add seed 003 turbulence (K_t 100, tau_t 10 s) and wandering application point")
+    parser.add_argument("--gust", action="store_true", help="add seed 003's extreme operating gust at 5 s")
+    parser.add_argument("--disturbance", default="none", choices=("none", "seed002"),
+                        help="extra external disturbance profile")
+    parser.add_argument("--mixer", default="desat", choices=("desat", "clip"),
+                        help="nominal mixer: bounded allocation with desaturation (default) or "
+                             "pseudo-inverse with clipping")
+    parser.add_argument("--no-noise", action="store_true", help="sensors and estimate without noise")
+    parser.add_argument("--airframe", default=None, help="built-in airframe name or TOML path")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--truth-log", default=None, metavar="DIR",
+                        help="write DIR/truth.csv and DIR/events.jsonl")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _parse_fail(specs, kind: str, eff: float, scenario: str):
+    from sitl_plant.config import FaultSpec
+
+    out = []
+    for s in specs:
+        motor, sep, at = s.partition("@")
+        if not sep:
+            raise ConfigError(f"--fail {s!r}: expected MOTOR@T, e.g. 1@15")
+        try:
+            m = int(motor)
+            t = float(at)
+        except ValueError:
+            raise ConfigError(f"--fail {s!r}: MOTOR must be an integer and T a number") from None
+        out.append(FaultSpec(motor=m, at_s=t, kind=kind, effectiveness=eff))
+    if scenario == "failure" and not out:
+        out.append(FaultSpec(motor=1, at_s=15.0, kind=kind, effectiveness=eff))
+    return tuple(out)
+
+
+def _parse_wind(spec, turbulence: bool, gust: bool):
+    from sitl_plant.config import GustConfig, WindConfig
+
+    mean, direction = 0.0, 0.0
+    if spec is not None:
+        parts = spec.split(",")
+        if len(parts) > 2:
+            raise ConfigError(f"--wind {spec!r}: expected MEAN[,DIR]")
+        try:
+            mean = float(parts[0])
+            direction = float(parts[1]) if len(parts) == 2 else 0.0
+        except ValueError:
+            raise ConfigError(f"--wind {spec!r}: MEAN and DIR must be numbers") from None
+    if turbulence:
+        return WindConfig.seed003(mean, direction, gust=GustConfig() if gust else False)
+    return WindConfig(mean_speed_m_s=mean, from_direction_deg=direction,
+                      gust=GustConfig() if gust else None)
+
+
+def build(args):
+    """Vehicle, target description and schedule for the arguments (raises ConfigError)."""
+    from hexcore.airframe import load_airframe
+    from sitl_plant.config import EstimateNoise, PlantConfig
+    from sitl_plant.vehicle import Vehicle
+
+    if args.scenario not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {args.scenario!r} (known: {', '.join(SCENARIOS)})")
+    if not (math.isfinite(args.duration) and 0 < args.duration <= 36000):
+        raise ConfigError(f"--duration must be in (0, 36000] s (got {args.duration})")
+    af = load_airframe(args.airframe)
+    faults = _parse_fail(args.fail, args.fail_kind, args.effectiveness, args.scenario)
+    for f in faults:
+        af.check_motor_numbers([f.motor], "--fail motor")
+    cfg = PlantConfig(wind=_parse_wind(args.wind, args.turbulence, args.gust),
+                      disturbance=args.disturbance, faults=faults,
+                      sensor_noise=not args.no_noise,
+                      estimate=EstimateNoise(enabled=not args.no_noise))
+    v = Vehicle(af, cfg, seed=args.seed)
+    v.params.set("MC_MIXER_MODE", 1 if args.mixer == "clip" else 0)
+    return v, faults
+
+
+class _Flight:
+    """Scenario script: commands at phase changes, errors logged every tick."""
+
+    def __init__(self, v, scenario: str):
+        self.v = v
+        self.scenario = scenario
+        self.phase = "takeoff"
+        self.alt = CIRCLE["alt_m"] if scenario == "circle" else HOVER_ALT_M
+        v.arm()
+        v.takeoff(self.alt)
+        self.err = []  # (t, position error) once the vehicle is where it should be
+        self.xtrack = []  # circle: (t, radial error, altitude error)
+        self.orbit_ramp_end = None
+        self.max_tilt = 0.0
+        self.max_yaw_rate = 0.0
+
+    def step(self) -> None:
+        v = self.v
+        v.tick()
+        tr = v.truth
+        t = v.time_s
+        tilt = math.degrees(v.physics.tilt_rad)
+        self.max_tilt = max(self.max_tilt, tilt)
+        self.max_yaw_rate = max(self.max_yaw_rate, abs(float(tr.omega_B_rad_s[2])))
+        if self.phase == "takeoff" and v.mode == (4, 3):
+            if self.scenario == "circle":
+                v.goto((0.0, 0.0, -self.alt), 0.0)
+                self.phase = "align"
+                self._t_align = t
+            else:
+                self.phase = "hold"
+        elif self.phase == "align" and t - self._t_align >= 4.0:
+            c = CIRCLE
+            v.orbit(c["center_N_m"], c["radius_m"], c["speed_m_s"], 1)
+            self.phase = "orbit"
+            self.orbit_ramp_end = t + c["speed_m_s"] / (0.5 * v.params.get("MPC_ACC_HOR")) + 0.5
+        p = tr.pos_N_m
+        if self.phase == "hold":
+            self.err.append((t, float(np.linalg.norm(p - (0.0, 0.0, -self.alt)))))
+        elif self.phase == "orbit" and t >= self.orbit_ramp_end:
+            c = CIRCLE
+            r = math.hypot(p[0] - c["center_N_m"][0], p[1] - c["center_N_m"][1])
+            dz = float(p[2] - c["center_N_m"][2])
+            self.xtrack.append((t, r - c["radius_m"], dz))
+            self.err.append((t, math.hypot(r - c["radius_m"], dz)))
+
+
+def _rms(vals) -> float | None:
+    return float(np.sqrt(np.mean(np.square(vals)))) if len(vals) else None
+
+
+def simulate(args) -> dict:
+    v, faults = build(args)
+    writer = None
+    if args.truth_log:
+        from sitl_plant.link.truthlog import TruthLogWriter
+
+        writer = TruthLogWriter(args.truth_log, v.airframe.n_rotors)
+    fl = _Flight(v, args.scenario)
+    n = int(round(args.duration / v.tick_dt_s))
+    progress = sys.stderr.isatty() and not args.json and args.duration >= 120
+    written = 0
+    wall0 = time.perf_counter()
+    frame = None
+    for k in range(n):
+        fl.step()
+        if writer is not None:
+            frame = v._last_frame
+            writer.maybe_write(v.truth, frame)
+            evs = v.events
+            for ev in evs[written:]:
+                writer.event(ev)
+            written = len(evs)
+        if progress and k % int(round(60 / v.tick_dt_s)) == 0 and k:
+            print(f"  t = {v.time_s:6.0f} s / {args.duration:.0f} s", file=sys.stderr)
+    wall = time.perf_counter() - wall0
+    if writer is not None:
+        writer.close()
+    t_fail = min((f.at_s for f in faults), default=math.inf)
+    errs = [e for t, e in fl.err]
+    pre = [e for t, e in fl.err if t < t_fail]
+    post = [e for t, e in fl.err if t >= t_fail]
+    tds = [e for e in v.events if e.kind == "touchdown"]
+    out = {
+        "scenario": args.scenario,
+        "airframe": v.airframe.name,
+        "seed": args.seed,
+        "sim_time_s": round(v.time_s, 6),
+        "phase": fl.phase,
+        "wind": {"mean_m_s": v.config.wind.mean_speed_m_s,
+                 "from_deg": v.config.wind.from_direction_deg,
+                 "turbulence_sigma_m_s": round(v.config.wind.turbulence_sigma_m_s, 4),
+                 "gust": v.config.wind.gust is not None},
+        "faults": [{"motor": f.motor, "at_s": f.at_s, "kind": f.kind} for f in faults],
+        "mixer": args.mixer,
+        "final_position_error_m": round(errs[-1], 4) if errs else None,
+        "position_error_rms_m": _round(_rms(errs)),
+        "position_error_rms_before_failure_m": _round(_rms(pre)) if faults else None,
+        "position_error_rms_after_failure_m": _round(_rms(post)) if faults else None,
+        "max_tilt_deg": round(fl.max_tilt, 2),
+        "max_yaw_rate_deg_s": round(math.degrees(fl.max_yaw_rate), 1),
+        "crashed": v.crashed,
+        "crash": _clean(v.crash_info),
+        "touchdown_speed_m_s": round(tds[-1].data["speed_m_s"], 3) if tds else None,
+        "wall_time_s": round(wall, 3),
+        "real_time_factor": round(v.time_s / wall, 1) if wall > 0 else None,
+    }
+    if args.scenario == "circle":
+        xt = fl.xtrack
+        out["cross_track_rms_m"] = _round(_rms([r for t, r, dz in xt]))
+        out["cross_track_rms_before_failure_m"] = (
+            _round(_rms([r for t, r, dz in xt if t < t_fail])) if faults else None)
+        out["altitude_error_rms_m"] = _round(_rms([dz for t, r, dz in xt]))
+    return out
+
+
+def _round(x, nd=4):
+    return None if x is None else round(x, nd)
+
+
+def _clean(d):
+    if d is None:
+        return None
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
+
+
+def run(name: str, args) -> int:
+    out = simulate(args)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    f = out
+    print(f"hexftc sim: {f['scenario']} on {f['airframe']}, seed {f['seed']}, {f['sim_time_s']:.1f} s simulated")
+    if f["faults"]:
+        print("  faults: " + ", ".join(f"motor {x['motor']} {x['kind']} at {x['at_s']:g} s" for x in f["faults"]))
+    w = f["wind"]
+    if w["mean_m_s"] or w["turbulence_sigma_m_s"] or w["gust"]:
+        print(f"  wind: {w['mean_m_s']:g} m/s from {w['from_deg']:g} deg, turbulence sigma "
+              f"{w['turbulence_sigma_m_s']:g} m/s, gust {'yes' if w['gust'] else 'no'}")
+    for key, label in (("final_position_error_m", "final position error"),
+                       ("position_error_rms_m", "position error RMS"),
+                       ("position_error_rms_before_failure_m", "  before failure"),
+                       ("position_error_rms_after_failure_m", "  after failure"),
+                       ("cross_track_rms_m", "cross-track RMS"),
+                       ("cross_track_rms_before_failure_m", "  before failure")):
+        if f.get(key) is not None:
+            print(f"  {label}: {f[key]:.3f} m")
+    print(f"  max tilt: {f['max_tilt_deg']:.1f} deg, max yaw rate {f['max_yaw_rate_deg_s']:.0f} deg/s")
+    if f["crashed"]:
+        c = f["crash"]
+        print(f"  CRASH at {c['t_s']:.2f} s ({c['reason']}): speed {c['speed_m_s']:.2f} m/s, "
+              f"tilt {c['tilt_deg']:.0f} deg")
+    else:
+        print("  no crash")
+    if f["touchdown_speed_m_s"] is not None:
+        print(f"  touchdown speed: {f['touchdown_speed_m_s']:.2f} m/s")
+    print(f"  wall time {f['wall_time_s']:.2f} s, real-time factor {f['real_time_factor']:.0f}x")
+    return 0

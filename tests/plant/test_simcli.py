@@ -1,0 +1,50 @@
+"""``hexftc sim``: JSON summaries and one-line user errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hexftc.cli import main
+
+
+def _sim(capsys, *argv):
+    rc = main(["sim", *argv, "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    return json.loads(out)
+
+
+def test_hover_summary(capsys):
+    r = _sim(capsys, "--scenario", "hover", "--duration", "15", "--seed", "2")
+    assert r["scenario"] == "hover" and r["sim_time_s"] == pytest.approx(15.0)
+    assert not r["crashed"] and r["crash"] is None
+    assert r["final_position_error_m"] < 0.3 and r["max_tilt_deg"] < 10
+    assert r["wall_time_s"] > 0 and r["real_time_factor"] > 1
+    assert set(r) >= {"final_position_error_m", "max_tilt_deg", "crashed", "touchdown_speed_m_s",
+                      "wall_time_s", "real_time_factor"}
+
+
+@pytest.mark.slow
+def test_failure_without_desaturation_crashes_and_reports_it(capsys):
+    r = _sim(capsys, "--scenario", "failure", "--duration", "20", "--fail", "1@12", "--mixer", "clip")
+    assert r["faults"] == [{"motor": 1, "at_s": 12.0, "kind": "off"}]
+    assert r["crashed"] and r["crash"]["t_s"] > 12.0
+    assert r["touchdown_speed_m_s"] > 2.0
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--scenario", "loop-the-loop"], "unknown scenario"),
+    (["--fail", "1"], "MOTOR@T"),
+    (["--fail", "8@2"], "out of range"),
+    (["--wind", "fast"], "MEAN"),
+    (["--wind", "-3"], "mean_speed"),
+    (["--duration", "0"], "--duration"),
+    (["--airframe", "no-such-frame"], "no such airframe"),
+])
+def test_user_errors_are_one_line_and_exit_2(capsys, argv, msg):
+    rc = main(["sim", *argv])
+    out, err = capsys.readouterr()
+    assert rc == 2
+    assert msg in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
