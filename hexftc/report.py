@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 from mission.pathfollow import Circle, altitude_error_m, cross_track_m
 from mission.scoring import Event, Scores, Timeline, Track
 
-COLOURS = {"companion": "#1f77b4", "baseline": "#9467bd"}
+COLOURS = {"companion": "#1f77b4", "baseline": "#9467bd", "baseline_plain": "#8c564b"}
 # Markers: the failure in red, the detection in cyan, a crash in black; motors avoid them.
 FAULT_C, DETECT_C, CRASH_C = "#d62728", "#17becf", "black"
 MOTOR_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2",
@@ -60,7 +60,9 @@ def _xlabel(flights: list[FlightData]) -> str:
     return "time since the circle started (simulation s)"
 
 
-def _marks(ax, fl: FlightData, with_labels: bool = True):
+def _marks(ax, fl: FlightData, with_labels: bool = True, crash_label: str | None = "crash"):
+    """Failure, detection and crash lines; ``with_labels`` labels the first two (set it for
+    one flight per axes), ``crash_label`` the crash (None: no label)."""
     s, t0 = fl.scores, t_ref(fl)
     if s.fault_s is not None:
         ax.axvline(s.fault_s - t0, color=FAULT_C, lw=1.5, ls="-",
@@ -71,8 +73,7 @@ def _marks(ax, fl: FlightData, with_labels: bool = True):
                           if with_labels and s.fault_s is not None else
                           "companion detects" if with_labels else None))
     if s.crash_s is not None:
-        ax.axvline(s.crash_s - t0, color=CRASH_C, lw=1.5, ls=":",
-                   label=f"crash, {fl.label}" if with_labels else None)
+        ax.axvline(s.crash_s - t0, color=CRASH_C, lw=1.5, ls=":", label=crash_label)
 
 
 def _shade_circle(ax, fl: FlightData):
@@ -143,7 +144,7 @@ def plot_altitude(flights: list[FlightData], circle: Circle) -> Figure:
     for i, fl in enumerate(flights):
         ax.plot(fl.track.t_s - t_ref(fl), -fl.track.pos_N_m[:, 2], color=COLOURS.get(fl.key, f"C{i}"),
                 lw=1.5, label=fl.label)
-        _marks(ax, fl, with_labels=(i == 0) or fl.scores.crash_s is not None)
+        _marks(ax, fl, with_labels=(i == 0), crash_label=f"crash, {fl.label}")
     ax.set_xlabel(_xlabel(flights))
     ax.set_ylabel("altitude above home (m)")
     ax.set_ylim(bottom=-1.0)
@@ -222,7 +223,7 @@ def plot_cross_track(flights: list[FlightData], circle: Circle) -> Figure:
         col = COLOURS.get(fl.key, f"C{i}")
         ax.plot(t, e, color=col, lw=1.5, label=f"cross-track, {fl.label}")
         ax.plot(t, dz, color=col, lw=1.0, ls="--", alpha=0.7, label=f"altitude error, {fl.label}")
-        _marks(ax, fl, with_labels=(i == 0) or fl.scores.crash_s is not None)
+        _marks(ax, fl, with_labels=(i == 0), crash_label=f"crash, {fl.label}")
         inside = tr.t_s[m] <= end
         if np.any(inside):
             top = max(top, 1.15 * float(np.max(np.abs(np.concatenate([e[inside], dz[inside]])))))
@@ -234,7 +235,7 @@ def plot_cross_track(flights: list[FlightData], circle: Circle) -> Figure:
     ax.set_xlabel(_xlabel(flights))
     ax.set_ylabel("error (m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, ncol=3, loc="lower left")
+    ax.legend(fontsize=7, ncol=2, loc="upper left", framealpha=0.85)
     ax.set_title("Distance from the circle (+ outside) and from its altitude (+ above), "
                  "while on the circle" + (" (clipped at 10 m)" if top >= 10.0 else ""))
     return fig

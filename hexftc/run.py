@@ -1,12 +1,14 @@
 """``hexftc run``: the main job, what ``make run`` calls.
 
-Flies seed 004's circle twice, each time with the plant, the companion and the mission as
-separate processes on loopback:
+Flies seed 004's circle with the plant, the companion and the mission as separate
+processes on loopback, then the same scenario without the companion:
 
 1. **with the companion**: ``hexftc plant --lockstep`` + ``hexftc companion`` +
    ``python -m mission.circle`` (motor 1 fails half-way round by default);
-2. **baseline**: the same scenario without the companion, which the plant's own controller
-   cannot survive.
+2. **without the companion** (``--baseline``): the plant's own PX4-like autopilot, whose
+   desaturating mixer keeps roll and pitch by idling the opposite motor and lets yaw go
+   (the vehicle spins and leaves the circle); and the same autopilot with a plain
+   pseudo-inverse mixer (``MC_MIXER_MODE`` 1), which loses the vehicle.
 
 It shows progress while they fly (one line per second and per event), stops every process
 cleanly (also on Ctrl-C), and writes ``runs/<timestamp>/``: ``report.html`` with both
@@ -72,7 +74,11 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
     p.add_argument("--wind", default=None, metavar="SPEC", help="wind, as hexftc plant --wind")
     p.add_argument("--speed-factor", type=float, default=4.0,
                    help="simulation speed over wall clock (default 4)")
-    p.add_argument("--no-baseline", action="store_true", help="skip the flight without companion")
+    p.add_argument("--baseline", choices=("both", "desaturating", "plain", "none"), default="both",
+                   help="flights without the companion: 'desaturating' is the plant's PX4-like "
+                        "mixer (it keeps roll/pitch by idling the opposite motor and lets yaw "
+                        "go), 'plain' a pseudo-inverse mixer with clipping (MC_MIXER_MODE 1); "
+                        "default both")
     p.add_argument("--runs-dir", default="runs", help="where run directories go (default runs)")
     p.add_argument("--gcs-port", type=int, default=14550,
                    help="the plant's GCS link sends here, for QGroundControl/MAVProxy (default 14550)")
@@ -86,7 +92,7 @@ class RunOptions:
     circle: object
     fail_motor: int | None
     speed_factor: float
-    baseline: bool
+    baselines: list[str]
     runs_dir: Path
     airframe: str
     seed: int
@@ -123,7 +129,9 @@ def _options(args: argparse.Namespace) -> RunOptions:
                  "--fail-type", mo.fail_type]
     if mo.force:
         argv.append("--force")
-    return RunOptions(argv, mo.circle, fail, args.speed_factor, not args.no_baseline,
+    baselines = {"both": ["baseline", "baseline_plain"], "desaturating": ["baseline"],
+                 "plain": ["baseline_plain"], "none": []}[args.baseline]
+    return RunOptions(argv, mo.circle, fail, args.speed_factor, baselines,
                       Path(args.runs_dir), args.airframe, args.seed, args.wind, args.gcs_port,
                       args.flight_timeout, mo)
 
@@ -186,9 +194,19 @@ class Proc:
         return self.p.poll()
 
 
+#: key -> (label, who-sentence for the verdict, extra plant arguments)
+FLIGHTS = {
+    "companion": ("with the companion", "", []),
+    "baseline": ("without the companion", "Without it the vehicle", []),
+    "baseline_plain": ("without the companion, plain mixer",
+                       "Without it, with a plain (pseudo-inverse) mixer, the vehicle",
+                       ["--param", "MC_MIXER_MODE=1"]),
+}
+
+
 @dataclass
 class Flight:
-    key: str  # "companion" | "baseline"
+    key: str  # a key of FLIGHTS
     label: str
     directory: Path
     mission_rc: int | None = None
@@ -207,7 +225,7 @@ class Display:
 
     def say(self, prefix: str, text: str) -> None:
         with self.lock:
-            print(f"[{prefix:<9}] {text}", file=self.stream, flush=True)
+            print(f"[{prefix:<14}] {text}", file=self.stream, flush=True)
 
     def child_line(self, flight: str, name: str, line: str) -> None:
         if name == "mission":
@@ -296,6 +314,7 @@ def fly(flight: Flight, o: RunOptions, key: Path, display: Display) -> Flight:
                  "--stats-json", str(d / "plant_stats.json")]
     if with_companion:
         plant_cmd.append("--lockstep")
+    plant_cmd += FLIGHTS[flight.key][2]
     if o.wind:
         plant_cmd += ["--wind", o.wind]
     t0 = time.monotonic()
@@ -422,7 +441,10 @@ def _scenario(o: RunOptions, run_dir: Path, argv: list[str]) -> dict:
         "failure": fail,
         "airframe": o.airframe,
         "plant": f"seed {o.seed}, {o.speed_factor:g}x real time"
-                 + (f", wind {o.wind}" if o.wind else ", no wind"),
+                 + (f", wind {o.wind}" if o.wind else ", no wind")
+                 + "; autopilot mixer: PX4-like desaturation (MC_MIXER_MODE 0) unless noted",
+        "flights": "; ".join(f"{k}: {FLIGHTS[k][0]}" + (" (MC_MIXER_MODE 1)" if k == "baseline_plain" else "")
+                             for k in ["companion", *o.baselines]),
         "command": "hexftc run " + " ".join(argv),
     }
 
@@ -434,9 +456,7 @@ def run(name: str, args: argparse.Namespace) -> int:
     run_dir = _run_dir(o.runs_dir)
     key = _write_key(run_dir)
     argv = sys.argv[2:] if len(sys.argv) > 2 and sys.argv[1] == "run" else []
-    flights = [Flight("companion", "with the companion", run_dir / "companion")]
-    if o.baseline:
-        flights.append(Flight("baseline", "without the companion", run_dir / "baseline"))
+    flights = [Flight(k, FLIGHTS[k][0], run_dir / k) for k in ["companion", *o.baselines]]
     c = o.circle
     display.say("run", f"{run_dir}: circle r {c.radius_m:g} m at {c.speed_m_s:g} m/s, follower "
                        f"{o.mission_opts.follower}, "
@@ -480,10 +500,10 @@ def _finish(run_dir: Path, flights: list[Flight], o: RunOptions, display: Displa
         data.append(fd)
         extras[fl.key] = extra
     comp = next((d for d in data if d.key == "companion"), None)
-    base = next((d for d in data if d.key == "baseline"), None)
+    bases = [(FLIGHTS[d.key][1], d.scores) for d in data if d.key != "companion"]
     ok = comp is not None and comp.scores.survived
     if comp is not None:
-        headline = verdict(comp.scores, base.scores if base else None)
+        headline = verdict(comp.scores, bases)
     else:
         headline = "The flight with the companion could not be scored: " + extras.get(
             "companion", {}).get("error", "unknown error")

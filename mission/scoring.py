@@ -304,8 +304,29 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
     )
 
 
-def verdict(companion: Scores, baseline: Scores | None) -> str:
-    """One headline sentence for the report."""
+def _baseline_sentence(who: str, b: Scores) -> str:
+    if b.crashed:
+        s = f"{who} crashed"
+        if b.time_fault_to_crash_s is not None:
+            s += f" {b.time_fault_to_crash_s:.1f} s after the failure"
+        return s
+    if not b.survived:
+        return f"{who} did not land"
+    s = f"{who} survived too"
+    notes = []
+    if math.isfinite(b.yaw_rate_max_after_deg_s) and b.yaw_rate_max_after_deg_s > 30.0:
+        notes.append(f"spinning at up to {b.yaw_rate_max_after_deg_s:.0f}°/s")
+    if math.isfinite(b.xtrack_max_after_m):
+        notes.append(f"up to {b.xtrack_max_after_m:.1f} m off the circle")
+    return s + (", " + " and ".join(notes) if notes else "")
+
+
+def verdict(companion: Scores, baseline=None) -> str:
+    """One headline for the report.
+
+    ``baseline`` is None, one flight's Scores, or a list of ``(description, Scores)`` for
+    several baselines (e.g. ``("without it, the plain mixer", scores)``).
+    """
     parts = []
     if companion.fault_s is None:
         parts.append("No failure was injected.")
@@ -325,14 +346,8 @@ def verdict(companion: Scores, baseline: Scores | None) -> str:
         if companion.time_fault_to_crash_s is not None:
             s += f" {companion.time_fault_to_crash_s:.1f} s after the failure"
         parts.append(s + ".")
-    if baseline is not None:
-        if baseline.crashed:
-            s = "Without it the vehicle crashed"
-            if baseline.time_fault_to_crash_s is not None:
-                s += f" {baseline.time_fault_to_crash_s:.1f} s after the failure"
-            parts.append(s + ".")
-        elif baseline.survived:
-            parts.append("Without it the vehicle survived too.")
-        else:
-            parts.append("Without it the vehicle did not land.")
+    if isinstance(baseline, Scores):
+        baseline = [("Without it the vehicle", baseline)]
+    for who, b in baseline or []:
+        parts.append(_baseline_sentence(who, b) + ".")
     return " ".join(parts)
