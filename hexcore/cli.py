@@ -225,17 +225,21 @@ def _print_table(rep: dict, out) -> None:
         mz = "-" if yr.get("yaw_torque_Nm") is None else f"{yr['yaw_torque_Nm'] + 0.0:.3f}"
         mz = "0.000" if mz == "-0.000" else mz
         if t3["rpm"] is None:
-            speeds = f"{'none: ' + t3['note']:<{(w + 1) * n - 1}}"[: (w + 1) * n - 1]
+            why = ("hover equations inconsistent" if "inconsistent" in t3["note"] else
+                   "would need omega^2 < 0" if "omega^2 < 0" in t3["note"] else
+                   "underdetermined")
+            speeds = f"{'no solution: ' + why:<{(w + 1) * n - 1}}"
             stopped = ""
         else:
             speeds = " ".join(f"{v:{w}.1f}" for v in t3["rpm"])
             stopped = ",".join(map(str, t3["stopped"])) or "-"
             if not t3["within_limits"]:
                 stopped += "  (> omega_max)"
-        print(f"{','.join(map(str, c['failed'])):<8}{c['class']:<16}"
-              f"{'yes' if yh['feasible'] else 'no':<4}{yh['rank']:>4}{_fmt_margin(yh):>9}   "
-              f"{'yes' if yr['feasible'] else 'no':<4}{yr['rank']:>4}{_fmt_margin(yr):>9}"
-              f"{mz:>9}  {speeds}  {stopped}", file=out)
+        line = (f"{','.join(map(str, c['failed'])):<8}{c['class']:<16}"
+                f"{'yes' if yh['feasible'] else 'no':<4}{yh['rank']:>4}{_fmt_margin(yh):>9}   "
+                f"{'yes' if yr['feasible'] else 'no':<4}{yr['rank']:>4}{_fmt_margin(yr):>9}"
+                f"{mz:>9}  {speeds}  {stopped}")
+        print(line.rstrip(), file=out)
     counts = ", ".join(f"{k} {v}" for k, v in rep["class_counts"].items())
     print("", file=out)
     print(f"{len(rep['cases'])} failure sets: {counts}", file=out)

@@ -153,7 +153,7 @@ def _euler_accel(I, I_inv, psi_d, theta, theta_d, phi, phi_d, Mx, My, Mz):
     return psi_dd, theta_dd, phi_dd
 
 
-def _inertia_tuples(af: Airframe):
+def inertia_tuples(af: Airframe):
     I = _inertia(af)
     return tuple(map(tuple, I)), tuple(map(tuple, np.linalg.inv(I)))
 
@@ -162,11 +162,11 @@ def rotational_rhs(af: Airframe, x, u_rpm2, B6: np.ndarray | None = None,
                    inertia=None) -> np.ndarray:
     """Seed 000 eq. 2.17: d/dt (ψ, θ, φ, ψ̇, θ̇, φ̇) for squared speeds ``u_rpm2`` (all motors).
 
-    ``inertia``: ``_inertia_tuples(af)`` precomputed, for speed inside an ODE solver.
+    ``inertia``: ``inertia_tuples(af)`` precomputed, for speed inside an ODE solver.
     """
     B6 = effectiveness_matrix(af) if B6 is None else B6
     M = B6[0:3] @ np.asarray(u_rpm2, dtype=float)
-    I, I_inv = _inertia_tuples(af) if inertia is None else inertia
+    I, I_inv = inertia_tuples(af) if inertia is None else inertia
     _, th, ph, psd, thd, phd = (float(v) for v in x)
     acc = _euler_accel(I, I_inv, psd, th, thd, ph, phd, float(M[0]), float(M[1]), float(M[2]))
     return np.array([psd, thd, phd, *acc])

@@ -38,9 +38,9 @@ from hexcore.gains import (
 )
 from hexcore.linearize import (
     SEED000_STATE_ORDER,
-    _inertia_tuples,
     controllability_rank,
     full_u,
+    inertia_tuples,
     jacobians,
     rotational_rhs,
     translational_accel_N,
@@ -125,7 +125,7 @@ def simulate(name, af, act, t_end, x0_rot, pos0, vel0, omega0, u_op_rem, K, rema
     m = len(remaining)
     cols = [i - 1 for i in remaining]
     B6 = effectiveness_matrix(af)
-    inertia = _inertia_tuples(af)
+    inertia = inertia_tuples(af)
     u_all = np.zeros(af.n_rotors)
 
     def u_command(x_rot):

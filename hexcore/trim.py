@@ -42,7 +42,7 @@ from scipy.optimize import linprog
 
 from hexcore.airframe import Airframe
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
-from hexcore.errors import ConfigError
+from hexcore.errors import AirframeError, ConfigError
 from hexcore.linearize import euler_accel_matrix
 
 __all__ = [
@@ -172,8 +172,6 @@ def failure_sets(n: int, max_failed: int = 2) -> list[tuple[int, ...]]:
 def _remaining(af: Airframe, failed) -> tuple[tuple[int, ...], tuple[int, ...]]:
     failed = af.check_motor_numbers(failed, "failed motor")
     if len(failed) >= af.n_rotors:
-        from hexcore.errors import AirframeError
-
         raise AirframeError(f"all {af.n_rotors} motors of {af.name!r} failed: nothing to analyse")
     remaining = tuple(m for m in range(1, af.n_rotors + 1) if m not in failed)
     return failed, remaining
@@ -189,20 +187,17 @@ def _rank(M: np.ndarray, rtol: float = 1e-9) -> int:
 
 
 # --------------------------------------------------------------------------- Theorem 3
-def theorem3_addon_rows(af: Airframe, failed) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Add-on rows (over all n motors, each meaning ``q·u = 0``): ``(primary, extra)``.
+def theorem3_addon_rows(af: Airframe, failed) -> list[np.ndarray]:
+    """The add-on rows Q (over all n motors, each meaning ``q·u = 0``), in the order tried.
 
-    ``primary`` is the reconstruction of seed 000's Q (eq. 4.1): for each failed motor i, stop
-    the opposite motor (``u_opp = 0``, unless it failed too), then for each failed i make the
-    next two running motors clockwise after it spin equally (for motor 1 failed:
-    ``Q = [[0, 1, -1, 0, 0, 0], [0, 0, 0, 1, 0, 0]]`` up to row order). ``extra`` are further
-    equalisations of consecutive running motors clockwise from the first failed motor; they
-    are offered by this function for inspection, but :func:`theorem3` closes any remaining
-    freedom with the null-space rows instead (see there).
+    The reconstruction of seed 000's Q (eq. 4.1): for each failed motor i, stop the opposite
+    motor (``u_opp = 0``, unless it failed too); then, for each failed i, make the next two
+    running motors clockwise after it spin equally. For motor 1 failed:
+    ``Q = [[0, 0, 0, 1, 0, 0], [0, 1, -1, 0, 0, 0]]``.
     """
     failed, remaining = _remaining(af, failed)
     n = af.n_rotors
-    primary: list[np.ndarray] = []
+    rows: list[np.ndarray] = []
     stops: list[int] = []
     for i in failed:
         opp = (i - 1 + n // 2) % n + 1
@@ -210,24 +205,16 @@ def theorem3_addon_rows(af: Airframe, failed) -> tuple[list[np.ndarray], list[np
             stops.append(opp)
             r = np.zeros(n)
             r[opp - 1] = 1.0
-            primary.append(r)
+            rows.append(r)
     running = [m for m in remaining if m not in stops]
-
-    def eq_row(a, b):
-        r = np.zeros(n)
-        r[a - 1], r[b - 1] = 1.0, -1.0
-        return r
-
     for i in failed:
         after = [((i - 1 + k) % n) + 1 for k in range(1, n)]
         nxt = [m for m in after if m in running]
         if len(nxt) >= 2:
-            primary.append(eq_row(nxt[0], nxt[1]))
-    start = failed[0]
-    order = [((start - 1 + k) % n) + 1 for k in range(1, n)]
-    ring = [m for m in order if m in running]
-    extra = [eq_row(a, b) for a, b in zip(ring, ring[1:], strict=False)]
-    return primary, extra
+            r = np.zeros(n)
+            r[nxt[0] - 1], r[nxt[1] - 1] = 1.0, -1.0
+            rows.append(r)
+    return rows
 
 
 def theorem3(af: Airframe, failed) -> Theorem3Solution:
@@ -238,7 +225,7 @@ def theorem3(af: Airframe, failed) -> Theorem3Solution:
     :func:`theorem3_addon_rows` are stacked in order; a row that adds no rank (already implied
     by the others) or would make the system inconsistent is removed — the paper's "remove
     arbitrary rows to obtain square matrices" — so the system kept is square and nonsingular.
-    If the primary rows leave freedom (airframes with more than six rotors), the last add-on
+    If these rows leave freedom (airframes with more than six rotors), the last add-on
     rows are an orthonormal basis of the remaining null space, which picks the solution of
     least ‖u‖ — basis-independent, so symmetric failures get symmetric answers. The solution
     is the unique one; motors it leaves at 0 are ``stopped``.
@@ -276,8 +263,7 @@ def theorem3(af: Airframe, failed) -> Theorem3Solution:
     M, rhs = Pn, bn
     kept: list[np.ndarray] = []
     dropped: list[np.ndarray] = []
-    primary, _ = theorem3_addon_rows(af, failed)
-    for q in primary:
+    for q in theorem3_addon_rows(af, failed):
         qr = q[cols]
         M2 = np.vstack([M, qr])
         rhs2 = np.append(rhs, 0.0)
