@@ -40,6 +40,8 @@ class FlightRecord:
     override: list = field(default_factory=list)
     est_pos_N_m: list = field(default_factory=list)
     nees: list = field(default_factory=list)
+    omega_rpm: list = field(default_factory=list)
+    saturation: list = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
@@ -104,8 +106,10 @@ class Harness:
         tg = frame.target
         r.target_N_m.append(np.array(tg.pos_N_m, float) if tg is not None else np.full(3, np.nan))
         r.override.append(1.0 if tr.override else 0.0)
+        r.omega_rpm.append(np.array(tr.omega_rpm, float))
         if self.loop is not None:
             r.est_pos_N_m.append(self.loop.ekf.pos_N_m.copy())
+            r.saturation.append(self.loop.saturation if self.loop.overriding else 0.0)
             if self.record_nees and self.loop.ekf.initialised:
                 r.nees.append(self.loop.ekf.nees(tr.pos_N_m, tr.vel_N_m_s, tr.q_NB))
         if self._writer is not None:
@@ -141,3 +145,132 @@ class Harness:
         if not f or self.loop is None or self.loop.detection_time_us < 0:
             return None
         return (self.loop.detection_time_us - f[0][0]) / 1000.0
+
+
+# --------------------------------------------------------------------------- scenarios
+CIRCLE_CENTER_N_m = (10.0, 0.0, -20.0)  # seed 004: radius 10 m, height 20 m, 3 m/s
+CIRCLE_RADIUS_M = 10.0
+CIRCLE_SPEED_M_S = 3.0
+
+
+def fly_failure(where: str = "hover", failures=((0.0, 1, "off", 0.0),), seed: int = 0,
+                strategy: str = "auto", on_failure: str = "continue", wind=None,
+                with_companion: bool = True, post_s: float = 6.0, settle_s: float = 1.5,
+                recover_after_s: float = 3.0, land_timeout_s: float = 30.0,
+                airframe=None, truth_log_dir=None) -> dict:
+    """One seeded flight: hover at 3 m (seed 000) or circle at 20 m (seed 004), motor failures
+    at ``t_fail + offset`` (``failures``: (offset_s, motor, kind, effectiveness)), then
+    ``post_s`` of flight (or until touchdown when landing). Returns the measured figures."""
+    from sitl_plant.config import WindConfig
+
+    alt0 = 3.0 if where == "hover" else 20.0
+    pc = PlantConfig(initial_altitude_m=alt0, wind=wind or WindConfig())
+    h = Harness(airframe, plant=pc, companion=CompanionConfig(strategy=strategy,
+                                                               on_failure=on_failure),
+                seed=seed, with_companion=with_companion, truth_log_dir=truth_log_dir)
+    v = h.vehicle
+    if with_companion:
+        h.run_until_converged()
+    else:
+        h.run(2.2)
+    if where == "circle":
+        v.orbit(np.array(CIRCLE_CENTER_N_m), CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0)
+        h.run(12.0)
+    h.run(settle_s)
+    t_fail = v.time_s
+    pending = sorted((t_fail + off, m, kind, eff) for off, m, kind, eff in failures)
+    for t, m, kind, eff in pending:
+        v.schedule_motor_failure(m, t, kind, eff)
+    landing = on_failure == "land"
+    end = t_fail + max(p[0] for p in pending) - t_fail + (land_timeout_s if landing else post_s)
+
+    def until(hh):
+        # a crash in the air (tilt) is followed down to its touchdown, which is scored
+        if hh.vehicle.last_touchdown is not None and (landing or hh.vehicle.crashed):
+            return True
+        return hh.vehicle.time_s >= end
+
+    h.run(end - v.time_s + 1.0, until=until)
+    h.close()
+    a = h.rec.arrays()
+    t = a["t_s"]
+    p = a["pos_N_m"]
+    after = t >= t_fail
+    j0 = int(np.argmax(after))
+    if where == "circle":
+        c = np.array(CIRCLE_CENTER_N_m)
+        radial = np.abs(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]) - CIRCLE_RADIUS_M)
+        path_err = np.hypot(radial, p[:, 2] - c[2])
+    else:
+        path_err = np.linalg.norm(p - np.array([0.0, 0.0, -alt0]), axis=1)
+    faults = [e for e in v.events if e.kind == "fault"]
+    lat = []
+    loop = h.loop
+    if loop is not None:
+        for e in faults:
+            m = e.data.get("motor")
+            ds = [d for d in loop.detections if d.motor == m and d.first and d.time_us >= e.time_us]
+            lat.append((ds[0].time_us - e.time_us) / 1000.0 if ds else None)
+    rec = (t >= t_fail + recover_after_s) & (t <= t_fail + post_s)
+    # motor headroom after the transient (running motors: not failed, above 500 rpm)
+    w = a["omega_rpm"]
+    mo = h.af.motor
+    steady = (t >= t_fail + 0.5) & (t <= t_fail + post_s)
+    failed_now = {m for _, m, _, _ in failures}
+    head = []
+    for j in np.flatnonzero(steady):
+        run = [i for i in range(h.af.n_rotors) if i + 1 not in failed_now and w[j, i] > 500]
+        if run:
+            head.append(min(mo.omega_max_rpm - w[j, run].max(), w[j, run].min() - mo.omega_min_rpm))
+    sat = a["saturation"] if len(a["saturation"]) else np.zeros(1)
+    td = v.last_touchdown
+    out = {
+        "where": where, "seed": seed, "strategy_asked": strategy,
+        "failures": [(m, kind) for _, m, kind, _ in failures],
+        "crashed": bool(v.crashed), "crash": v.crash_info,
+        "detection_ms": lat,
+        "isolated": list(loop.failed) if loop is not None else [],
+        "effectiveness": [round(float(x), 3) for x in loop.detector.effectiveness] if loop else [],
+        "class": loop.status.failure_class if loop is not None else "",
+        "strategy": loop.status.strategy if loop is not None else "",
+        "max_tilt_deg": float(a["tilt_deg"][after].max()),
+        "alt_loss_m": float(np.max(p[after, 2] - p[j0, 2])),
+        "path_err_after_m": float(path_err[rec].max()) if np.any(rec) else float("nan"),
+        "path_err_at_fail_m": float(path_err[j0]),
+        "max_yaw_rate_rad_s": float(np.max(np.abs(a["yaw_rate_rad_s"][after]))),
+        "min_headroom_rpm": float(min(head)) if head else float("nan"),
+        "mean_saturation": float(np.mean(sat[after[: len(sat)]])) if len(sat) > 1 else 0.0,
+        "touchdown": td,
+        "statustexts": [s for _, _, s in h.statustexts],
+        "false_alarms": 0,
+        "sim_s": float(t[-1]),
+    }
+    if loop is not None:
+        out["counters"] = dict(loop.counters)
+    return out
+
+
+def fly_nominal(duration_s: float = 600.0, seed: int = 0, wind_mean_m_s: float = 10.0,
+                where: str = "circle") -> dict:
+    """Nominal flight in seed 003 wind (mean + turbulence + gust): counts false alarms."""
+    from sitl_plant.config import WindConfig
+
+    alt0 = 20.0 if where == "circle" else 3.0
+    wind = WindConfig.seed003(wind_mean_m_s, 30.0)
+    h = Harness(plant=PlantConfig(initial_altitude_m=alt0, wind=wind), seed=seed)
+    h.run_until_converged()
+    if where == "circle":
+        h.vehicle.orbit(np.array(CIRCLE_CENTER_N_m), CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0)
+    g = []
+
+    def until(hh):
+        g.append(float(np.max(hh.loop.detector.last_g)))
+        return hh.vehicle.crashed
+
+    h.run(duration_s, until=until)
+    g = np.asarray(g)
+    return {"duration_s": duration_s, "seed": seed, "wind_m_s": wind_mean_m_s,
+            "false_alarms": len(h.loop.detections), "overridden": h.loop.counters["engagements"],
+            "crashed": bool(h.vehicle.crashed),
+            "g_max": float(g.max()), "g_threshold": h.loop.detector.cfg.threshold,
+            "max_tilt_deg": float(h.rec.arrays()["tilt_deg"].max())}

@@ -53,6 +53,8 @@ class Strategy:
     yaw_rate_max_rad_s: float = 4.0
     descend: bool = False  # boundary/uncontrollable: controlled descent, no position hold
     descent_speed_m_s: float = 1.0
+    allow_stop: bool = False  # motors may be stopped (0 rpm) as well as run in [idle, max]
+    cutoff_tilt_rad: float = math.radians(75.0)  # descent: stop the motors beyond this tilt
     note: str = ""
 
 
@@ -122,12 +124,15 @@ class CascadeController:
         if u_pref is None:
             u_pref = np.full(n, hover_u_rpm2(af))
         self.u_pref = np.asarray(u_pref, float).copy()
-        self.alloc = Allocator(af, failed=self.unusable, B=B, u_pref_rpm2=self.u_pref)
+        # an ESC runs a motor in [idle, top] or stops it; with allow_stop the allocator may use
+        # [0, top] and speeds below half the idle become a stop (the rest idle)
+        self.alloc = Allocator(af, failed=self.unusable, B=B, u_pref_rpm2=self.u_pref,
+                               omega_min_rpm=0.0 if strategy.allow_stop else None)
         self.Mz_pref = float(B[2] @ np.where(self.alloc.running, self.u_pref, 0.0))
         self.tau = af.motor.time_constant_s
         self.k_att = attitude_gains(self.tau)
         self.k_yaw = np.array([4.0, 3.0])  # heading PD (rad/s² per rad, per rad/s)
-        self.k_pos = position_gains(max_int_m_s=0.8, max_pos_m=0.25, max_vel_m_s=0.8,
+        self.k_pos = position_gains(max_int_m_s=1.5, max_pos_m=0.5, max_vel_m_s=1.2,
                                     max_acc_m_s2=3.0)
         self.k_z = position_gains(max_int_m_s=0.3, max_pos_m=0.08, max_vel_m_s=0.4,
                                   max_acc_m_s2=5.0)
@@ -138,22 +143,45 @@ class CascadeController:
         # (the autopilot was flying the path on its own estimate) fades out over offset_tau_s
         self.ref_offset_N = np.zeros(3)
         self.offset_tau_s = 1.5
+        self.offset_along_tau_s = 6.0
+        self.a_ff = np.zeros(3)
+        self.ff_tau_s = 0.1
+        self._vref_prev: np.ndarray | None = None
 
     # ------------------------------------------------------------------ pieces
     def _desired_accel(self, x: ControlInput) -> np.ndarray:
         dt = self.tick_s
-        self.ref_offset_N *= math.exp(-dt / self.offset_tau_s)
+        # along the path the offset only shifts the carrot: let it fade slowly; across the
+        # path (and in height) it is path error: fade it at offset_tau_s
+        off = self.ref_offset_N
+        vr = np.asarray(x.vel_ref_N_m_s, float)
+        sp = float(np.linalg.norm(vr))
+        if sp > 0.5 and np.all(np.isfinite(vr)):
+            t_hat = vr / sp
+            along = float(off @ t_hat) * t_hat
+            off = (along * math.exp(-dt / self.offset_along_tau_s)
+                   + (off - along) * math.exp(-dt / self.offset_tau_s))
+        else:
+            off = off * math.exp(-dt / self.offset_tau_s)
+        self.ref_offset_N = off
         ep = x.pos_ref_N_m + self.ref_offset_N - x.pos_N_m
         ev = x.vel_ref_N_m_s - x.vel_N_m_s
         if self.s.descend:
             ep[2] = 0.0
             ev[2] = self.s.descent_speed_m_s - x.vel_N_m_s[2]
+        # acceleration feed-forward: the path's velocity setpoint differentiated (low-passed)
+        if self._vref_prev is not None:
+            a_raw = (x.vel_ref_N_m_s - self._vref_prev) / dt
+            if np.all(np.isfinite(a_raw)) and np.linalg.norm(a_raw) < 2 * self.max_acc_h:
+                self.a_ff += (dt / (dt + self.ff_tau_s)) * (a_raw - self.a_ff)
+        self._vref_prev = np.array(x.vel_ref_N_m_s, float)
         self.int_N += ep * dt
         self.int_N = np.clip(self.int_N, -2.0, 2.0)
         a = np.empty(3)
         kh, kz = self.k_pos, self.k_z
         a[0:2] = kh[0] * self.int_N[0:2] + kh[1] * ep[0:2] + kh[2] * ev[0:2]
         a[2] = kz[0] * self.int_N[2] + kz[1] * ep[2] + kz[2] * ev[2]
+        a += self.a_ff
         if self.s.descend:
             a[2] = kz[2] * ev[2]
         h = math.hypot(a[0], a[1])
@@ -209,6 +237,15 @@ class CascadeController:
             M[2] = self.Mz_pref - self.J[2, 2] * 5.0 * excess
         else:
             M[2] = 0.0
+        if self.s.descend and z_B[2] < math.cos(self.s.cutoff_tilt_rad):
+            # past the cut-off the thrust pushes sideways or down: stop the motors (touch
+            # down slower than with thrust that accelerates the fall)
+            n = self.n
+            cmd = np.full(n, MOTOR_STOP)
+            return ControlOutput(command=cmd, u_rpm2=np.zeros(n), wrench_req=np.zeros(4),
+                                 wrench_ach=np.zeros(4), saturation=1.0,
+                                 tilt_err_rad=float(math.acos(max(-1.0, min(1.0, z_B[2])))),
+                                 info={"a_N": a_N, "cutoff": True})
         req = np.array([M[0], M[1], M[2], T])
         res = self.alloc.allocate(req)
         u = res.u_rpm2
@@ -217,6 +254,8 @@ class CascadeController:
         cmd = np.clip((w - lo) / (hi - lo), 0.0, 1.0)
         run = self.alloc.running
         cmd = np.where(run, cmd, MOTOR_STOP)
+        if self.s.allow_stop:
+            cmd = np.where(w < 0.5 * lo, MOTOR_STOP, cmd)
         n_run = max(int(run.sum()), 1)
         sat = float(np.sum(res.saturated_low | res.saturated_high)) / n_run
         return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=res.achieved,

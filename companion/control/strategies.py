@@ -87,5 +87,5 @@ def plan(af: Airframe, failed, effectiveness=None, preference: str = "auto") -> 
                         yaw_rate_max_rad_s=1.5 if len(failed) == 1 else 4.0)
     # boundary / uncontrollable: no robust hover — descend under control
     return Strategy(name="descent", failure_class=cls, failed=failed, effectiveness=e,
-                    yaw_mode="none", descend=True, descent_speed_m_s=1.0,
+                    yaw_mode="none", descend=True, descent_speed_m_s=1.0, allow_stop=True,
                     note="no hover inside the motor range: controlled descent")

@@ -5,15 +5,19 @@ position ``p_N`` and velocity ``v_N`` (local NED about home, m, m/s), attitude `
 gyro bias ``b_g`` and accelerometer bias ``b_a`` (body FRD) and a barometer offset ``b_baro``.
 The filter estimates the 16-element *error* state
 
-    δx = [δp_N (3), δv_N (3), δθ_B (3), δb_g (3), δb_a (3), δb_baro (1)]
+    δx = [δp_N (3), δv_N (3), δθ_B (3), δb_g (3), δb_a (3), δb_baro (1), δd_gps (3)]
 
 with the multiplicative attitude error ``q_true = q_nom ⊗ Exp(δθ_B)``. Its covariance is
 propagated once per control tick with the tick's mean IMU data (filterpy's
 :class:`~filterpy.kalman.ExtendedKalmanFilter` ``predict`` with our F and Q) and corrected by
 
 * GPS position and velocity, each fused against the nominal state at the fix's *time of
-  validity* (a short history buffer; the plant's GPS arrives 110 ms late);
-* barometric altitude (with the offset state);
+  validity* (a short history buffer; the plant's GPS arrives 110 ms late); the receiver's
+  slowly wandering position error is a first-order Gauss–Markov state ``d_gps`` (the
+  airframe's ``drift_sigma_m``, ``drift_time_constant_s``), so the covariance stays honest:
+  absolute position is never known better than that drift;
+* barometric altitude (with the offset state; the barometer is the height reference, as in
+  PX4's EKF2 by default);
 * the magnetometer's body-frame field against the airframe's earth field.
 
 Every update is gated on its normalised innovation squared (NIS) against a χ² quantile; gated
@@ -46,8 +50,8 @@ from hexcore.messages import BaroSample, GpsFix, Home, MagSample, SensorFrame
 
 from .kernels import error_transition, propagate_nominal
 
-N_ERR = 16
-IP, IV, ITH, IBG, IBA, IBB = 0, 3, 6, 9, 12, 15
+N_ERR = 19
+IP, IV, ITH, IBG, IBA, IBB, IGD = 0, 3, 6, 9, 12, 15, 16
 
 __all__ = ["EkfConfig", "ErrorStateEkf", "EstimatorStatus", "N_ERR", "dcm_from_triad"]
 
@@ -66,10 +70,9 @@ class EkfConfig:
     init_vel_sigma_m_s: float = 0.5
     init_tilt_sigma_rad: float = math.radians(2.0)
     init_yaw_sigma_rad: float = math.radians(10.0)
-    # the barometer is the height reference (as PX4's EKF2 by default): its offset from the
-    # home altitude is known to a few decimetres, GPS height (which drifts) corrects it slowly
-    init_baro_bias_sigma_m: float = 0.3
-    gps_vertical_sigma_m: float = 3.0
+    # the barometer is the height reference (as PX4's EKF2 by default): referenced to the home
+    # altitude at start-up, so its offset is known to a decimetre
+    init_baro_bias_sigma_m: float = 0.05
     converged_pos_sigma_m: float = 0.5
     converged_vel_sigma_m_s: float = 0.2
     converged_att_sigma_rad: float = math.radians(2.0)
@@ -121,11 +124,10 @@ class ErrorStateEkf:
         self._q_bg = max(s.imu.gyro_bias_random_walk_rad_s2_rthz, 1e-6) ** 2
         self._q_ba = max(s.imu.accel_bias_random_walk_m_s3_rthz, 1e-5) ** 2
         self._q_bb = max(s.baro.bias_random_walk_m_rthz, 1e-4) ** 2
-        gh = s.gps.horizontal_noise_m ** 2 + s.gps.drift_sigma_m ** 2
-        # GPS height drifts (Gauss-Markov, minutes): with the barometer as the height reference
-        # it only corrects the baro offset slowly, so its variance is taken large
-        gv = max(s.gps.vertical_noise_m ** 2 + s.gps.drift_sigma_m ** 2,
-                 self.cfg.gps_vertical_sigma_m ** 2)
+        gh = max(s.gps.horizontal_noise_m, 0.02) ** 2
+        gv = max(s.gps.vertical_noise_m, 0.02) ** 2
+        self._drift_sigma = max(s.gps.drift_sigma_m, 1e-3)
+        self._drift_tau = s.gps.drift_time_constant_s
         self._R_gps_pos = np.diag([gh, gh, gv])
         self._R_gps_vel = np.eye(3) * max(s.gps.velocity_noise_m_s, 0.02) ** 2
         self._R_baro = np.array([[max(s.baro.noise_m, 0.02) ** 2]])
@@ -158,6 +160,7 @@ class ErrorStateEkf:
         self.bg = np.zeros(3)
         self.ba = np.zeros(3)
         self.b_baro = 0.0
+        self.gps_drift = np.zeros(3)
         self.omega_B_rad_s = np.zeros(3)
         self.accel_B_m_s2 = np.zeros(3)
         self.time_us = -1
@@ -215,6 +218,8 @@ class ErrorStateEkf:
         P[IBA:IBA + 3, IBA:IBA + 3] = np.eye(3) * max(2 * s.imu.accel_bias_initial_m_s2,
                                                       1e-2) ** 2
         P[IBB, IBB] = self.cfg.init_baro_bias_sigma_m ** 2
+        P[IGD:IGD + 3, IGD:IGD + 3] = np.eye(3) * self._drift_sigma ** 2
+        self.gps_drift = np.zeros(3)
         self.kf.P = P
         self.kf.x = np.zeros((N_ERR, 1))
         self.b_baro = 0.0
@@ -323,6 +328,11 @@ class ErrorStateEkf:
             Q[IBG + i, IBG + i] = self._q_bg * T
             Q[IBA + i, IBA + i] = self._q_ba * T
         Q[IBB, IBB] = self._q_bb * T
+        phi = math.exp(-T / self._drift_tau)
+        for i in range(3):
+            F[IGD + i, IGD + i] = phi
+            Q[IGD + i, IGD + i] = self._drift_sigma ** 2 * (1.0 - phi * phi)
+        self.gps_drift *= phi
         self.kf.F = F
         self.kf.Q = Q
         self.kf.predict()
@@ -387,6 +397,7 @@ class ErrorStateEkf:
         self.bg = self.bg + dx[IBG:IBG + 3]
         self.ba = self.ba + dx[IBA:IBA + 3]
         self.b_baro += float(dx[IBB])
+        self.gps_drift = self.gps_drift + dx[IGD:IGD + 3]
         # keep the delayed-fusion history consistent with the corrected trajectory
         self._hist_p += dx[IP:IP + 3]
         self._hist_v += dx[IV:IV + 3]
@@ -427,15 +438,18 @@ class ErrorStateEkf:
         Hp = np.zeros((3, N_ERR))
         Hp[:, IP:IP + 3] = np.eye(3)
         Hp[:, IV:IV + 3] = -lag_s * np.eye(3)  # δp(then) ≈ δp(now) − δv·lag
+        Hp[:, IGD:IGD + 3] = np.eye(3)
         Rp = self._R_gps_pos.copy()
         if math.isfinite(gps.eph_m) and gps.eph_m > 0:
-            Rp[0, 0] = Rp[1, 1] = max(Rp[0, 0], gps.eph_m ** 2)
+            # eph includes the drift we model as a state: only its excess is white noise
+            white = gps.eph_m ** 2 - self._drift_sigma ** 2
+            Rp[0, 0] = Rp[1, 1] = max(Rp[0, 0], white)
         reject_long = (self._gps_reject_since_us >= 0 and
                        now_us - self._gps_reject_since_us > self.cfg.gps_reset_s * 1e6)
         if reject_long:
             self._reset_to_gps(pos, np.asarray(gps.vel_N_m_s, float), p_then, v_then, Rp)
             return
-        ok = self._gated_update("gps", pos - p_then, Hp, Rp)
+        ok = self._gated_update("gps", pos - p_then - self.gps_drift, Hp, Rp)
         Hv = np.zeros((3, N_ERR))
         Hv[:, IV:IV + 3] = np.eye(3)
         vel = np.asarray(gps.vel_N_m_s, float)

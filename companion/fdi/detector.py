@@ -26,6 +26,9 @@ Model-based residual (the design model is the airframe's effectiveness matrix):
   the best-fitting column. Its modelled effectiveness is then cut to ``1 − η̂`` and tracked
   for ``track_s``: a complete failure (the rotor spinning down through the lag) drives it below
   ``complete_below`` and the motor is declared failed (effectiveness 0); a partial loss settles.
+  From then on the model lets a failed rotor spin down through the lag from the speed its last
+  effectiveness estimate implies (the physical rotor keeps pushing for tens of milliseconds), so
+  the spin-down is not mistaken for a second failure.
 * A second failure is found the same way: failed motors drop out of the model and of the
   hypothesis bank (their signature is zero), as do motors deliberately stopped.
 * With rpm telemetry (``SensorFrame.rpm``) a motor whose measured speed falls far below its
@@ -127,13 +130,16 @@ class MotorModel:
         k = len(dts)
         u = np.empty((k, len(omega_cmd_rpm)))
         w = self.omega_rpm
+        wsum = np.zeros(len(omega_cmd_rpm))
         for j in range(k):
             a = math.exp(-dts[j] / self.tau_s)
             w1 = omega_cmd_rpm + (w - omega_cmd_rpm) * a
             # mean of ω² over the interval (exact for the exponential would differ < 0.1 %)
             u[j] = (w * w + w * w1 + w1 * w1) / 3.0
+            wsum += 0.5 * (w + w1) * dts[j]
             w = w1
         self.omega_rpm = w
+        self.mean_rpm = wsum / max(float(np.sum(dts)), 1e-9)
         return u
 
 
@@ -143,6 +149,8 @@ class DetectorConfig:
     threshold: float = 80.0  # on the GLR statistic g (χ²₁ under pure sensor noise)
     eta_min: float = 0.2  # smallest loss fraction that is a failure
     isolation_ratio: float = 0.6  # second-best g must be below this fraction of the best
+    eta_max: float = 1.3  # a motor cannot lose more than all of its effect (+ noise margin)
+    misfit_fraction: float = 0.25  # unexplained part of the residual, relative to the explained
     mismatch_torque_Nm: tuple[float, float, float] = (0.03, 0.03, 0.015)  # per tick, 1σ
     mismatch_thrust_N: float = 0.4
     disturbance_tau_s: float = 0.5
@@ -187,9 +195,16 @@ class FailureDetector:
         self.B_rot = B[0:3]
         self.kf = B[3]
         self.J = af.body.inertia_B_kg_m2
+        # rotor inertia terms (from the airframe): spin-up reaction yaw_sign·J_r·ω̇ about z and
+        # the gyroscopic moment −ω × h, h = Σ J_r ω_i (−yaw_sign_i) e_z
+        self.Jr = af.motor.rotor_inertia_kg_m2
+        self.yaw_signs = af.yaw_signs
+        self._rpm2rad = 2.0 * math.pi / 60.0
         self.m = af.mass_kg
         self.motor = MotorModel(af)
-        self.effectiveness = np.ones(n)
+        self.effectiveness = np.ones(n)  # public: 0 for a failed motor
+        self._model_eff = np.ones(n)  # what the residual model applies (1 for a dead rotor
+        self._dead = np.zeros(n, dtype=bool)  # that spins down towards 0 in the motor model)
         imu = af.sensors.imu
         sg = imu.gyro_noise_density_rad_s_rthz * math.sqrt(imu.rate_hz)
         sa = imu.accel_noise_density_m_s2_rthz * math.sqrt(imu.rate_hz)
@@ -244,15 +259,17 @@ class FailureDetector:
             st.counters["skipped"] += 1
             self.reset_history()
             return out
-        w_cmd = commands_to_rpm(self.af, command)
+        w_cmd = np.where(self._dead, 0.0, commands_to_rpm(self.af, command))
         u = self.motor.step(w_cmd, dts)  # (k, n)
-        e = self.effectiveness
+        e = self._model_eff
         ue = u * e
         T_pred = float(self.kf @ ue.mean(axis=0))
         if rpm is not None:
             out += self._rpm_check(time_us, rpm, w_cmd)
+        wbar = self.motor.mean_rpm * self._rpm2rad
         if self._prev_u is None:
             self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro_mean_B.copy()
+            self._prev_wbar = wbar
             return out
         # ---- residual of this tick
         w = self._weights(len(self._prev_dts), len(dts))
@@ -261,9 +278,16 @@ class FailureDetector:
         wdt = w * dt_all
         imp = wdt @ u_all  # (n,) weighted rpm²·s
         om = 0.5 * (gyro_mean_B + self._prev_omega)
-        gyro_term = _cross(om, self.J @ om) * float(np.sum(wdt))
+        T_w = float(np.sum(wdt))
+        gyro_term = _cross(om, self.J @ om) * T_w
         r = np.empty(4)
         r[0:3] = self.J @ (gyro_mean_B - self._prev_omega) - (self.B_rot @ imp - gyro_term)
+        if self.Jr > 0:
+            hz = -self.Jr * float(self.yaw_signs @ (0.5 * (wbar + self._prev_wbar)))
+            r[0] -= -om[1] * hz * T_w  # −ω × (0, 0, hz) = (−ω_y hz, ω_x hz, 0)
+            r[1] -= om[0] * hz * T_w
+            r[2] -= self.Jr * float(self.yaw_signs @ (wbar - self._prev_wbar))
+        self._prev_wbar = wbar
         T_dt = float(np.sum(dts))
         r[3] = (-self.m * f_mean_B[2] - T_pred) * T_dt
         sig = np.empty((4, self.n))
@@ -337,8 +361,19 @@ class FailureDetector:
         if gi < c.threshold or eta_best[i] < c.eta_min:
             return out
         second = g_best[order[1]] if len(order) > 1 else 0.0
-        if second > c.isolation_ratio * gi:
-            st.counters["ambiguous"] += 1
+        single_ok = (second <= c.isolation_ratio * gi and eta_best[i] <= c.eta_max
+                     and self._misfit([i], dt) <= c.misfit_fraction * gi)
+        if not single_ok:
+            # no single column explains it: test pairs of the best three (simultaneous
+            # failures); otherwise wait for more data
+            pair = self._pair_test(order[:3], dt)
+            if pair is None:
+                st.counters["ambiguous"] += 1
+                return out
+            st.counters["alarms"] += 1
+            for m, eta, g2 in pair:
+                e_new = self.effectiveness[m] * (1.0 - min(eta, 1.0))
+                out.append(self._declare(time_us, m + 1, e_new, g2, "imu", first=True))
             return out
         st.counters["alarms"] += 1
         eta = float(min(eta_best[i], 1.0))
@@ -346,11 +381,68 @@ class FailureDetector:
         out.append(self._declare(time_us, i + 1, e_new, gi, "imu", first=True))
         return out
 
+    def _fit(self, cols, dt: float):
+        """Least-squares loss fractions of the motors ``cols`` jointly, best window.
+
+        Returns (eta, g, misfit) with g the explained and misfit the unexplained part of the
+        whitened window residual, or None."""
+        best = None
+        sd_tab = self._sd_table(dt)
+        for K in self.cfg.windows:
+            if K > self._filled:
+                break
+            z, s = self._window(K)
+            sd = sd_tab[K - 1]
+            S = s[:, cols] / sd[:, None]
+            zt = z / sd
+            A = S.T @ S
+            try:
+                eta = np.linalg.solve(A, S.T @ zt)
+            except np.linalg.LinAlgError:
+                continue
+            g = float(zt @ S @ eta)
+            if best is None or g > best[1]:
+                best = (eta, g, float(zt @ zt) - g)
+        return best
+
+    def _misfit(self, cols, dt: float) -> float:
+        f = self._fit(cols, dt)
+        return float("inf") if f is None else f[2]
+
+    def _pair_test(self, cands, dt: float):
+        """The best pair among ``cands`` that explains the residual (simultaneous failures)."""
+        c = self.cfg
+        best = None
+        for a_ in range(len(cands)):
+            for b_ in range(a_ + 1, len(cands)):
+                i, j = cands[a_], cands[b_]
+                f = self._fit([i, j], dt)
+                if f is None:
+                    continue
+                eta, g2, mis = f
+                if (eta.min() < c.eta_min or eta.max() > c.eta_max or g2 < c.threshold
+                        or mis > c.misfit_fraction * g2):
+                    continue
+                if best is None or g2 > best[2]:
+                    best = (i, j, g2, eta)
+        if best is None:
+            return None
+        i, j, g2, eta = best
+        return [(i, float(eta[0]), g2), (j, float(eta[1]), g2)]
+
     def _declare(self, time_us, motor, e_new, g, source, first,
                  keep_windows: bool = False) -> Detection:
         i = motor - 1
         complete = e_new < self.cfg.complete_below
         self.effectiveness[i] = 0.0 if complete else e_new
+        if complete:
+            # the rotor is still spinning down: model it from the speed its thrust implies
+            if self.motor.omega_rpm is not None:
+                self.motor.omega_rpm[i] *= math.sqrt(max(e_new, 0.0))
+            self._model_eff[i] = 1.0
+            self._dead[i] = True
+        else:
+            self._model_eff[i] = e_new
         if complete:
             self.failed.add(motor)
             self._tracking.pop(motor, None)
