@@ -76,6 +76,7 @@ P_CRASH_V = 48  # crash touchdown speed (m/s)
 P_CRASH_TILT = 49  # rad
 P_TD_TILT = 50  # rad: touchdown tilted more than this tips over
 P_GROUND_D = 51  # ground level, NED down (m)
+P_WMAX = 52  # motor top speed (rpm): commands are saturated to [0, ω_max]
 P_SIZE = 56
 
 # rotor table R[i, ...]
@@ -115,8 +116,11 @@ A_SIZE = 40
 #: gear's preload that stops a vehicle at hover thrust from hopping by micrometres.
 LIFTOFF_ACCEL_M_S2 = 0.2
 
-# per-step record columns (after the state)
+# per-step record columns (after the state): wind NED, then the IMU sample block
 OUT_EXTRA = 3  # wind NED
+IMU_COLS = 7  # [step index, gyro(3), accel(3)] of the j-th IMU sample, in row j
+NOISE_IMU = 12  # unit normals per step: gyro noise, gyro bias step, accel noise, accel bias step
+NOISE_COLS = 18  # ... then 6 for the wind: turbulence, application point
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -299,15 +303,20 @@ def _tilt(q):
 
 
 @njit
-def tick_kernel(x, A, P, R, noise_imu, noise_wind, out, imu_out, step0, n_steps):
+def tick_kernel(S, P, R, noise, out, step0, n_steps):
     """Advance ``n_steps`` RK4 steps from step index ``step0``; returns the IMU sample count.
 
-    ``out[k]`` receives the state after step k and the wind during it; ``imu_out[j]`` the
-    j-th IMU sample ``[step index, gyro(3), accel(3)]`` (measured, with bias and noise).
-    ``noise_imu[k]`` holds 12 unit normals (gyro noise, gyro bias step, accel noise, accel
-    bias step), ``noise_wind[k]`` 6 (turbulence, application point).
+    ``S`` is the truth state x (13 + n) followed by the auxiliary state A. ``out[k, :nx]``
+    receives the state after step k, ``out[k, nx:nx+3]`` the wind during it, and
+    ``out[j, nx+3:nx+10]`` the j-th IMU sample ``[step index, gyro(3), accel(3)]``
+    (measured: bias and noise included). ``noise[k]`` holds 18 unit normals: gyro noise,
+    gyro bias step, accel noise, accel bias step (3 each), turbulence (3), application
+    point (3). Few array arguments on purpose: numba's dispatch costs per argument.
     """
-    nx = x.shape[0]
+    nx = 13 + R.shape[0]
+    x = S[:nx]
+    A = S[nx:]
+    io = nx + OUT_EXTRA
     dt = P[P_DT]
     k1 = np.empty(nx)
     k2 = np.empty(nx)
@@ -337,6 +346,14 @@ def tick_kernel(x, A, P, R, noise_imu, noise_wind, out, imu_out, step0, n_steps)
         if ideal:
             for i in range(nrot):
                 x[13 + i] = R[i, R_TARGET]
+        else:
+            wmax = P[P_WMAX]
+            for i in range(nrot):
+                tg = R[i, R_TARGET]
+                if tg < 0.0:
+                    R[i, R_TARGET] = 0.0
+                elif tg > wmax:
+                    R[i, R_TARGET] = wmax
         on_ground = A[A_ONGROUND] > 0.5
         if on_ground and A[A_LOCK] < 0.5:
             # lift off when the net force points up
@@ -444,20 +461,20 @@ def tick_kernel(x, A, P, R, noise_imu, noise_wind, out, imu_out, step0, n_steps)
         A[A_IMU_N] += 1.0
         if A[A_IMU_N] >= dec - 0.5:
             nn = A[A_IMU_N]
-            nz = noise_imu[k]
-            imu_out[n_imu, 0] = step + 1
+            nz = noise[k]
+            out[n_imu, io] = step + 1
             for j in range(3):
-                imu_out[n_imu, 1 + j] = A[A_IMU_SUM + j] / nn + A[A_BG + j] + P[P_GYRO_N] * nz[j]
+                out[n_imu, io + 1 + j] = A[A_IMU_SUM + j] / nn + A[A_BG + j] + P[P_GYRO_N] * nz[j]
                 A[A_BG + j] += P[P_GYRO_RW] * nz[3 + j]
-                imu_out[n_imu, 4 + j] = (A[A_IMU_SUM + 3 + j] / nn + A[A_BA + j]
-                                         + P[P_ACC_N] * nz[6 + j])
+                out[n_imu, io + 4 + j] = (A[A_IMU_SUM + 3 + j] / nn + A[A_BA + j]
+                                          + P[P_ACC_N] * nz[6 + j])
                 A[A_BA + j] += P[P_ACC_RW] * nz[9 + j]
             for j in range(6):
                 A[A_IMU_SUM + j] = 0.0
             A[A_IMU_N] = 0.0
             n_imu += 1
         # --- wind processes
-        gauss_markov_update(A, P, noise_wind[k])
+        gauss_markov_update(A, P, noise[k, NOISE_IMU:])
         for j in range(nx):
             out[k, j] = x[j]
         for j in range(3):
@@ -604,6 +621,7 @@ class Physics:
         P[P_CRASH_TILT] = math.radians(crash_tilt_deg)
         P[P_TD_TILT] = math.radians(touchdown_tilt_max_deg)
         P[P_GROUND_D] = 0.0
+        P[P_WMAX] = af.motor.omega_max_rpm
         self.P = P
         R = np.zeros((n, R_SIZE))
         for i, r in enumerate(af.rotors):
@@ -615,17 +633,18 @@ class Physics:
             R[i, R_LAGINV] = 1.0 / af.motor.time_constant_s
         self.R = R
         self.ideal = bool(ideal_actuators)
-        self.x = np.zeros(self.nx)
+        # one array for truth and auxiliary state; x and A are views into it (never rebind)
+        self.S = np.zeros(self.nx + A_SIZE)
+        self.x = self.S[:self.nx]
+        self.A = self.S[self.nx:]
         self.x[6] = 1.0
-        self.A = np.zeros(A_SIZE)
         self.A[A_ONGROUND] = 1.0
         self.step_index = 0
         self.rejected_commands = 0
         self.fault_kind = ["ok"] * n
         self._any_fault = False
         self._omega_max = float(af.motor.omega_max_rpm)
-        self._zeros_wind = None
-        self._zeros_imu = None
+        self._zeros = None
 
     # ------------------------------------------------------------------ state
     def reset(self, pos_N_m=(0.0, 0.0, 0.0), vel_N_m_s=(0.0, 0.0, 0.0),
@@ -685,14 +704,11 @@ class Physics:
         their command (target 0), stuck motors keep their speed.
         """
         c = np.asarray(omega_cmd_rpm, dtype=float)
-        if c.shape != (self.n,) or not np.isfinite(c).all():
+        if c.shape != (self.n,) or not math.isfinite(c.sum()):  # a NaN or ±inf poisons the sum
             self.rejected_commands += 1
             return False
         R = self.R
-        if self.ideal:
-            R[:, R_TARGET] = c
-        else:
-            np.clip(c, 0.0, self._omega_max, out=R[:, R_TARGET])
+        R[:, R_TARGET] = c  # the kernel saturates to [0, ω_max] (not in the ideal mode)
         if self._any_fault:
             for i in range(self.n):
                 kind = self.fault_kind[i]
@@ -725,24 +741,20 @@ class Physics:
             R[i, R_TARGET] = self.x[13 + i]
 
     # ------------------------------------------------------------------ stepping
-    def advance(self, n_steps: int, noise_imu=None, noise_wind=None, out=None, imu_out=None):
-        """Run ``n_steps`` physics steps. Returns (per-step records, IMU samples array view)."""
+    def advance(self, n_steps: int, noise=None, out=None):
+        """Run ``n_steps`` physics steps with ``noise`` (n_steps × 18 unit normals, or None
+        for none). Returns (per-step records ``[x, wind]``, IMU samples ``[step, gyro, accel]``),
+        both views into ``out``."""
+        nx = self.nx
         if out is None:
-            out = np.empty((n_steps, self.nx + OUT_EXTRA))
-        if imu_out is None:
-            imu_out = np.empty((n_steps, 7))
-        if noise_imu is None:
-            if self._zeros_imu is None or self._zeros_imu.shape[0] < n_steps:
-                self._zeros_imu = np.zeros((n_steps, 12))
-            noise_imu = self._zeros_imu
-        if noise_wind is None:
-            if self._zeros_wind is None or self._zeros_wind.shape[0] < n_steps:
-                self._zeros_wind = np.zeros((n_steps, 6))
-            noise_wind = self._zeros_wind
-        m = tick_kernel(self.x, self.A, self.P, self.R, noise_imu, noise_wind, out, imu_out,
-                        self.step_index, n_steps)
+            out = np.empty((n_steps, nx + OUT_EXTRA + IMU_COLS))
+        if noise is None:
+            if self._zeros is None or self._zeros.shape[0] < n_steps:
+                self._zeros = np.zeros((n_steps, NOISE_COLS))
+            noise = self._zeros
+        m = tick_kernel(self.S, self.P, self.R, noise, out, self.step_index, n_steps)
         self.step_index += n_steps
-        return out, imu_out[:m]
+        return out[:n_steps, :nx + OUT_EXTRA], out[:m, nx + OUT_EXTRA:]
 
     def wrench_B(self) -> np.ndarray:
         """Body wrench [Mx, My, Mz, Fx, Fy, Fz] (FRD) of the current state, gravity excluded."""

@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 
 from hexcore.airframe import Airframe
-from hexcore.frames import LocalProjection, earth_field_N_gauss, quat_rotate_inverse
+from hexcore.frames import LocalProjection, earth_field_N_gauss
 from hexcore.messages import BaroSample, GpsFix, ImuSample, MagSample, RpmSample
 
 __all__ = ["NoiseBlock", "SensorSuite", "isa_pressure_hpa", "isa_temperature_degc"]
@@ -38,28 +38,44 @@ def isa_temperature_degc(alt_amsl_m: float) -> float:
 
 
 class NoiseBlock:
-    """Unit normals drawn from a Generator in blocks and handed out row by row.
+    """Unit normals drawn in blocks and handed out row by row.
 
-    Drawing 10⁴ normals at once costs a few µs per tick less than drawing per tick; the
-    sequence is still a deterministic function of the generator's seed.
+    ``sources`` is a list of ``(generator or None, width)``: each generator fills its own
+    columns (None gives zeros), so independent streams stay independent and a stream that is
+    switched off does not shift the others. Drawing thousands of normals at once costs much
+    less per tick than drawing per tick; the sequence is still a deterministic function of
+    the generators' seeds.
     """
 
-    def __init__(self, rng: np.random.Generator, width: int, rows: int = 1024):
-        self.rng = rng
-        self.width = width
+    def __init__(self, sources, rows: int = 1024):
+        if isinstance(sources, np.random.Generator):  # NoiseBlock(rng, width) shorthand
+            raise TypeError("pass [(rng, width), ...]")
+        self.sources = [(g, int(w)) for g, w in sources]
+        self.width = sum(w for _, w in self.sources)
         self.rows = rows
-        self._buf = rng.standard_normal((rows, width))
+        self._buf = np.zeros((rows, self.width))
+        self._i = rows  # refill on first use
+        self.active = any(g is not None for g, _ in self.sources)
+
+    def _refill(self) -> None:
+        c = 0
+        for g, w in self.sources:
+            if g is not None:
+                self._buf[:, c:c + w] = g.standard_normal((self.rows, w))
+            c += w
         self._i = 0
 
     def take(self, n: int) -> np.ndarray:
         if self._i + n > self.rows:
             if n > self.rows:
-                return self.rng.standard_normal((n, self.width))
-            self._buf = self.rng.standard_normal((self.rows, self.width))
-            self._i = 0
+                raise ValueError(f"NoiseBlock: {n} rows asked, block holds {self.rows}")
+            self._refill()
         v = self._buf[self._i:self._i + n]
         self._i += n
         return v
+
+    def row(self) -> np.ndarray:
+        return self.take(1)[0]
 
 
 class SensorSuite:
@@ -86,8 +102,8 @@ class SensorSuite:
         self.rpm_period_us = self._period(s.rpm.rate_hz)
         self.gps_latency_us = int(round(s.gps.latency_s * 1e6 / self.dt_us)) * self.dt_us
         self.rpm_latency_us = int(round(s.rpm.latency_s * 1e6 / self.dt_us)) * self.dt_us
-        self.field_N = earth_field_N_gauss(s.mag.field_intensity_gauss, s.mag.inclination_deg,
-                                           s.mag.declination_deg)
+        self.field_N = tuple(float(v) for v in earth_field_N_gauss(s.mag.field_intensity_gauss, s.mag.inclination_deg,
+                                           s.mag.declination_deg))
         self.mag_sigma = k * s.mag.noise_gauss
         self.baro_sigma = k * s.baro.noise_m
         self.baro_rw = k * s.baro.bias_random_walk_m_rthz * math.sqrt(self.baro_period_us * 1e-6)
@@ -102,6 +118,11 @@ class SensorSuite:
         self.gps_drift = k * s.gps.drift_sigma_m * rng.standard_normal(3)
         self.rpm_sigma = k * s.rpm.noise_fraction
         self.outages_us = tuple((int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s)
+        # one block of normals per sensor, drawn ahead
+        self._n_mag = NoiseBlock([(rng, 3)], rows=512)
+        self._n_baro = NoiseBlock([(rng, 2)], rows=256)
+        self._n_gps = NoiseBlock([(rng, 9)], rows=64)
+        self._n_rpm = NoiseBlock([(rng, af.n_rotors)], rows=512)
         self._gps_queue: deque[GpsFix] = deque()
         self._rpm_queue: deque[RpmSample] = deque()
         self.gps_fix_lost = False
@@ -113,8 +134,11 @@ class SensorSuite:
 
     # ----------------------------------------------------------------- per tick
     def imu_samples(self, imu_arr: np.ndarray) -> list[ImuSample]:
+        """ImuSample objects for the kernel's sample rows (one copy, then views into it)."""
+        a = imu_arr.copy()
         dt_us = self.dt_us
-        return [ImuSample(int(r[0]) * dt_us, r[1:4].copy(), r[4:7].copy()) for r in imu_arr]
+        steps = a[:, 0].tolist()
+        return [ImuSample(int(steps[i]) * dt_us, a[i, 1:4], a[i, 4:7]) for i in range(a.shape[0])]
 
     def sample(self, t0_us: int, records: np.ndarray):
         """Sensors due in the tick (t0_us, t0_us + n·dt]. ``records[k]`` = state after step k.
@@ -146,32 +170,37 @@ class SensorSuite:
             if tr <= t_end:
                 x = records[(tr - t0_us) // dt - 1]
                 w = x[13:13 + self.af.n_rotors]
-                meas = w * (1.0 + self.rpm_sigma * self.rng.standard_normal(w.shape[0]))
+                meas = w * (1.0 + self.rpm_sigma * self._n_rpm.row())
                 self._rpm_queue.append(RpmSample(tr, np.maximum(meas, 0.0)))
             while self._rpm_queue and self._rpm_queue[0].time_us + self.rpm_latency_us <= t_end:
                 rpm = self._rpm_queue.popleft()
         return mag, baro, gps, rpm
 
     def _mag(self, t_us: int, x) -> MagSample:
-        b = quat_rotate_inverse(x[6:10], self.field_N)
-        if self.mag_sigma > 0:
-            b = b + self.mag_sigma * self.rng.standard_normal(3)
-        return MagSample(t_us, b)
+        w, qx, qy, qz = x[6:10].tolist()
+        fn, fe, fd = self.field_N
+        # R_NB^T field_N
+        bx = (1 - 2 * (qy * qy + qz * qz)) * fn + 2 * (qx * qy + w * qz) * fe + 2 * (qx * qz - w * qy) * fd
+        by = 2 * (qx * qy - w * qz) * fn + (1 - 2 * (qx * qx + qz * qz)) * fe + 2 * (qy * qz + w * qx) * fd
+        bz = 2 * (qx * qz + w * qy) * fn + 2 * (qy * qz - w * qx) * fe + (1 - 2 * (qx * qx + qy * qy)) * fd
+        n = self._n_mag.row()
+        s = self.mag_sigma
+        return MagSample(t_us, np.array([bx + s * n[0], by + s * n[1], bz + s * n[2]]))
 
     def _baro(self, t_us: int, x) -> BaroSample:
-        self.baro_bias += self.baro_rw * self.rng.standard_normal()
+        n = self._n_baro.row()
+        self.baro_bias += self.baro_rw * float(n[0])
         alt_true = self.proj.alt0_m - float(x[2])
-        alt = alt_true + self.baro_bias + self.baro_sigma * self.rng.standard_normal()
-        return BaroSample(t_us, float(alt), float(isa_pressure_hpa(alt)),
-                          float(isa_temperature_degc(alt_true)))
+        alt = alt_true + self.baro_bias + self.baro_sigma * float(n[1])
+        return BaroSample(t_us, alt, isa_pressure_hpa(alt), isa_temperature_degc(alt_true))
 
     def _in_outage(self, t_us: int) -> bool:
         return any(a <= t_us < b for a, b in self.outages_us)
 
     def _gps(self, t_us: int, x) -> GpsFix:
-        r = self.rng
-        self.gps_drift = self.gps_drift_phi * self.gps_drift + self.gps_drift_gain * r.standard_normal(3)
-        wn = r.standard_normal(6)  # always drawn so outages do not shift the stream
+        n = self._n_gps.row()  # always drawn so outages do not shift the stream
+        self.gps_drift = self.gps_drift_phi * self.gps_drift + self.gps_drift_gain * n[0:3]
+        wn = n[3:9]
         if self._in_outage(t_us):
             self.gps_fix_lost = True
             return GpsFix(t_us, 1, 0.0, 0.0, 0.0, np.zeros(3), 99.99, 99.99, 99.99, 3)

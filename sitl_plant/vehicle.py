@@ -60,6 +60,9 @@ from .physics import (
     A_TD_VD,
     A_UPSET_COUNT,
     A_UPSET_T,
+    IMU_COLS,
+    NOISE_COLS,
+    NOISE_IMU,
     OUT_EXTRA,
     Physics,
 )
@@ -151,9 +154,10 @@ class Vehicle:
         self.sensors = SensorSuite(af, r_sens, self.projection, self.physics_dt_us,
                                    noise=cfg.sensor_noise, gps_outages_s=cfg.gps_outages_s,
                                    rpm_enabled=cfg.rpm_telemetry)
-        self._noise_imu = NoiseBlock(r_imu, 12, rows=4096) if cfg.sensor_noise else None
         turbulent = cfg.wind.turbulence_sigma_m_s > 0 or cfg.wind.application_point_sigma_m > 0
-        self._noise_wind = NoiseBlock(r_wind, 6, rows=4096) if turbulent else None
+        self._noise = NoiseBlock([(r_imu if cfg.sensor_noise else None, NOISE_IMU),
+                                  (r_wind if turbulent else None, NOISE_COLS - NOISE_IMU)],
+                                 rows=4096)
         dt_tick = self.tick_dt_us * 1e-6
         gyro_sigma = (imu.gyro_noise_density_rad_s_rthz / math.sqrt(dt_tick)) if cfg.sensor_noise else 0.0
         self.estimator = EstimateModel(cfg.estimate, r_est, dt_tick, gyro_sigma)
@@ -162,8 +166,7 @@ class Vehicle:
         self._w_min = float(af.motor.omega_min_rpm)
         self._w_span = float(af.motor.omega_max_rpm - af.motor.omega_min_rpm)
         # buffers
-        self._out = np.empty((self.substeps, self.physics.nx + OUT_EXTRA))
-        self._imu = np.empty((self.substeps, 7))
+        self._out = np.empty((self.substeps, self.physics.nx + OUT_EXTRA + IMU_COLS))
         self.time_us = 0
         self._events: list[PlantEvent] = []
         self._statustexts: list[tuple[int, str]] = []
@@ -492,9 +495,8 @@ class Vehicle:
         ph.command_rpm(self._commands_to_rpm(cmd))
         # --- physics
         n = self.substeps
-        ni = self._noise_imu.take(n) if self._noise_imu is not None else None
-        nw = self._noise_wind.take(n) if self._noise_wind is not None else None
-        records, imu = ph.advance(n, ni, nw, self._out, self._imu)
+        noise = self._noise.take(n) if self._noise.active else None
+        records, imu = ph.advance(n, noise, self._out)
         self.time_us = t0 + self.tick_dt_us
         self._counters["ticks"] += 1
         self._kernel_events()

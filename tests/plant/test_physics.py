@@ -161,7 +161,9 @@ def test_commands_saturate_and_speeds_stay_non_negative(hexa):
     ph = Physics(hexa, imu_noise=False)
     _airborne(ph, np.full(6, 3000.0))
     assert ph.command_rpm(np.full(6, 1e6))
+    ph.advance(300)
     assert np.all(ph.R[:, 8] == hexa.motor.omega_max_rpm)
+    assert np.allclose(ph.omega_rpm, hexa.motor.omega_max_rpm, rtol=1e-3)  # ten time constants
     assert ph.command_rpm(np.full(6, -500.0))
     ph.advance(500)
     assert np.all(ph.omega_rpm >= 0.0)

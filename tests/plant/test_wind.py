@@ -32,7 +32,9 @@ def _wind_series(wind: WindConfig, seconds: float, hexa, seed=0, every=10):
     chunk = 10_000
     out = []
     for _ in range(int(seconds * 1000 / chunk)):
-        rec, _ = ph.advance(chunk, noise_wind=rng.standard_normal((chunk, 6)))
+        noise = np.zeros((chunk, 18))
+        noise[:, 12:] = rng.standard_normal((chunk, 6))  # wind columns only
+        rec, _ = ph.advance(chunk, noise)
         out.append(rec[::every, -3:].copy())
     return np.vstack(out), every * 1e-3
 
