@@ -517,6 +517,37 @@ def rhs_python(x, P, R, wind_N, ap_B, fext_N, mext_B):
     return dx
 
 
+class _KernelCall:
+    """Call :func:`tick_kernel` through its compiled entry point once it is compiled.
+
+    numba's dispatcher resolves argument types on every call (~1 µs per array argument on
+    this class of machine, as much as the four RK4 steps cost). Physics.advance always passes
+    the same types (C-contiguous float64 arrays and Python ints, checked there), so after the
+    first, dispatched call we keep the compiled function for exactly those types. Without
+    numba (HEXFTC_NUMBA=0) or if numba's internals differ, it simply calls the function.
+    """
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.entry = None
+
+    def __call__(self, *args):
+        if self.entry is not None:
+            return self.entry(*args)
+        out = self.fn(*args)
+        try:
+            import numba
+
+            sig = tuple(numba.typeof(a) for a in args)
+            self.entry = self.fn.overloads[sig].entry_point
+        except Exception:  # noqa: BLE001 - plain-Python kernel or another numba layout
+            self.entry = self.fn
+        return out
+
+
+_kernel = _KernelCall(tick_kernel)
+
+
 # ----------------------------------------------------------------------------- wrapper
 def validate_airframe_physics(af: Airframe) -> None:
     """Reject nonphysical parameters even when an Airframe was built in code."""
@@ -746,13 +777,21 @@ class Physics:
         for none). Returns (per-step records ``[x, wind]``, IMU samples ``[step, gyro, accel]``),
         both views into ``out``."""
         nx = self.nx
+        n_steps = int(n_steps)
         if out is None:
             out = np.empty((n_steps, nx + OUT_EXTRA + IMU_COLS))
+        elif (out.dtype != np.float64 or not out.flags.c_contiguous or out.ndim != 2
+              or out.shape[0] < n_steps or out.shape[1] != nx + OUT_EXTRA + IMU_COLS):
+            raise ValueError(f"out must be a C-contiguous float64 array ({n_steps}, {nx + OUT_EXTRA + IMU_COLS})")
         if noise is None:
             if self._zeros is None or self._zeros.shape[0] < n_steps:
                 self._zeros = np.zeros((n_steps, NOISE_COLS))
             noise = self._zeros
-        m = tick_kernel(self.S, self.P, self.R, noise, out, self.step_index, n_steps)
+        elif noise.dtype != np.float64 or not noise.flags.c_contiguous or noise.ndim != 2:
+            noise = np.ascontiguousarray(noise, dtype=np.float64)
+        if noise.shape[0] < n_steps or noise.shape[1] != NOISE_COLS:
+            raise ValueError(f"noise must be ({n_steps}, {NOISE_COLS}) unit normals")
+        m = _kernel(self.S, self.P, self.R, noise, out, self.step_index, n_steps)
         self.step_index += n_steps
         return out[:n_steps, :nx + OUT_EXTRA], out[:m, nx + OUT_EXTRA:]
 
