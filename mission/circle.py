@@ -328,7 +328,7 @@ class CircleMission:
                 state = (c.state, c.failed_mask)
                 if state != comp_seen:
                     comp_seen = state
-                    txt += f"  companion state {c.state} failed {c.failed_motors or '-'}"
+                    txt += f"  companion {c.state_name}, failed motors {c.failed_motors or '-'}"
             self.event(txt)
 
     # -- phases
@@ -605,9 +605,10 @@ def _tilt_deg(euler_deg) -> float:
 
 def _companion_dict(watch: VehicleWatch) -> dict:
     c = watch.companion
-    return {"seen": c.seen, "state": c.state, "failed_motors": c.failed_motors,
+    return {"seen": c.seen, "state": c.state_name, "failed_motors": c.failed_motors,
             "detection_s": None if c.detection_us is None else c.detection_us / 1e6,
-            "failure_class": c.failure_class, "strategy": c.strategy, "saturation": c.saturation}
+            "failure_class": c.class_name, "strategy": c.strategy_name,
+            "saturation": c.saturation}
 
 
 # --------------------------------------------------------------------------- report

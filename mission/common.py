@@ -39,6 +39,12 @@ DEFAULT_CONNECT = "udpin://0.0.0.0:14540"
 #: MAVLink component id of the companion computer (MAV_COMP_ID_ONBOARD_COMPUTER).
 COMPANION_COMPID = 191
 
+#: The companion's status codes (docs/ARCHITECTURE.md, "status"); unknown codes show as numbers.
+FTC_STATES = {0: "converging", 1: "monitoring", 2: "overriding", 3: "landing", 4: "link-lost"}
+FTC_CLASSES = {0: "", 1: "full", 2: "yaw-relaxed", 3: "boundary", 4: "uncontrollable"}
+FTC_STRATEGIES = {0: "", 1: "yaw-relaxed", 2: "yaw-held", 3: "descent", 4: "paper", 5: "partial",
+                  6: "lqr-yaw-held"}
+
 
 class PlantUnreachable(HexftcError):
     """No autopilot answered on the connection within the timeout."""
@@ -146,6 +152,19 @@ class CompanionReport:
     @property
     def failed_motors(self) -> list[int]:
         return [i + 1 for i in range(32) if self.failed_mask >> i & 1]
+
+    @property
+    def state_name(self) -> str:
+        return "unknown" if self.state is None else FTC_STATES.get(self.state, str(self.state))
+
+    @property
+    def class_name(self) -> str:
+        return "" if self.failure_class is None else FTC_CLASSES.get(self.failure_class,
+                                                                      str(self.failure_class))
+
+    @property
+    def strategy_name(self) -> str:
+        return "" if self.strategy is None else FTC_STRATEGIES.get(self.strategy, str(self.strategy))
 
 
 @dataclass

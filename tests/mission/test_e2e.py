@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hexftc.run import COMPANION_READY, PLANT_READY, Display, Proc, _wait_ready, _write_key
@@ -131,3 +132,18 @@ def test_hexftc_run_short_scenario(tmp_path):
         assert (run_dir / k / "truth.csv").exists()
     assert not (run_dir / "signing.key").exists()  # the per-run key is removed at the end
     assert "[companion     ]" in r.stdout and "report:" in r.stdout
+
+
+def test_the_example_template_flies(tmp_path):
+    """examples/square.py, the template users copy, flies against a plant without companion."""
+    root = Path(__file__).resolve().parents[2]
+    with plant_and_companion(tmp_path, companion=False) as api:
+        r = subprocess.run([PY, str(root / "examples" / "square.py"), "--connect",
+                            f"udpin://127.0.0.1:{api}", "--side", "6"],
+                           capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "landed" in r.stdout
+    track, _ = read_truth(tmp_path)
+    # It flew the square's far corner (6 N, 6 E) at 10 m.
+    d = np.hypot(track.pos_N_m[:, 0] - 6.0, track.pos_N_m[:, 1] - 6.0)
+    assert d.min() < 0.6 and abs(track.pos_N_m[np.argmin(d), 2] + 10.0) < 0.5
