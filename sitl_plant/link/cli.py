@@ -38,6 +38,8 @@ def configure(name: str, parser) -> None:
     g.add_argument("--fail", action="append", default=[], metavar="MOTOR@T[:KIND[:EFF]]",
                    help="schedule a motor failure at simulation time T s; KIND off|partial|"
                         "stuck (default off), EFF the partial effectiveness (repeatable)")
+    g.add_argument("--initial-altitude", default=None, metavar="M",
+                   help="start in the air at M metres above home, level, hovering and armed")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter before start, e.g. SYS_FAILURE_EN=1 (repeatable)")
     lk = parser.add_argument_group("links")
@@ -186,6 +188,8 @@ def build(args):
         kw["wind"] = parse_wind(args.wind)
     if args.fail:
         kw["faults"] = tuple(parse_fail(f, af.n_rotors) for f in args.fail)
+    if args.initial_altitude is not None:
+        kw["initial_altitude_m"] = _num(args.initial_altitude, "--initial-altitude", 0, 10000)
     pcfg = PlantConfig(**kw)
     speed = _num(args.speed_factor, "--speed-factor", 0, 1000)
     lockstep_timeout = _num(args.lockstep_timeout, "--lockstep-timeout", 0.001, 60)

@@ -74,6 +74,7 @@ class StreamSchedule:
         self.default_us = {mid: _interval_us(hz) for mid, hz in rates.items()}
         self.interval_us = dict(self.default_us)
         self.next_us: dict[int, int] = {mid: 0 for mid in self.interval_us}
+        self._next_any = 0  # earliest next_us of any enabled stream (fast path of due())
 
     def set_interval(self, msgid: int, interval_us: float, now_us: int) -> bool:
         """SET_MESSAGE_INTERVAL semantics: 0 = default, -1 = off, > 0 = that interval."""
@@ -87,6 +88,7 @@ class StreamSchedule:
             iv = max(int(interval_us), 1000)  # at most 1 kHz: one message per physics step
         self.interval_us[msgid] = iv
         self.next_us[msgid] = now_us
+        self._next_any = min(self._next_any, now_us)
         return True
 
     def get_interval(self, msgid: int) -> int:
@@ -97,19 +99,31 @@ class StreamSchedule:
         return iv if iv > 0 else -1
 
     def due(self, now_us: int) -> list[int]:
+        if now_us < self._next_any:
+            return []
         out = []
+        nxt_any = now_us + 3_600_000_000
         for mid, iv in self.interval_us.items():
-            if iv > 0 and now_us >= self.next_us[mid]:
+            if iv <= 0:
+                continue
+            nxt = self.next_us[mid]
+            if now_us >= nxt:
                 out.append(mid)
-                nxt = self.next_us[mid] + iv
+                nxt += iv
                 # never schedule into the past (after a pause or a big step): re-anchor
-                self.next_us[mid] = nxt if nxt > now_us else now_us + iv
+                if nxt <= now_us:
+                    nxt = now_us + iv
+                self.next_us[mid] = nxt
+            if nxt < nxt_any:
+                nxt_any = nxt
+        self._next_any = nxt_any
         return out
 
     def trigger(self, msgid: int, now_us: int) -> None:
         """Make a stream due now (e.g. HEARTBEAT on a mode change)."""
         if msgid in self.next_us:
             self.next_us[msgid] = now_us
+            self._next_any = min(self._next_any, now_us)
 
 
 def _interval_us(hz: float) -> int:

@@ -44,13 +44,20 @@ SIGNATURE_LEN = 13  # link_id + 6-byte timestamp + 6-byte signature
 IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 
 _CRC_EXTRA: dict[int, int] = {mid: cls.crc_extra for mid, cls in mavlink.mavlink_map.items()}
-_x25 = mavlink.x25crc
+_EXTRA_BYTE = [bytes((i,)) for i in range(256)]
+
+try:  # pymavlink depends on fastcrc (C); fall back to pymavlink's own CRC class without it
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except ImportError:  # pragma: no cover
+    _mcrf4xx = None
 
 
 def crc_of(frame_body: bytes | bytearray | memoryview, crc_extra: int) -> int:
     """MAVLink's CRC-16/MCRF4XX of header-without-magic + payload, then CRC_EXTRA."""
-    c = _x25(bytes(frame_body))
-    c.accumulate(bytes((crc_extra,)))
+    if _mcrf4xx is not None:
+        return _mcrf4xx(bytes(frame_body) + _EXTRA_BYTE[crc_extra])
+    c = mavlink.x25crc(bytes(frame_body))
+    c.accumulate(_EXTRA_BYTE[crc_extra])
     return c.crc
 
 

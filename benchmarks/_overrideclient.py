@@ -1,0 +1,94 @@
+"""A trivial companion for the link benchmarks: answers every sensor datagram of the plant.
+
+It sends a HEARTBEAT as system 1 / component 191, then for every datagram that holds a
+tick's HIGHRES_IMU frames replies with one SET_ACTUATOR_CONTROL_TARGET whose ``time_usec``
+is the tick's time (the last HIGHRES_IMU's), signed when a key is given. It does no
+estimation and no control: it measures the plant's link and pacing, not a controller.
+The plant is started by the caller (``hexftc plant`` on free ports, ``--initial-altitude`` so
+that the vehicle is flying and its controller runs every tick).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as M  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sitl_plant.link.signing import signing_time_now  # noqa: E402
+from sitl_plant.link.wire import sign_frame, split_frames  # noqa: E402
+
+HEXFTC = str(Path(sys.executable).with_name("hexftc"))
+HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_plant(*extra: str, companion_port: int) -> subprocess.Popen:
+    cmd = [HEXFTC, "plant", "--api-port", str(free_port()), "--gcs-port", str(free_port()),
+           "--companion-bind", "127.0.0.1", "--companion-port", str(companion_port),
+           "--initial-altitude", "10", "-q", *extra]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = p.stdout.readline()
+    if not line.startswith("hexftc plant ready:"):
+        p.kill()
+        raise RuntimeError(f"plant did not start: {line}{p.stderr.read()}")
+    return p
+
+
+def serve(companion_port: int, key: bytes | None, stop_after_idle_s: float = 2.0) -> int:
+    """Answer every tick until the plant goes quiet. Returns the number of answers."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    plant = ("127.0.0.1", companion_port)
+    mav = M.MAVLink(None, srcSystem=1, srcComponent=191)
+    ts = signing_time_now()
+
+    def out(msg) -> bytes:
+        nonlocal ts
+        raw = msg.pack(mav)
+        if key is not None:
+            ts += 1
+            raw = sign_frame(raw, key, 0, ts)
+        return raw
+
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0,
+                                     0, M.MAV_STATE_ACTIVE, 3)
+    sock.sendto(out(hb), plant)
+    sock.settimeout(stop_after_idle_s)
+    answers = 0
+    controls = [0.0] * 8
+    last_hb = time.monotonic()
+    while True:
+        try:
+            data = sock.recv(65535)
+        except TimeoutError:
+            break
+        t_us = None
+        for f in split_frames(data):
+            if f.msgid == HIGHRES_IMU:
+                t_us = int.from_bytes(f.buf[10:18], "little")
+        if t_us is None:
+            continue
+        reply = out(M.MAVLink_set_actuator_control_target_message(t_us, 0, 1, 1, controls))
+        now = time.monotonic()
+        if now - last_hb > 0.5:
+            reply += out(hb)
+            last_hb = now
+        sock.sendto(reply, plant)
+        answers += 1
+    sock.close()
+    return answers

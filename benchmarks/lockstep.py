@@ -1,0 +1,79 @@
+"""Lockstep real-time factor of ``hexftc plant`` with a trivial override client over UDP.
+
+The plant runs ``--lockstep --speed-factor 0`` (each control tick waits for the companion's
+answer to the previous sensor datagram, no wall-clock pacing), hovering
+(``--initial-altitude 10``: the autopilot's controller runs every tick). The client
+(``_overrideclient.py``) answers each tick with one SET_ACTUATOR_CONTROL_TARGET. The figure
+is the plant's own measurement, simulated seconds per wall second over the run, once with
+``--no-signing`` and once with a signed companion link (the plant verifies every answer and
+signs every frame it sends; the client signs its answers).
+
+Usage: ``python benchmarks/lockstep.py [--duration S] [--same-core]``. ``--same-core`` pins
+plant and client to one CPU (cross-core wake-ups cost ~90 µs per hop on these VMs).
+Last line: ``lockstep real-time factor: unsigned X, signed Y``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import secrets
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _overrideclient import free_port, serve, start_plant  # noqa: E402
+
+
+def run_once(duration_s: float, key: bytes | None, tmp: Path, same_core: bool) -> dict:
+    port = free_port()
+    stats = tmp / f"stats-{'signed' if key else 'unsigned'}.json"
+    extra = ["--lockstep", "--speed-factor", "0", "--duration", str(duration_s),
+             "--stats-json", str(stats)]
+    if key is not None:
+        kf = tmp / "link.key"
+        kf.write_text(key.hex() + "\n")
+        extra += ["--signing-key", str(kf)]
+    else:
+        extra += ["--no-signing"]
+    if same_core:
+        os.sched_setaffinity(0, {0})
+    plant = start_plant(*extra, companion_port=port)
+    if same_core:
+        os.sched_setaffinity(plant.pid, {0})
+    try:
+        answers = serve(port, key)
+        plant.wait(timeout=60)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+    s = json.loads(stats.read_text())
+    s["client_answers"] = answers
+    return s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
+    ap.add_argument("--same-core", action="store_true", help="pin plant and client to CPU 0")
+    args = ap.parse_args()
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        for name, key in (("unsigned", None), ("signed", secrets.token_bytes(32))):
+            s = run_once(args.duration, key, tmp, args.same_core)
+            ls = s.get("lockstep", {})
+            print(f"{name:8s}: {s['sim_time_s']:.1f} s simulated, {s['ticks']} ticks, "
+                  f"real-time factor {s['achieved_speed']:.2f}, answered {ls.get('answered', 0)}"
+                  f", answer timeouts {ls.get('answer_timeouts', 0)}, "
+                  f"dropped {s.get('rejected') or {}}")
+            out[name] = s["achieved_speed"]
+    print(f"lockstep real-time factor: unsigned {out['unsigned']:.1f}, "
+          f"signed {out['signed']:.1f}")
+
+
+if __name__ == "__main__":
+    main()

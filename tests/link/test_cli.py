@@ -1,0 +1,199 @@
+"""``hexftc plant`` as a process: user errors, the ready line, clean stop, logs, signed link."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sitl_plant.link.mav import mavlink as M
+from sitl_plant.link.mav import new_codec
+from sitl_plant.link.signing import signing_time_now
+from sitl_plant.link.wire import sign_frame, split_frames
+from tests.link.plantproc import HEXFTC, PlantProcess
+
+KEY_HEX = "0f" * 32
+
+
+def run_plant(*args, timeout=60):
+    return subprocess.run([HEXFTC, "plant", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--signing-key", "/nonexistent/k.key"], "not found"),
+    (["--fail", "9@3"], "--fail motor"),
+    (["--fail", "1"], "MOTOR@T"),
+    (["--fail", "1@2:melted"], "kind"),
+    (["--wind", "5,x"], "--wind direction"),
+    (["--home", "100,0,0"], "--home latitude"),
+    (["--home", "47,8"], "LAT,LON,ALT"),
+    (["--speed-factor", "-1"], "--speed-factor"),
+    (["--speed-factor", "nan"], "finite"),
+    (["--param", "NOPE=1"], "unknown parameter"),
+    (["--param", "MIS_TAKEOFF_ALT=5000"], "out of range"),
+    (["--api-port", "70000"], "--api-port"),
+    (["--companion-link-id", "300"], "--companion-link-id"),
+])
+def test_user_errors_are_one_line_and_exit_2(args, needle):
+    r = run_plant(*args)
+    assert r.returncode == 2
+    err = r.stderr.strip()
+    assert "Traceback" not in r.stderr and len(err.splitlines()) == 1, r.stderr
+    assert needle in err and err.startswith("hexftc plant: error:")
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("abc\n", "64 hex characters"),
+    ("g" * 64 + "\n", "not hexadecimal"),
+    (KEY_HEX * 2, "64 hex characters"),
+])
+def test_bad_key_files(tmp_path, content, needle):
+    k = tmp_path / "k.key"
+    k.write_text(content)
+    r = run_plant("--signing-key", str(k))
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
+
+
+def test_signing_key_and_no_signing_are_exclusive(tmp_path):
+    k = tmp_path / "k.key"
+    k.write_text(KEY_HEX)
+    r = run_plant("--signing-key", str(k), "--no-signing")
+    assert r.returncode == 2 and "not allowed with" in r.stderr
+
+
+def test_busy_companion_port_is_a_user_error():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        r = run_plant("--no-signing", "--companion-bind", "127.0.0.1", "--companion-port",
+                      str(port), "--duration", "0.1")
+    assert r.returncode == 2 and "cannot bind" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_python_m_sitl_plant_is_hexftc_plant():
+    r = subprocess.run([sys.executable, "-m", "sitl_plant", "--help"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and "--signing-key" in r.stdout and "--lockstep" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "sitl_plant", "--fail", "x"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "hexftc plant: error" in r.stderr
+
+
+@pytest.mark.e2e
+def test_ready_line_sigterm_summary_and_logs(tmp_path):
+    k = tmp_path / "k.key"
+    k.write_text(KEY_HEX + "\n")
+    tlog = tmp_path / "p.tlog"
+    p = PlantProcess("--signing-key", str(k), "--speed-factor", "4", "--tlog", str(tlog),
+                     "--truth-log", str(tmp_path / "truth"), "--stats-json",
+                     str(tmp_path / "s.json"))
+    try:
+        line = p.ready_line
+        assert line.startswith("hexftc plant ready: sysid 1, ")
+        assert f"api udp 127.0.0.1:{p.api_port}" in line
+        assert f"gcs udp 127.0.0.1:{p.gcs_port}" in line
+        assert f"companion udp 127.0.0.1:{p.companion_port} (signed, link_id 0)" in line
+        time.sleep(1.0)
+        p.proc.send_signal(signal.SIGTERM)
+        status, err = p.stop()
+    finally:
+        p.kill()
+    assert status == 0, err
+    assert "stopped at t=" in err and "no frames dropped" in err
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["sim_time_s"] > 1.0
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog), dialect="common")
+    n_hb = 0
+    while (m := log.recv_match()) is not None:
+        n_hb += m.get_type() == "HEARTBEAT"
+    # 1 Hz on the GCS and API links for the simulated time (the companion never connected)
+    assert n_hb >= 2 * int(s["sim_time_s"])
+    assert bytes.fromhex(KEY_HEX) not in tlog.read_bytes()
+    assert (tmp_path / "truth" / "truth.csv").stat().st_size > 0
+
+
+def test_ready_line_without_key_says_companion_off():
+    r = run_plant("--duration", "0.02", "--speed-factor", "0", "--api-port", "9",
+                  "--gcs-port", "9")
+    assert r.returncode == 0
+    assert "companion off (give --signing-key PATH, or --no-signing)" in r.stdout
+
+
+@pytest.mark.e2e
+def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
+    """A pymavlink companion on the signed link: engage, hover on overrides, go silent."""
+    k = tmp_path / "k.key"
+    k.write_text(KEY_HEX)
+    key = bytes.fromhex(KEY_HEX)
+    p = PlantProcess("--signing-key", str(k), "--initial-altitude", "8", "--speed-factor", "2",
+                     "--truth-log", str(tmp_path / "truth"))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5.0)
+    dest = ("127.0.0.1", p.companion_port)
+    mav = new_codec(1, 191)
+    dec = new_codec(250, 0)
+    ts = signing_time_now()
+
+    def send(*msgs):
+        nonlocal ts
+        out = b""
+        for m in msgs:
+            ts += 1
+            out += sign_frame(m.pack(mav), key, 0, ts)
+        sock.sendto(out, dest)
+
+    def recv_msgs():
+        data = sock.recv(65535)
+        frames = split_frames(data)
+        assert all(f.signed for f in frames)
+        return [dec.decode(bytearray(f.buf)) for f in frames]
+
+    from hexcore.airframe import load_airframe
+    from hexcore.effectiveness import hover_rpm
+
+    af = load_airframe()
+    c_hover = (hover_rpm(af) - af.motor.omega_min_rpm) / (af.motor.omega_max_rpm
+                                                          - af.motor.omega_min_rpm)
+    try:
+        send(M.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+        send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_NAV_GUIDED_ENABLE, 0, 1, 0, 0, 0,
+                                            0, 0, 0))
+        acked = False
+        n_override = 0
+        t_end = time.monotonic() + 2.0
+        while time.monotonic() < t_end:
+            msgs = recv_msgs()
+            for m in msgs:
+                if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_NAV_GUIDED_ENABLE:
+                    assert m.result == M.MAV_RESULT_ACCEPTED
+                    acked = True
+            imu = [m for m in msgs if m.get_type() == "HIGHRES_IMU"]
+            if imu and acked:
+                send(M.MAVLink_set_actuator_control_target_message(
+                    imu[-1].time_usec, 0, 1, 1, [c_hover] * 6 + [0, 0]))
+                n_override += 1
+            aos = [m for m in msgs if m.get_type() == "ACTUATOR_OUTPUT_STATUS"]
+            if aos and n_override > 20:
+                assert aos[-1].active == 0b111111  # the motors follow the override
+        assert acked and n_override > 100
+        time.sleep(1.0)  # silence: COM_OVR_LOSS_T (0.1 s) passes
+        status, err = p.stop()
+    finally:
+        sock.close()
+        p.kill()
+    assert status == 0
+    assert "override_engaged" in err and "override_timeout" in err
+    events = [json.loads(x) for x in (tmp_path / "truth" / "events.jsonl").read_text().splitlines()]
+    kinds = [e["kind"] for e in events]
+    assert "override_engaged" in kinds and "override_timeout" in kinds and "crash" not in kinds
