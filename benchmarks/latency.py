@@ -1,0 +1,69 @@
+"""Companion-link frame latency of ``hexftc plant`` in real-time mode, median and p99.
+
+The plant runs at ``--speed-factor 1`` (wall-clock paced, no lockstep), hovering
+(``--initial-altitude 10``), with a signed companion link. The trivial client
+(``_overrideclient.py``) answers every sensor datagram with one signed
+SET_ACTUATOR_CONTROL_TARGET carrying the tick's ``time_usec``.
+
+How it is measured, from the plant's side: right after ``sendto`` of a tick's companion
+datagram returns, the plant reads its monotonic clock; when an override whose ``time_usec``
+equals that tick's time is received (the plant sleeps in ``select`` on its sockets between
+ticks, so it wakes when the datagram arrives) it reads the clock again, right after
+``recvfrom`` and the signature check. The difference covers two loopback UDP hops, the
+client's parse/encode/sign and the plant's wake-up; it excludes the plant's own encoding of
+the sensor frame (done before the send). Samples are the plant's ``--stats-json``
+``latency_median_ms`` / ``latency_p99_ms`` over every answered tick.
+
+Usage: ``python benchmarks/latency.py [--duration S] [--unsigned]``.
+Last line: ``companion frame latency: median X ms, p99 Y ms``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import secrets
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _overrideclient import free_port, serve, start_plant  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds (real time)")
+    ap.add_argument("--unsigned", action="store_true", help="--no-signing instead of a key")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        stats = tmp / "stats.json"
+        extra = ["--speed-factor", "1", "--duration", str(args.duration), "--stats-json",
+                 str(stats)]
+        key = None
+        if args.unsigned:
+            extra.append("--no-signing")
+        else:
+            key = secrets.token_bytes(32)
+            (tmp / "k.key").write_text(key.hex())
+            extra += ["--signing-key", str(tmp / "k.key")]
+        port = free_port()
+        plant = start_plant(*extra, companion_port=port)
+        try:
+            answers = serve(port, key)
+            plant.wait(timeout=60)
+        finally:
+            if plant.poll() is None:
+                plant.kill()
+        s = json.loads(stats.read_text())
+    print(f"{s['ticks']} ticks at {s['achieved_speed']:.3f}x real time, {answers} answers, "
+          f"{s['latency_samples']} latency samples, signing "
+          f"{'off' if args.unsigned else 'on'}, dropped {s.get('rejected') or {}}")
+    print(f"companion frame latency: median {s['latency_median_ms']:.3f} ms, "
+          f"p99 {s['latency_p99_ms']:.3f} ms")
+
+
+if __name__ == "__main__":
+    main()
