@@ -259,3 +259,20 @@ def test_bad_ranges_and_motor_numbers(hexa):
         failure_sets(6, 6)
     assert len(failure_sets(6, 2)) == 21 and len(failure_sets(8, 2)) == 36
     assert ROWS_YAW_HELD == (0, 1, 2, 3)
+
+
+def test_trim_agrees_with_the_allocator(hexa):
+    """hexcore.allocation (bounded WLS, independent code) meets the same physics as trim."""
+    from hexcore.allocation import Allocator
+
+    hover = [0.0, 0.0, 0.0, M * G]
+    # range [0, 7000]: the yaw-held hover is attainable, with motor 4 stopped
+    r = Allocator(hexa, failed=[1], omega_min_rpm=0.0).allocate(hover)
+    assert np.allclose(r.unallocated, 0, atol=1e-6)
+    assert r.omega_rpm[3] < MARGIN_TOL_RPM  # stopped, up to the allocator's regulariser
+    # idle enforced: the allocator gives up yaw; what it cannot allocate is the smallest yaw
+    # torque trim finds for any yaw-free hover in [1000, 7000]
+    r = Allocator(hexa, failed=[1], omega_min_rpm=1000.0).allocate(hover)
+    yr = yaw_relaxed_hover(hexa, [1], omega_min_rpm=1000.0)
+    assert abs(r.unallocated[2]) == pytest.approx(yr.min_yaw_torque_Nm, rel=1e-3)
+    assert np.allclose(r.unallocated[[0, 1, 3]], 0, atol=1e-5)
