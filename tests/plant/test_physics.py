@@ -247,3 +247,19 @@ def test_hard_touchdown_is_a_crash_with_speed_and_attitude(hexa):
     assert ph.A[A_TD_COUNT] == 1 and ph.A[A_TD_CRASH] == 1.0
     assert ph.A[A_TD_VD] == pytest.approx(math.sqrt(2 * G * 5.0), rel=2e-3)
     assert ph.on_ground and ph.wrecked
+
+
+def test_without_any_failure_handling_a_failed_motor_makes_the_vehicle_depart(hexa):
+    # open loop at the analysed hover speeds, motor 1 (front, cw) fails: it spins down, the
+    # front loses thrust and the body pitches nose-down and yaws; it departs from hover
+    w = hover_rpm(hexa)
+    ph = Physics(hexa, imu_noise=False)
+    _airborne(ph, np.full(6, w), alt_m=500.0)
+    ph.set_fault(1, "off")
+    ph.command_rpm(np.full(6, w))
+    out, _ = ph.advance(3000)
+    tilt = [float(np.degrees(np.arccos(1 - 2 * (r[7] ** 2 + r[8] ** 2)))) for r in out]
+    t_depart = (np.argmax(np.array(tilt) > 90.0) + 1) * 1e-3
+    assert 0.2 < t_depart < 2.0
+    assert out[-1, 13] < 1e-3 * w
+    assert euler_from_quat(out[200, 6:10])[1] < 0  # nose down first (pitch negative)
