@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hexcore.frames import euler_from_quat
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
 from sitl_plant.link.companion import OverrideGuard, decode_controls, encode_sensor_frame
 from sitl_plant.link.mav import (
@@ -164,6 +165,7 @@ class PlantServer:
         self._last_report_us = 0
         self._reported_rejects: Counter = Counter()
         self._statustext_id = 0
+        self._warned: dict[tuple[str, str], int] = {}
         self.ticks = 0
 
     # ------------------------------------------------------------------ public
@@ -508,11 +510,18 @@ class PlantServer:
 
     # ------------------------------------------------------------------ offboard
     def _offboard(self, msg, link) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT -> the autopilot's offboard setpoint.
+
+        Position and velocity are each taken whole (all three axes) or not at all;
+        acceleration/force setpoints are not flown. MAV_FRAME_BODY_NED velocities are
+        rotated by the estimated yaw (positions in BODY_NED are local NED, as MAVLink says).
+        """
         m = int(msg.type_mask)
+        vel_rot = None
         if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
             if msg.coordinate_frame not in (M.MAV_FRAME_GLOBAL_INT,
                                             M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-                link.counters["bad_setpoint"] += 1
+                self._bad_setpoint(link, f"global frame {msg.coordinate_frame} not supported")
                 return
             proj = self.telemetry.proj
             ned = proj.to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, proj.alt0_m)
@@ -520,34 +529,53 @@ class PlantServer:
                  else -(msg.alt - proj.alt0_m))
             x, y, z = float(ned[0]), float(ned[1]), d
         else:
-            if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-                link.counters["bad_setpoint"] += 1
-                self._statustext_to(M.MAV_SEVERITY_WARNING,
-                                    "offboard: only MAV_FRAME_LOCAL_NED setpoints", link)
+            if msg.coordinate_frame == M.MAV_FRAME_BODY_NED:
+                yaw = float(euler_from_quat(np.asarray(self.telemetry.state()[2], float))[2])
+                vel_rot = (math.cos(yaw), math.sin(yaw))
+            elif msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+                self._bad_setpoint(link, f"frame {msg.coordinate_frame} not supported "
+                                         "(LOCAL_NED, BODY_NED)")
                 return
             x, y, z = msg.x, msg.y, msg.z
         pos_ign = m & 0x7
         vel_ign = m & 0x38
-        if pos_ign not in (0, 0x7) or vel_ign not in (0, 0x38) or (m & 0x1C0) != 0x1C0:
-            # partial position/velocity or acceleration setpoints are not flown
-            link.counters["bad_setpoint"] += 1
+        if pos_ign not in (0, 0x7) or vel_ign not in (0, 0x38):
+            self._bad_setpoint(link, "partial position/velocity setpoints not supported")
+            return
+        if (m & 0x1C0) != 0x1C0:
+            self._bad_setpoint(link, "acceleration setpoints not supported")
             return
         pos = None if pos_ign else np.array([x, y, z], dtype=float)
         vel = None if vel_ign else np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        if vel is not None and vel_rot is not None:
+            c, s_ = vel_rot
+            vel = np.array([c * vel[0] - s_ * vel[1], s_ * vel[0] + c * vel[1], vel[2]])
         yaw = math.nan if m & 0x400 else float(msg.yaw)
         yaw_rate = math.nan if m & 0x800 else float(msg.yaw_rate)
-        if (pos is None and vel is None) or any(
-            a is not None and not np.all(np.isfinite(a)) for a in (pos, vel)
-        ) or (not m & 0x400 and not math.isfinite(yaw)) or (
-            not m & 0x800 and not math.isfinite(yaw_rate)
-        ):
-            link.counters["bad_setpoint"] += 1
+        if pos is None and vel is None:
+            self._bad_setpoint(link, "setpoint has neither position nor velocity")
+            return
+        if any(a is not None and not np.all(np.isfinite(a)) for a in (pos, vel)) or (
+            not m & 0x400 and not math.isfinite(yaw)
+        ) or (not m & 0x800 and not math.isfinite(yaw_rate)):
+            self._bad_setpoint(link, "NaN or infinite value in a used field")
             return
         ok = self.vehicle.set_offboard_setpoint(pos_N_m=pos, vel_N_m_s=vel, yaw_rad=yaw,
                                                 yaw_rate_rad_s=yaw_rate)
-        if ok is False or (ok is not None and hasattr(ok, "result")
-                           and int(ok.result) != M.MAV_RESULT_ACCEPTED):
-            link.counters["bad_setpoint"] += 1
+        if ok is False:
+            self._bad_setpoint(link, "refused by the autopilot")
+        else:
+            link.counters["setpoints"] += 1
+
+    def _bad_setpoint(self, link, why: str) -> None:
+        """Count a refused setpoint; say why at most every 5 s (simulation) per link."""
+        link.counters["bad_setpoint"] += 1
+        key = (link.name, why)
+        t = int(self.vehicle.time_us)
+        if t - self._warned.get(key, -10**12) >= 5_000_000:
+            self._warned[key] = t
+            self._statustext_to(M.MAV_SEVERITY_WARNING, f"offboard setpoint rejected: {why}",
+                                link)
 
     # ------------------------------------------------------------------ override
     def _override(self, msg, link) -> None:

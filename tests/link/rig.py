@@ -134,9 +134,17 @@ class Rig:
 
 
 def texts(msgs) -> list[str]:
-    out = []
+    """STATUSTEXT texts, chunked ones (same non-zero id) joined as MAVLink 2 receivers do."""
+    out: list[str] = []
+    open_id = None
     for m in msgs:
-        if m.get_type() == "STATUSTEXT":
-            t = m.text
-            out.append(t.decode() if isinstance(t, bytes) else t)
+        if m.get_type() != "STATUSTEXT":
+            continue
+        t = m.text
+        t = t.decode() if isinstance(t, bytes) else t
+        if m.id and m.id == open_id:
+            out[-1] += t
+        else:
+            out.append(t)
+        open_id = m.id if m.id else None
     return out

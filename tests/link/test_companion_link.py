@@ -346,3 +346,17 @@ def test_no_signing_accepts_unsigned_companion_frames():
         assert not any(f.signed for f in split_frames(r.comp.sock.recv(65535)))
     finally:
         r.close()
+
+
+def test_rejections_are_reported_on_the_gcs_link_periodically(rig):
+    rig.server.cfg.report_period_s = 1.0
+    connect_companion(rig)
+    rig.comp.send_raw(override(0, [0.5] * 8).pack(new_codec(1, 191)))  # unsigned
+    rig.comp.send_raw(b"\x01\x02\x03")
+    rig.pump()
+    rig.gcs.drain()
+    rig.run_s(2.2)
+    t = [x for x in texts(rig.gcs.drain()) if "link dropped" in x]
+    assert len(t) == 1  # reported once: nothing new was dropped after that
+    assert "companion link dropped 2 new, 2 total" in t[0]
+    assert "unsigned 1" in t[0] and "garbage 1" in t[0]

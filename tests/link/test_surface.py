@@ -229,3 +229,65 @@ def test_ping_is_answered(rig):
     rig.pump()
     (p,) = rig.gcs.of_type("PING", rig.gcs.drain())
     assert (p.time_usec, p.seq, p.target_system, p.target_component) == (42, 7, 255, 190)
+
+
+def _setpoint(frame, mask, pos=(0, 0, 0), vel=(0, 0, 0), yaw=0.0):
+    return M.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, *pos, *vel,
+                                                           0, 0, 0, yaw, 0)
+
+
+POS_YAW = 0x38 | 0x1C0 | 0x800  # ignore velocity, acceleration, yaw rate
+VEL_YAW = 0x7 | 0x1C0 | 0x800
+
+
+def test_offboard_position_setpoints_fly_the_vehicle_there(rig):
+    rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.command(rig.api, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, rig.vehicle.home.alt_m + 5)
+    rig.run_s(7.0)
+    target = (3.0, -2.0, -6.0)
+    sp = _setpoint(M.MAV_FRAME_LOCAL_NED, POS_YAW, pos=target)
+    rig.api.send(sp)
+    rig.pump()
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and rig.vehicle.mode == (6, 0)
+    hb = rig.api.of_type("HEARTBEAT", msgs)
+    assert hb and (hb[-1].custom_mode >> 16) & 0xFF == 6  # OFFBOARD in the next heartbeat
+    for _ in range(40):  # 8 s, a setpoint every 0.2 s
+        rig.api.send(sp)
+        rig.pump(0.0, 1)
+        rig.run_s(0.2)
+    assert np.linalg.norm(rig.vehicle.truth.pos_N_m - np.array(target)) < 0.3
+    assert rig.counters("api")["setpoints"] >= 40
+
+
+def test_offboard_bad_setpoints_are_counted_and_explained(rig):
+    rig.api.send(_setpoint(M.MAV_FRAME_LOCAL_NED, POS_YAW, pos=(math.nan, 0, -5)))
+    rig.api.send(_setpoint(M.MAV_FRAME_LOCAL_NED, POS_YAW, pos=(1, 0, -5), yaw=math.inf))
+    rig.api.send(_setpoint(M.MAV_FRAME_LOCAL_NED, 0x7 | 0x38 | 0xC00))  # acceleration only
+    rig.api.send(_setpoint(M.MAV_FRAME_LOCAL_NED, 0x6 | 0x38 | 0x1C0))  # x only
+    rig.api.send(_setpoint(M.MAV_FRAME_LOCAL_OFFSET_NED, POS_YAW, pos=(1, 0, 0)))
+    rig.pump()
+    assert rig.counters("api")["bad_setpoint"] == 5
+    t = texts(rig.api.drain())
+    assert any("NaN" in x for x in t) and any("acceleration" in x for x in t)
+    assert any("frame" in x for x in t)
+
+
+def test_offboard_body_ned_velocity_is_rotated_by_yaw():
+    from sitl_plant.config import PlantConfig
+    from sitl_plant.vehicle import Vehicle
+
+    r = Rig(vehicle=Vehicle(config=PlantConfig(initial_altitude_m=5, initial_yaw_deg=90), seed=2))
+    try:
+        sp = _setpoint(M.MAV_FRAME_BODY_NED, VEL_YAW, vel=(1.0, 0.0, 0.0), yaw=math.pi / 2)
+        r.api.send(sp)
+        r.pump()
+        ack, _ = r.command(r.api, M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        r.api.send(sp)
+        r.pump()
+        r.tick(5)
+        v_target = r.server.frame.target.vel_N_m_s
+        assert v_target == pytest.approx([0.0, 1.0, 0.0], abs=0.05)  # body forward = east
+    finally:
+        r.close()
