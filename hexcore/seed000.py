@@ -387,7 +387,7 @@ def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None,
         ax.plot(r.t_s, r.omega_act_rpm[:, j], color=col[mm], lw=1.3, label=rf"$\omega_{mm}$")
     neg = ~np.isfinite(r.omega_act_rpm)
     if np.any(neg):
-        ax.text(0.02, 0.92, "gaps: u = omega^2 < 0 asked (rotor would spin backwards)",
+        ax.text(0.3, 0.7, "gaps: u = omega^2 < 0 asked\n(rotor would spin backwards)",
                 transform=ax.transAxes, fontsize=6, color="crimson")
     if limits is not None and np.isfinite(limits.omega_hi_rpm):
         ax.axhline(limits.omega_hi_rpm, color="k", lw=0.8, ls=":")
@@ -398,7 +398,9 @@ def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None,
     ax.set_xlabel("time [s]")
     ax.set_ylabel("motor speed [rpm]")
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=6, ncol=3, loc="center right")
+    # ideal runs leave the top right empty once the transient is over; real ones stay below
+    # omega_max, where the middle right is clearer
+    ax.legend(fontsize=6, ncol=3, loc="upper right" if limits is None else "center right")
     ax.grid(alpha=0.3)
 
 
