@@ -36,6 +36,8 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness
+from hexcore.jit import njit
+from sitl_plant.physics import _KernelCall
 
 __all__ = ["Setpoint", "Estimate", "CascadeController"]
 
@@ -57,15 +59,20 @@ class Setpoint:
 
 
 class Estimate:
-    """The state the autopilot flies on (truth plus sensor-grade errors, see vehicle.py)."""
+    """The state the autopilot flies on (truth plus sensor-grade errors, see estimate.py).
 
-    __slots__ = ("pos", "vel", "q", "omega")
+    ``pos``, ``vel``, ``q``, ``omega`` are tuples of floats; ``vec`` optionally the same 13
+    numbers as one array (what the compiled controller takes).
+    """
 
-    def __init__(self, pos, vel, q, omega):
+    __slots__ = ("pos", "vel", "q", "omega", "vec")
+
+    def __init__(self, pos, vel, q, omega, vec=None):
         self.pos = pos
         self.vel = vel
         self.q = q
         self.omega = omega
+        self.vec = vec
 
     @property
     def yaw(self) -> float:
@@ -114,6 +121,9 @@ class CascadeController:
         self.I = af.body.inertia_B_kg_m2.copy()
         self.I_flat = tuple(float(v) for v in self.I.ravel())
         self._wrench = np.zeros(4)
+        self._sp = np.zeros(11)
+        self._k = np.zeros(_K_SIZE)
+        self._k_version = -1
         self.allocator = Allocator(af)
         mo = af.motor
         self.w_min = mo.omega_min_rpm
@@ -123,6 +133,13 @@ class CascadeController:
         self.n = af.n_rotors
         self._identify_mixer()
         self.reset()
+        self._gains()
+        k = self._k
+        k[_K_MASS] = self.mass
+        k[_K_G] = self.g
+        k[_K_TMIN] = self.T_min
+        k[_K_TMAX] = self.T_max
+        k[_K_I:_K_I + 9] = self.I.ravel()
 
     def _identify_mixer(self) -> None:
         """Affine map of the allocator away from its bounds, found through its public API.
@@ -151,6 +168,13 @@ class CascadeController:
         self._mix_hi = a.hi_rpm2 - 1e-6 * span
         self.mixer_fast = 0
         self.mixer_full = 0
+        n = self.n
+        # packed for the compiled fast path: u0 (n), J (n×4), v0 (4), lo (n), hi (n),
+        # ω_min, ω_max − ω_min
+        self._M = np.concatenate([u0, J.ravel(), v0, self._mix_lo, self._mix_hi,
+                                  [self.af.motor.omega_min_rpm,
+                                   self.af.motor.omega_max_rpm - self.af.motor.omega_min_rpm]])
+        assert self._M.shape == (7 * n + 6,)
 
     def mix(self, wrench) -> tuple[np.ndarray, bool]:
         """Squared speeds (rpm²) for [Mx, My, Mz, T] and whether a motor sits on a limit."""
@@ -176,15 +200,79 @@ class CascadeController:
         self.omega_dot = [0.0, 0.0, 0.0]
         self.prev_vel_err = None
         self.vel_err_dot = [0.0, 0.0, 0.0]
-        self.last_wrench = np.zeros(4)
         self.last_thrust_N = 0.0
         self.saturated = False
-        self.last_rate_sp = (0.0, 0.0, 0.0)
-        self.last_q_sp = (1.0, 0.0, 0.0, 0.0)
+        self._st = np.zeros(_ST_SIZE)
+        self._out = np.zeros(_OUT_CMD + self.n)
+        self._out[10] = 1.0
 
     # ------------------------------------------------------------------ loops
+    def _gains(self) -> np.ndarray:
+        """Parameter vector of the compiled cascade, rebuilt only after a param change."""
+        ps = self.params
+        if self._k_version != ps.version:
+            snap = ps.snapshot()
+            k = self._k
+            for i, name in enumerate(_K_PARAMS):
+                k[i] = snap[name]
+            self._k_version = ps.version
+        return self._k
+
+
     def update(self, dt: float, est: Estimate, sp: Setpoint) -> np.ndarray:
-        """One control step; returns the normalised motor commands (n,) in [0, 1]."""
+        """One control step; returns the normalised motor commands (n,) in [0, 1].
+
+        The cascade runs as one compiled kernel (:func:`_cascade_core`); the mixer and the
+        rate integrator's anti-windup follow in Python. :meth:`update_reference` is the
+        same cascade in plain Python floats, kept as the readable reference the tests
+        compare the kernel with.
+        """
+        e = est.vec
+        if e is None or e.dtype != np.float64 or e.shape != (13,) or not e.flags.c_contiguous:
+            # the compiled kernel is called with exactly float64 (13,): never anything else
+            e = np.array([*est.pos, *est.vel, *est.q, *est.omega], dtype=np.float64)
+        s = self._sp
+        s[0:3] = sp.pos
+        s[3:6] = sp.vel
+        s[6:9] = sp.acc
+        s[9] = sp.yaw
+        s[10] = sp.yaw_rate
+        st = self._st
+        out = self._out
+        k = self._gains()
+        if _core(e, s, k, st, float(dt), out, self._M) == 1:
+            # compiled fast path: mixed inside the bounds, integrators updated, commands out
+            self.mixer_fast += 1
+            self.saturated = False
+            self.last_thrust_N = float(out[3])
+            return out[_OUT_CMD:_OUT_CMD + self.n].copy()
+        wr = out[0:4].copy()
+        u, sat = self.mix(wr)
+        self.saturated = sat
+        self.last_thrust_N = float(out[3])
+        if not sat:  # rate integrator with anti-windup: hold while the mixer is saturated
+            st[3:6] += k[_K_RI:_K_RI + 3] * out[4:7] * dt
+            np.clip(st[3:6], -20.0, 20.0, out=st[3:6])
+        omega_cmd = np.sqrt(np.maximum(u, 0.0))
+        c = (omega_cmd - self.w_min) / self.w_span
+        np.clip(c, 0.0, 1.0, out=c)
+        return c
+
+    @property
+    def last_wrench(self) -> np.ndarray:
+        """[Mx, My, Mz, T] the cascade asked the mixer for on the last update."""
+        return self._out[0:4].copy()
+
+    @property
+    def last_rate_sp(self):
+        return tuple(self._out[7:10].tolist())
+
+    @property
+    def last_q_sp(self):
+        return tuple(self._out[10:14].tolist())
+
+    def update_reference(self, dt: float, est: Estimate, sp: Setpoint) -> np.ndarray:
+        """The cascade in plain Python floats (reference for the compiled kernel)."""
         p = self.params.snapshot()
         sqrt = math.sqrt
         # ---------------- position → velocity
@@ -266,7 +354,7 @@ class CascadeController:
         x1 = y2 * zd0 - y0 * zd2
         x2 = y0 * zd1 - y1 * zd0
         qd = _dcm_to_quat(x0, y0, zd0, x1, y1, zd1, x2, y2, zd2)
-        self.last_q_sp = qd
+        self.ref_q_sp = qd
         # collective thrust: the desired specific force projected on the current thrust axis
         ez0 = 2.0 * (qx * qz + qw * qy)
         ez1 = 2.0 * (qy * qz - qw * qx)
@@ -306,7 +394,7 @@ class CascadeController:
         lp = math.radians(p["MC_PITCHRATE_MAX"])
         ly = math.radians(p["MC_YAWRATE_MAX"])
         rate_sp = (min(max(r0, -lr), lr), min(max(r1, -lp), lp), min(max(r2, -ly), ly))
-        self.last_rate_sp = rate_sp
+        self.ref_rate_sp = rate_sp
         # ---------------- rate loop
         om = est.omega
         po = self.prev_omega if self.prev_omega is not None else om
@@ -337,7 +425,7 @@ class CascadeController:
         wr[3] = T
         u, sat = self.mix(wr)
         self.saturated = sat
-        self.last_wrench = wr.copy()
+        self.ref_wrench = wr.copy()
         self.last_thrust_N = T
         # rate integrator with anti-windup: hold while the mixer is saturated
         if not sat:
@@ -368,3 +456,267 @@ def _dcm_to_quat(r00, r01, r02, r10, r11, r12, r20, r21, r22):
     if q[0] < 0:
         n = -n
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+
+# ----------------------------------------------------------------------------- compiled core
+_K_PARAMS = (
+    "MPC_XY_P", "MPC_Z_P", "MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN",
+    "MPC_XY_VEL_P_ACC", "MPC_XY_VEL_I_ACC", "MPC_XY_VEL_D_ACC",
+    "MPC_Z_VEL_P_ACC", "MPC_Z_VEL_I_ACC", "MPC_Z_VEL_D_ACC", "MPC_TILTMAX_AIR",
+    "MC_YAW_WEIGHT", "MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P",
+    "MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX", "MC_DTERM_CUTOFF",
+    "MC_ROLLRATE_P", "MC_PITCHRATE_P", "MC_YAWRATE_P",
+    "MC_ROLLRATE_I", "MC_PITCHRATE_I", "MC_YAWRATE_I",
+    "MC_ROLLRATE_D", "MC_PITCHRATE_D", "MC_MIXER_MODE",
+)
+_K_MIXMODE = 28  # index of MC_MIXER_MODE in _K_PARAMS (asserted below)
+_K_RP = _K_PARAMS.index("MC_ROLLRATE_P")
+_K_RI = _K_PARAMS.index("MC_ROLLRATE_I")
+_K_RD = _K_PARAMS.index("MC_ROLLRATE_D")
+_K_MASS = len(_K_PARAMS)
+_K_G = _K_MASS + 1
+_K_TMIN = _K_MASS + 2
+_K_TMAX = _K_MASS + 3
+_K_I = _K_MASS + 4  # 9: inertia row-major
+_K_SIZE = _K_I + 9
+assert _K_PARAMS[_K_MIXMODE] == "MC_MIXER_MODE"
+_OUT_CMD = 16  # out[16:16+n]: normalised motor commands of the fast path
+# controller state: vel_int 0-2, rate_int 3-5, prev_omega 6-8, omega_dot 9-11,
+# prev_vel_err 12-14, vel_err_dot 15-17, has_prev_omega 18, has_prev_vel_err 19
+_ST_SIZE = 20
+
+
+@njit
+def _qm(aw, ax, ay, az, bw, bx, by, bz):
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+@njit
+def _cascade_core(e, s, k, st, dt, out, M):
+    """Position → velocity → attitude → rate cascade; writes [Mx, My, Mz, T] to out[0:4],
+    the rate error to out[4:7], the rate setpoint to out[7:10], the attitude setpoint to
+    out[10:14]. Same algorithm as CascadeController.update_reference.
+
+    Then the mixer's fast path: ``u = u0 + J (w − v0)`` (the allocator's exact answer while
+    no motor is at a limit, see CascadeController._identify_mixer). If every ``u`` lies
+    strictly inside its bounds, it also updates the rate integrator, writes the normalised
+    commands to out[16:16+n] and returns 1; otherwise (or with MC_MIXER_MODE = 1) it
+    returns 0 and the caller runs the full allocator.
+    """
+    # position -> velocity
+    vsp0 = 0.0
+    vsp1 = 0.0
+    vsp2 = 0.0
+    for i in range(3):
+        vff = s[3 + i]
+        v = 0.0 if vff != vff else vff
+        ps = s[i]
+        if ps == ps:
+            v += (k[1] if i == 2 else k[0]) * (ps - e[i])
+        if i == 0:
+            vsp0 = v
+        elif i == 1:
+            vsp1 = v
+        else:
+            vsp2 = v
+    vmax = k[2]
+    vh = math.hypot(vsp0, vsp1)
+    if vh > vmax:
+        vsp0 *= vmax / vh
+        vsp1 *= vmax / vh
+    vsp2 = min(max(vsp2, -k[3]), k[4])
+    # velocity -> acceleration
+    err0 = vsp0 - e[3]
+    err1 = vsp1 - e[4]
+    err2 = vsp2 - e[5]
+    if st[19] < 0.5:
+        st[12] = err0
+        st[13] = err1
+        st[14] = err2
+        st[19] = 1.0
+    alpha_v = dt / (dt + 1.0 / (2.0 * math.pi * 5.0))
+    errs = (err0, err1, err2)
+    acc = np.empty(3)
+    for i in range(3):
+        st[15 + i] += alpha_v * ((errs[i] - st[12 + i]) / dt - st[15 + i])
+        a = s[6 + i]
+        a = 0.0 if a != a else a
+        kp = k[8] if i == 2 else k[5]
+        kd = k[10] if i == 2 else k[7]
+        acc[i] = a + kp * errs[i] + st[i] + kd * st[15 + i]
+    st[12] = err0
+    st[13] = err1
+    st[14] = err2
+    # acceleration -> thrust vector
+    m = k[_K_MASS]
+    fx = acc[0]
+    fy = acc[1]
+    fz = acc[2] - k[_K_G]
+    fz_max = -k[_K_TMIN] / m
+    fz_min = -k[_K_TMAX] / m
+    sat_z = 0
+    if fz > fz_max:
+        fz = fz_max
+        sat_z = 1
+    elif fz < fz_min:
+        fz = fz_min
+        sat_z = -1
+    tilt_max = math.radians(k[11])
+    fh = math.hypot(fx, fy)
+    fh_lim = min(-fz * math.tan(tilt_max), math.sqrt(max((k[_K_TMAX] / m) ** 2 - fz * fz, 0.0)))
+    sat_xy = fh > fh_lim
+    if sat_xy:
+        fx *= fh_lim / fh
+        fy *= fh_lim / fh
+    if not sat_xy:
+        st[0] = min(max(st[0] + k[6] * err0 * dt, -3.0), 3.0)
+        st[1] = min(max(st[1] + k[6] * err1 * dt, -3.0), 3.0)
+    if sat_z == 0 or (sat_z > 0 and err2 < 0) or (sat_z < 0 and err2 > 0):
+        st[2] = min(max(st[2] + k[9] * err2 * dt, -6.0), 6.0)
+    fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+    zd0 = -fx / fn
+    zd1 = -fy / fn
+    zd2 = -fz / fn
+    # desired attitude
+    qw, qx, qy, qz = e[6], e[7], e[8], e[9]
+    yaw_sp = s[9]
+    if yaw_sp != yaw_sp:
+        yaw_sp = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    xc0 = math.cos(yaw_sp)
+    xc1 = math.sin(yaw_sp)
+    y0 = -zd2 * xc1
+    y1 = zd2 * xc0
+    y2 = zd0 * xc1 - zd1 * xc0
+    yn = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    if yn < 1e-6:
+        y0, y1, y2 = 0.0, 1.0, 0.0
+    else:
+        y0, y1, y2 = y0 / yn, y1 / yn, y2 / yn
+    x0 = y1 * zd2 - y2 * zd1
+    x1 = y2 * zd0 - y0 * zd2
+    x2 = y0 * zd1 - y1 * zd0
+    # rotation matrix [x y z] columns -> quaternion (Shepperd), w >= 0
+    tr = x0 + y1 + zd2
+    if tr > 0.0:
+        sq = math.sqrt(tr + 1.0) * 2.0
+        dw, dx, dy, dz = 0.25 * sq, (y2 - zd1) / sq, (zd0 - x2) / sq, (x1 - y0) / sq
+    elif x0 > y1 and x0 > zd2:
+        sq = math.sqrt(1.0 + x0 - y1 - zd2) * 2.0
+        dw, dx, dy, dz = (y2 - zd1) / sq, 0.25 * sq, (y0 + x1) / sq, (zd0 + x2) / sq
+    elif y1 > zd2:
+        sq = math.sqrt(1.0 + y1 - x0 - zd2) * 2.0
+        dw, dx, dy, dz = (zd0 - x2) / sq, (y0 + x1) / sq, 0.25 * sq, (zd1 + y2) / sq
+    else:
+        sq = math.sqrt(1.0 + zd2 - x0 - y1) * 2.0
+        dw, dx, dy, dz = (x1 - y0) / sq, (zd0 + x2) / sq, (zd1 + y2) / sq, 0.25 * sq
+    nq = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
+    if dw < 0:
+        nq = -nq
+    dw, dx, dy, dz = dw / nq, dx / nq, dy / nq, dz / nq
+    out[10] = dw
+    out[11] = dx
+    out[12] = dy
+    out[13] = dz
+    # collective thrust
+    ez0 = 2.0 * (qx * qz + qw * qy)
+    ez1 = 2.0 * (qy * qz - qw * qx)
+    ez2 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    T = -m * (fx * ez0 + fy * ez1 + fz * ez2)
+    T = min(max(T, k[_K_TMIN]), k[_K_TMAX])
+    # attitude error: tilt first, weighted yaw
+    yaw_w = k[12]
+    c = ez0 * zd0 + ez1 * zd1 + ez2 * zd2
+    if c > -0.999:
+        rw, rx, ry, rz = 1.0 + c, ez1 * zd2 - ez2 * zd1, ez2 * zd0 - ez0 * zd2, ez0 * zd1 - ez1 * zd0
+    else:
+        rw, rx, ry, rz = 0.0, 1.0, 0.0, 0.0
+    nr = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    rw, rx, ry, rz = rw / nr, rx / nr, ry / nr, rz / nr
+    aw, ax, ay, az = _qm(rw, rx, ry, rz, qw, qx, qy, qz)  # qd_red
+    mw, mx, my, mz = _qm(aw, -ax, -ay, -az, dw, dx, dy, dz)  # qmix
+    if mw < 0:
+        ang = 2.0 * math.atan2(-mz, -mw)
+    else:
+        ang = 2.0 * math.atan2(mz, mw)
+    ang *= yaw_w
+    fw, fx2, fy2, fz2 = _qm(aw, ax, ay, az, math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang))
+    ew, ex, ey, ez = _qm(qw, -qx, -qy, -qz, fw, fx2, fy2, fz2)
+    sg = 2.0 if ew >= 0 else -2.0
+    kyaw = k[15] / yaw_w if yaw_w > 1e-4 else 0.0
+    r0 = sg * ex * k[13]
+    r1 = sg * ey * k[14]
+    r2 = sg * ez * kyaw
+    yr = s[10]
+    if yr == yr and yr != 0.0:
+        # R_NB^T (0, 0, yr)
+        r0 += 2.0 * (qx * qz - qw * qy) * yr
+        r1 += 2.0 * (qy * qz + qw * qx) * yr
+        r2 += (1.0 - 2.0 * (qx * qx + qy * qy)) * yr
+    lr = math.radians(k[16])
+    lp = math.radians(k[17])
+    ly = math.radians(k[18])
+    rs0 = min(max(r0, -lr), lr)
+    rs1 = min(max(r1, -lp), lp)
+    rs2 = min(max(r2, -ly), ly)
+    out[7] = rs0
+    out[8] = rs1
+    out[9] = rs2
+    # rate loop
+    if st[18] < 0.5:
+        st[6] = e[10]
+        st[7] = e[11]
+        st[8] = e[12]
+        st[18] = 1.0
+    fc = k[19]
+    alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc)) if fc > 0 else 1.0
+    rsp = (rs0, rs1, rs2)
+    aa = np.empty(3)
+    for i in range(3):
+        om = e[10 + i]
+        st[9 + i] += alpha * ((om - st[6 + i]) / dt - st[9 + i])
+        er = rsp[i] - om
+        out[4 + i] = er
+        rd = k[_K_RD + i] if i < 2 else 0.0
+        aa[i] = k[_K_RP + i] * er + st[3 + i] - rd * st[9 + i]
+        st[6 + i] = om
+    I = k[_K_I:_K_I + 9]
+    w0, w1, w2 = e[10], e[11], e[12]
+    i0 = I[0] * w0 + I[1] * w1 + I[2] * w2
+    i1 = I[3] * w0 + I[4] * w1 + I[5] * w2
+    i2 = I[6] * w0 + I[7] * w1 + I[8] * w2
+    out[0] = I[0] * aa[0] + I[1] * aa[1] + I[2] * aa[2] + (w1 * i2 - w2 * i1)
+    out[1] = I[3] * aa[0] + I[4] * aa[1] + I[5] * aa[2] + (w2 * i0 - w0 * i2)
+    out[2] = I[6] * aa[0] + I[7] * aa[1] + I[8] * aa[2] + (w0 * i1 - w1 * i0)
+    out[3] = T
+    # ---- mixer fast path
+    if k[_K_MIXMODE] > 0.5:
+        return 0
+    n = (M.shape[0] - 6) // 7
+    oJ = n
+    ov0 = n + 4 * n
+    olo = ov0 + 4
+    ohi = olo + n
+    d0 = out[0] - M[ov0]
+    d1 = out[1] - M[ov0 + 1]
+    d2 = out[2] - M[ov0 + 2]
+    d3 = out[3] - M[ov0 + 3]
+    for i in range(n):
+        j = oJ + 4 * i
+        u = M[i] + M[j] * d0 + M[j + 1] * d1 + M[j + 2] * d2 + M[j + 3] * d3
+        if not (M[olo + i] < u < M[ohi + i]):
+            return 0
+        out[_OUT_CMD + i] = u
+    wmin = M[ohi + n]
+    span = M[ohi + n + 1]
+    for i in range(n):
+        c = (math.sqrt(out[_OUT_CMD + i]) - wmin) / span
+        out[_OUT_CMD + i] = min(max(c, 0.0), 1.0)
+    for i in range(3):
+        st[3 + i] = min(max(st[3 + i] + k[_K_RI + i] * out[4 + i] * dt, -20.0), 20.0)
+    return 1
+
+
+_core = _KernelCall(_cascade_core)

@@ -14,10 +14,11 @@ import math
 
 import numpy as np
 
-from hexcore.frames import quat_from_rotvec, quat_multiply
+from hexcore.jit import njit
 
 from .config import EstimateNoise
 from .controller import Estimate
+from .physics import _KernelCall
 
 __all__ = ["EstimateModel"]
 
@@ -60,16 +61,44 @@ class EstimateModel:
 
     def estimate(self, x: np.ndarray) -> Estimate:
         """Estimate from the true state x (see sitl_plant.physics for its layout)."""
-        if not self.enabled:
-            return Estimate(tuple(x[0:3].tolist()), tuple(x[3:6].tolist()),
-                            tuple(x[6:10].tolist()), tuple(x[10:13].tolist()))
-        z = self._normals()
-        e = self.err
-        e *= self.phi
-        e += self.gain * z[:9]
-        pos = x[0:3] + e[0:3]
-        vel = x[3:6] + e[3:6]
-        q = quat_multiply(quat_from_rotvec(e[6:9]), x[6:10])
-        om = x[10:13] + self.gyro_sigma * z[9:12]
-        return Estimate(tuple(pos.tolist()), tuple(vel.tolist()), tuple(q.tolist()),
-                        tuple(om.tolist()))
+        v = np.empty(13)
+        if self.enabled:
+            _perturb(x, self.err, self.phi, self.gain, self._normals(), self.gyro_sigma, v)
+        else:
+            v[:] = x[0:13]
+        a = v.tolist()
+        return Estimate(tuple(a[0:3]), tuple(a[3:6]), tuple(a[6:10]), tuple(a[10:13]), v)
+
+
+@njit
+def _estimate_kernel(x, err, phi, gain, z, gyro_sigma, v):
+    """Advance the Gauss-Markov errors one tick and write truth + errors into v (13)."""
+    for i in range(9):
+        err[i] = phi[i] * err[i] + gain[i] * z[i]
+    for i in range(6):
+        v[i] = x[i] + err[i]
+    # attitude error as a small rotation in the world frame: q_est = exp(e) ⊗ q
+    ex, ey, ez = err[6], err[7], err[8]
+    th = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if th < 1e-12:
+        dw, dx, dy, dz = 1.0, 0.5 * ex, 0.5 * ey, 0.5 * ez
+    else:
+        sn = math.sin(0.5 * th) / th
+        dw, dx, dy, dz = math.cos(0.5 * th), ex * sn, ey * sn, ez * sn
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    w = dw * qw - dx * qx - dy * qy - dz * qz
+    a = dw * qx + dx * qw + dy * qz - dz * qy
+    b = dw * qy - dx * qz + dy * qw + dz * qx
+    c = dw * qz + dx * qy - dy * qx + dz * qw
+    n = math.sqrt(w * w + a * a + b * b + c * c)
+    if w < 0:
+        n = -n
+    v[6] = w / n
+    v[7] = a / n
+    v[8] = b / n
+    v[9] = c / n
+    for i in range(3):
+        v[10 + i] = x[10 + i] + gyro_sigma * z[9 + i]
+
+
+_perturb = _KernelCall(_estimate_kernel)

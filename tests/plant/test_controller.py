@@ -82,3 +82,30 @@ def test_descent_goes_fast_then_at_land_speed():
     assert 20.0 - z[np.searchsorted(t, t_slow)] == pytest.approx(5.0, abs=0.05)
     pos, vel, *_ = d.sample(3.0)
     assert pos[:2] == (1.0, 2.0) and math.isnan(pos[2]) and vel[2] > 0
+
+
+def test_compiled_cascade_equals_the_reference_implementation(hexa):
+    """The numba kernel and the plain-float reference give the same commands over a random
+    sequence of estimates and setpoints (NaN components, yaw hold, feed-forward), including
+    the integrator and filter states they carry from step to step."""
+    from hexcore.frames import quat_from_euler
+    from sitl_plant.controller import Estimate, Setpoint
+
+    p = ParamStore()
+    a, b = CascadeController(hexa, p), CascadeController(hexa, p)
+    rng = np.random.default_rng(3)
+    nan3 = (math.nan,) * 3
+    worst = 0.0
+    for i in range(1500):
+        q = tuple(quat_from_euler(*rng.normal(0, 0.3, 3)))
+        est = Estimate(tuple(rng.normal(0, 2, 3)), tuple(rng.normal(0, 1, 3)), q, tuple(rng.normal(0, 0.5, 3)))
+        sp = Setpoint(tuple(rng.normal(0, 2, 3)) if i % 3 else nan3, tuple(rng.normal(0, 1, 3)),
+                      tuple(rng.normal(0, 0.5, 3)), rng.uniform(-3, 3) if i % 5 else math.nan,
+                      rng.normal(0, 0.3) if i % 2 else 0.0)
+        worst = max(worst, float(np.max(np.abs(a.update(0.004, est, sp) - b.update_reference(0.004, est, sp)))))
+    assert worst < 1e-12
+    assert a.mixer_fast > 10 and a.mixer_full > 100  # both mixer paths exercised
+    # integer-valued estimates must not reach the compiled kernel as integers
+    est = Estimate((0, 0, -10), (0, 0, 0), (1, 0, 0, 0), (0, 0, 0))
+    sp = Setpoint((0.0, 0.0, -10.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
+    assert np.all(np.isfinite(a.update(0.004, est, sp)))
