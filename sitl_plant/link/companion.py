@@ -16,6 +16,7 @@ motors only while the override is engaged.
 from __future__ import annotations
 
 import math
+import struct
 from collections import Counter
 
 import numpy as np
@@ -38,21 +39,28 @@ _ACC_GYRO = IMU_FIELDS["acc"] | IMU_FIELDS["gyro"]
 _BARO = IMU_FIELDS["abs_pressure"] | IMU_FIELDS["pressure_alt"] | IMU_FIELDS["temperature"]
 
 
-def encode_sensor_frame(frame) -> list:
-    """The messages one SensorFrame becomes on the companion link (HIGHRES_IMU ... HIL_GPS).
+_HIGHRES_IMU = struct.Struct("<Q13fHB")  # wire order = declared order
+_HIL_GPS = struct.Struct("<QiiiHHHhhhHBBBH")  # fix_type moves behind cog on the wire
+ID_HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU
+ID_HIL_GPS = M.MAVLINK_MSG_ID_HIL_GPS
 
+
+def encode_sensor_frame(frame) -> list[tuple[int, bytes]]:
+    """The (message id, payload) pairs one SensorFrame becomes: HIGHRES_IMU ×n, HIL_GPS.
+
+    Payloads are packed straight into MAVLink wire order with :mod:`struct` (this runs every
+    tick); tests hold them byte for byte against pymavlink's own packing.
     ACTUATOR_OUTPUT_STATUS and POSITION_TARGET_LOCAL_NED are added by the server (they share
     builders with the telemetry links).
     """
     out = []
     imu = frame.imu
-    n = len(imu)
     mag = frame.mag
     baro = frame.baro
     mag_at = _attach_index(imu, mag.time_us) if mag is not None else -1
     baro_at = _attach_index(imu, baro.time_us) if baro is not None else -1
-    for i in range(n):
-        s = imu[i]
+    pack = _HIGHRES_IMU.pack
+    for i, s in enumerate(imu):
         a = s.accel_B_m_s2
         g = s.gyro_B_rad_s
         fields = _ACC_GYRO
@@ -67,23 +75,20 @@ def encode_sensor_frame(frame) -> list:
             alt = float(baro.pressure_alt_m)
             temp = float(baro.temperature_degc)
             fields |= _BARO
-        out.append(M.MAVLink_highres_imu_message(
+        out.append((ID_HIGHRES_IMU, pack(
             int(s.time_us), float(a[0]), float(a[1]), float(a[2]), float(g[0]), float(g[1]),
-            float(g[2]), mx, my, mz, p_hpa, 0.0, alt, temp, fields, 0,
-        ))
+            float(g[2]), mx, my, mz, p_hpa, 0.0, alt, temp, fields, 0)))
     gps = frame.gps
     if gps is not None:
         v = gps.vel_N_m_s
         vn, ve, vd = float(v[0]), float(v[1]), float(v[2])
         speed = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if speed > 0.2 else 0xFFFF
-        out.append(M.MAVLink_hil_gps_message(
-            int(gps.time_us), int(gps.fix_type), int(round(gps.lat_deg * 1e7)),
-            int(round(gps.lon_deg * 1e7)), int(round(gps.alt_m * 1000)),
-            _u16(gps.eph_m * 100), _u16(gps.epv_m * 100), _u16(speed * 100),
-            _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog, int(gps.satellites) & 0xFF,
-            0, 0,
-        ))
+        out.append((ID_HIL_GPS, _HIL_GPS.pack(
+            int(gps.time_us), int(round(gps.lat_deg * 1e7)), int(round(gps.lon_deg * 1e7)),
+            int(round(gps.alt_m * 1000)), _u16(gps.eph_m * 100), _u16(gps.epv_m * 100),
+            _u16(speed * 100), _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog,
+            int(gps.fix_type), int(gps.satellites) & 0xFF, 0, 0)))
     return out
 
 

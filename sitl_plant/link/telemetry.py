@@ -15,6 +15,7 @@ fix (with its noise and latency), not the truth. None of this is ever sent to th
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
@@ -366,18 +367,24 @@ class TelemetryBuilder:
         )
 
 
-def actuator_output_status(frame, time_us: int):
-    """ACTUATOR_OUTPUT_STATUS from a SensorFrame's MotorOutputs (unused slots NaN)."""
-    vals = [math.nan] * 32
+_AOS = struct.Struct("<QI32f")
+_PTLN = struct.Struct("<I11fHB")  # time_boot_ms, x..yaw_rate, type_mask, coordinate_frame
+ID_AOS = M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS
+ID_PTLN = M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
+_NAN32 = (math.nan,) * 32
+
+
+def actuator_output_status(frame, time_us: int) -> tuple[int, bytes]:
+    """ACTUATOR_OUTPUT_STATUS (id, payload) from a SensorFrame's MotorOutputs; unused NaN."""
+    vals = list(_NAN32)
     active = 0
     if frame is not None and frame.motors is not None:
         cmd = frame.motors.command
-        n = len(cmd)
-        for i in range(min(n, 32)):
-            vals[i] = float(cmd[i])
+        n = min(len(cmd), 32)
+        vals[:n] = [float(c) for c in cmd[:n]]
         if frame.motors.source == "override":
             active = (1 << n) - 1
-    return M.MAVLink_actuator_output_status_message(int(time_us), active, vals)
+    return ID_AOS, _AOS.pack(int(time_us), active, *vals)
 
 
 _IGN_POS = 0x7
@@ -387,29 +394,33 @@ _IGN_YAW = 0x400
 _IGN_YAW_RATE = 0x800
 
 
-def position_target_local_ned(frame, time_boot_ms: int):
-    """POSITION_TARGET_LOCAL_NED from a SensorFrame's PathTarget; type_mask marks what is valid."""
+def position_target_local_ned(frame, time_boot_ms: int) -> tuple[int, bytes]:
+    """POSITION_TARGET_LOCAL_NED (id, payload) from a SensorFrame's PathTarget.
+
+    ``type_mask`` marks what is not valid (NaN in the target); acceleration and yaw rate
+    are never set.
+    """
     t = frame.target if frame is not None else None
     if t is None:
         mask = _IGN_POS | _IGN_VEL | _IGN_ACC | _IGN_YAW | _IGN_YAW_RATE
-        return M.MAVLink_position_target_local_ned_message(
-            time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
-    p = np.asarray(t.pos_N_m, dtype=float)
-    v = np.asarray(t.vel_N_m_s, dtype=float)
+        return ID_PTLN, _PTLN.pack(int(time_boot_ms), *([0.0] * 11), mask, M.MAV_FRAME_LOCAL_NED)
+    p = t.pos_N_m
+    v = t.vel_N_m_s
+    px, py, pz = float(p[0]), float(p[1]), float(p[2])
+    vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
     mask = _IGN_ACC | _IGN_YAW_RATE
-    if not np.all(np.isfinite(p)):
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
         mask |= _IGN_POS
-        p = np.zeros(3)
-    if not np.all(np.isfinite(v)):
+        px = py = pz = 0.0
+    if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(vz)):
         mask |= _IGN_VEL
-        v = np.zeros(3)
+        vx = vy = vz = 0.0
     yaw = float(t.yaw_rad)
     if not math.isfinite(yaw):
         mask |= _IGN_YAW
         yaw = 0.0
-    return M.MAVLink_position_target_local_ned_message(
-        time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, float(p[0]), float(p[1]), float(p[2]),
-        float(v[0]), float(v[1]), float(v[2]), 0.0, 0.0, 0.0, yaw, 0.0)
+    return ID_PTLN, _PTLN.pack(int(time_boot_ms), px, py, pz, vx, vy, vz, 0.0, 0.0, 0.0, yaw,
+                               0.0, mask, M.MAV_FRAME_LOCAL_NED)
 
 
 def _i16(x: float) -> int:

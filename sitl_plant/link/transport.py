@@ -19,6 +19,7 @@ from hexcore.errors import ConfigError
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.signing import SigningGuard
 from sitl_plant.link.tlog import TlogWriter
+from sitl_plant.link.wire import pack_frame
 
 __all__ = ["UdpLink", "resolve"]
 
@@ -84,8 +85,17 @@ class UdpLink:
 
     # ------------------------------------------------------------------ sending
     def queue_msg(self, msg) -> None:
-        """Pack a pymavlink message with this link's codec and queue it."""
-        self.queue_frame(msg.pack(self.codec))
+        """Pack a pymavlink message (or a ``(msgid, payload)`` pair) and queue it.
+
+        Each link numbers its frames (``seq``) itself, as MAVLink expects per channel.
+        """
+        c = self.codec
+        if isinstance(msg, tuple):
+            frame = pack_frame(msg[0], msg[1], c.seq, c.srcSystem, c.srcComponent)
+        else:
+            frame = msg.pack(c)
+        c.seq = (c.seq + 1) & 0xFF
+        self.queue_frame(frame)
 
     def queue_frame(self, frame: bytes) -> None:
         """Queue one unsigned frame (signed here if the link signs); log it unsigned."""

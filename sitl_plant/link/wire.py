@@ -19,12 +19,14 @@ Layout (MAVLink 2)::
 from __future__ import annotations
 
 import hashlib
+import struct
 from collections import Counter
 from dataclasses import dataclass
 
 from sitl_plant.link.mav import mavlink
 
 __all__ = [
+    "pack_frame",
     "RawFrame",
     "split_frames",
     "crc_of",
@@ -59,6 +61,24 @@ def crc_of(frame_body: bytes | bytearray | memoryview, crc_extra: int) -> int:
     c = mavlink.x25crc(bytes(frame_body))
     c.accumulate(_EXTRA_BYTE[crc_extra])
     return c.crc
+
+
+_HDR = struct.Struct("<BBBBBBBBBB")
+_MAGIC_BYTE = bytes((MAGIC_V2,))
+
+
+def pack_frame(msgid: int, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
+    """An unsigned MAVLink 2 frame around a payload already packed in wire order.
+
+    Trailing zero bytes of the payload are trimmed (MAVLink 2 payload truncation, at least
+    one byte kept), exactly as pymavlink packs; tests hold the two byte for byte. The fast
+    path for the messages the plant sends every tick.
+    """
+    p = payload.rstrip(b"\x00") or payload[:1]
+    hdr = _HDR.pack(MAGIC_V2, len(p), 0, 0, seq & 0xFF, sysid, compid, msgid & 0xFF,
+                    (msgid >> 8) & 0xFF, msgid >> 16)
+    body = hdr + p
+    return body + crc_of(memoryview(body)[1:], _CRC_EXTRA[msgid]).to_bytes(2, "little")
 
 
 @dataclass(slots=True)

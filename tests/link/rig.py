@@ -42,6 +42,7 @@ class Client:
 
     def frame(self, msg) -> bytes:
         raw = msg.pack(self.codec)
+        self.codec.seq = (self.codec.seq + 1) & 0xFF
         if self.key is not None:
             self.sign_ts += 1
             raw = sign_frame(raw, self.key, self.link_id, self.sign_ts)

@@ -1,0 +1,113 @@
+"""The plant's fast per-tick encoders, byte for byte against pymavlink's own packing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexcore.messages import (
+    BaroSample,
+    GpsFix,
+    ImuSample,
+    MagSample,
+    MotorOutputs,
+    PathTarget,
+    SensorFrame,
+)
+from sitl_plant.link.companion import encode_sensor_frame
+from sitl_plant.link.mav import mavlink as M
+from sitl_plant.link.mav import new_codec
+from sitl_plant.link.telemetry import actuator_output_status, position_target_local_ned
+from sitl_plant.link.transport import UdpLink
+from sitl_plant.link.wire import pack_frame, split_frames
+
+
+def ref(msg, seq=7, sysid=1, compid=1) -> bytes:
+    mav = new_codec(sysid, compid)
+    mav.seq = seq
+    return msg.pack(mav)
+
+
+def fast(pair, seq=7, sysid=1, compid=1) -> bytes:
+    return pack_frame(pair[0], pair[1], seq, sysid, compid)
+
+
+def frame(rng, with_extras=True):
+    t0 = 4_000_000
+    imu = [ImuSample(t0 - 3000 + 1000 * k, rng.normal(size=3) * 0.1,
+                     np.array([0.1, -0.2, -9.81]) + rng.normal(size=3)) for k in range(4)]
+    f = SensorFrame(time_us=t0, imu=imu)
+    if with_extras:
+        f.mag = MagSample(t0 - 1500, rng.normal(size=3) * 0.3)
+        f.baro = BaroSample(t0 - 2500, 488.3 + rng.normal(), 955.1, 21.5)
+        f.gps = GpsFix(t0 - 110_000, 3, 47.3977420 + 1e-6 * rng.normal(), 8.5455940, 489.2,
+                       np.array([1.2, -0.4, 0.1]), 0.9, 1.3, 0.12, 14)
+    f.motors = MotorOutputs(t0, np.array([0.55, 0.56, -1.0, 0.54, 0.0, 1.0]), "override")
+    f.target = PathTarget(t0, "orbit", np.array([1.0, 2.0, -10.0]), np.array([0.3, -3.0, 0.0]),
+                          0.25)
+    return f
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_sensor_frame_encoding_matches_pymavlink(seed):
+    rng = np.random.default_rng(seed)
+    f = frame(rng)
+    pairs = encode_sensor_frame(f)
+    assert [p[0] for p in pairs] == [105] * 4 + [113]
+    for k, s in enumerate(f.imu):
+        fields = 0x3F
+        mx = my = mz = 0.0
+        p = alt = temp = 0.0
+        if k == 2:  # first sample at or after the mag sample time (t0 - 1500)
+            fields |= 0x1C0
+            mx, my, mz = f.mag.field_B_gauss
+        if k == 1:  # baro at t0 - 2500
+            fields |= 0xA00 | 0x1000
+            p, alt, temp = f.baro.pressure_hpa, f.baro.pressure_alt_m, f.baro.temperature_degc
+        want = M.MAVLink_highres_imu_message(
+            s.time_us, *s.accel_B_m_s2, *s.gyro_B_rad_s, mx, my, mz, p, 0.0, alt, temp, fields, 0)
+        assert fast(pairs[k]) == ref(want)
+    g = f.gps
+    want = M.MAVLink_hil_gps_message(
+        g.time_us, 3, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1000), 90,
+        130, round(math.hypot(1.2, 0.4) * 100), 120, -40, 10,
+        round(math.degrees(math.atan2(-0.4, 1.2)) * 100) % 36000, 14, 0, 0)
+    assert fast(pairs[4]) == ref(want)
+
+
+def test_actuator_output_status_and_position_target_match_pymavlink():
+    f = frame(np.random.default_rng(0), with_extras=False)
+    vals = list(f.motors.command) + [math.nan] * 26
+    want = M.MAVLink_actuator_output_status_message(f.time_us, 0b111111, vals)
+    assert fast(actuator_output_status(f, f.time_us)) == ref(want)
+    want = M.MAVLink_position_target_local_ned_message(
+        4000, M.MAV_FRAME_LOCAL_NED, 0x1C0 | 0x800, 1.0, 2.0, -10.0, 0.3, -3.0, 0.0, 0, 0, 0,
+        0.25, 0)
+    assert fast(position_target_local_ned(f, 4000)) == ref(want)
+    # NaN parts of the target are flagged, not sent as NaN
+    f.target = PathTarget(4_000_000, "velocity", vel_N_m_s=np.array([1.0, 0, 0]))
+    m = new_codec().decode(bytearray(fast(position_target_local_ned(f, 4000))))
+    assert m.type_mask & 0x7 == 0x7 and m.type_mask & 0x400 and not m.type_mask & 0x38
+    assert m.vx == 1.0 and m.x == 0.0
+
+
+def test_trailing_zero_truncation_like_pymavlink():
+    # an all-but-first-zero payload shrinks to its first byte; an all-zero one keeps a byte
+    msg = M.MAVLink_system_time_message(0, 0)
+    assert fast((2, bytes(12))) == ref(msg)
+    msg = M.MAVLink_system_time_message(5, 0)
+    assert fast((2, (5).to_bytes(8, "little") + bytes(4))) == ref(msg)
+
+
+def test_links_number_their_frames():
+    link = UdpLink("t", ("127.0.0.1", 0), None)
+    try:
+        for _ in range(300):
+            link.queue_msg(M.MAVLink_heartbeat_message(13, 12, 0, 0, 4, 3))
+            link.queue_msg((2, bytes(12)))
+        seqs = [f.seq for f in split_frames(b"".join(link._out))]
+        assert seqs == [k % 256 for k in range(600)]
+    finally:
+        link.close()
