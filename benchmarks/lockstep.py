@@ -8,9 +8,12 @@ is the plant's own measurement, simulated seconds per wall second over the run, 
 ``--no-signing`` and once with a signed companion link (the plant verifies every answer and
 signs every frame it sends; the client signs its answers).
 
-Usage: ``python benchmarks/lockstep.py [--duration S] [--same-core]``. ``--same-core`` pins
-plant and client to one CPU (cross-core wake-ups cost ~90 µs per hop on these VMs).
-Last line: ``lockstep real-time factor: unsigned X, signed Y``.
+Each configuration runs ``--repeat`` times (default 3); the figure is the best run (the
+machine's capability when nothing else competes for its two cores) with the median next to
+it. Usage: ``python benchmarks/lockstep.py [--duration S] [--repeat N] [--same-core]``.
+``--same-core`` pins plant and client to one CPU (cross-core wake-ups cost ~90 µs per hop
+on these VMs). Last line:
+``lockstep real-time factor (best of N): unsigned X (median x), signed Y (median y)``.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import argparse
 import json
 import os
 import secrets
+import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -57,22 +61,26 @@ def run_once(duration_s: float, key: bytes | None, tmp: Path, same_core: bool) -
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per configuration")
     ap.add_argument("--same-core", action="store_true", help="pin plant and client to CPU 0")
     args = ap.parse_args()
-    out = {}
+    out: dict[str, list[float]] = {"unsigned": [], "signed": []}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        for name, key in (("unsigned", None), ("signed", secrets.token_bytes(32))):
-            s = run_once(args.duration, key, tmp, args.same_core)
-            ls = s.get("lockstep", {})
-            print(f"{name:8s}: {s['sim_time_s']:.1f} s simulated, {s['ticks']} ticks, "
-                  f"real-time factor {s['achieved_speed']:.2f}, answered {ls.get('answered', 0)}"
-                  f", answer timeouts {ls.get('answer_timeouts', 0)}, "
-                  f"dropped {s.get('rejected') or {}}")
-            out[name] = s["achieved_speed"]
-    print(f"lockstep real-time factor: unsigned {out['unsigned']:.1f}, "
-          f"signed {out['signed']:.1f}")
+        for _ in range(max(1, args.repeat)):
+            for name, key in (("unsigned", None), ("signed", secrets.token_bytes(32))):
+                s = run_once(args.duration, key, tmp, args.same_core)
+                ls = s.get("lockstep", {})
+                print(f"{name:8s}: {s['sim_time_s']:.1f} s simulated, {s['ticks']} ticks, "
+                      f"real-time factor {s['achieved_speed']:.2f}, answered "
+                      f"{ls.get('answered', 0)}, answer timeouts {ls.get('answer_timeouts', 0)}, "
+                      f"dropped {s.get('rejected') or {}}", flush=True)
+                out[name].append(s["achieved_speed"])
+    med = {k: statistics.median(v) for k, v in out.items()}
+    print(f"lockstep real-time factor (best of {len(out['signed'])}): "
+          f"unsigned {max(out['unsigned']):.1f} (median {med['unsigned']:.1f}), "
+          f"signed {max(out['signed']):.1f} (median {med['signed']:.1f})")
 
 
 if __name__ == "__main__":

@@ -447,7 +447,11 @@ class PlantServer:
         self.counters[f"cmd_{args.command}_{result_name(result)}"] += 1
         self._send(link, M.MAVLink_command_ack_message(
             args.command, int(result), 0, 0, args.src_system, args.src_component))
-        if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
+        if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS) and not (
+            args.command == M.MAV_CMD_REQUEST_MESSAGE and result == M.MAV_RESULT_DENIED
+        ):
+            # (clients probe for optional messages, e.g. MAVSDK for GIMBAL_MANAGER_INFORMATION:
+            # the DENIED ack is the answer, a STATUSTEXT would only be noise on the GCS)
             text = reason or f"command {args.command}: {result_name(result)}"
             self._statustext_to(M.MAV_SEVERITY_WARNING, text, link)
         elif args.command == M.MAV_CMD_INJECT_FAILURE:
