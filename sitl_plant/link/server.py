@@ -325,7 +325,7 @@ class PlantServer:
             link.flush()
         if comp is not None and comp.pending:
             comp.flush()
-        if self.truthlog is not None:
+        if self.truthlog is not None and self.truthlog.due(now_us):
             self.truthlog.maybe_write(v.truth, frame)
 
     # ------------------------------------------------------------------ input

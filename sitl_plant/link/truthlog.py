@@ -37,6 +37,10 @@ class TruthLogWriter:
         cols += ["override", "wind_n_m_s", "wind_e_m_s", "wind_d_m_s"]
         self._csv.write(",".join(cols) + "\n")
 
+    def due(self, time_us: int) -> bool:
+        """Whether a row is due at ``time_us`` (lets callers skip building the truth)."""
+        return int(time_us) >= self._next_us
+
     def maybe_write(self, truth, frame) -> None:
         """Write one row if the 100 Hz schedule says so."""
         t = int(truth.time_us)
