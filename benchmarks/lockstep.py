@@ -75,6 +75,7 @@ def main() -> None:
                 print(f"{name:8s}: {s['sim_time_s']:.1f} s simulated, {s['ticks']} ticks, "
                       f"real-time factor {s['achieved_speed']:.2f}, answered "
                       f"{ls.get('answered', 0)}, answer timeouts {ls.get('answer_timeouts', 0)}, "
+                      f"plant CPU {s.get('cpu_per_tick_us', 0):.0f} us/tick, "
                       f"dropped {s.get('rejected') or {}}", flush=True)
                 out[name].append(s["achieved_speed"])
     med = {k: statistics.median(v) for k, v in out.items()}

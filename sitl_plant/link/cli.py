@@ -43,14 +43,14 @@ def configure(name: str, parser) -> None:
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter before start, e.g. SYS_FAILURE_EN=1 (repeatable)")
     lk = parser.add_argument_group("links")
-    lk.add_argument("--gcs-host", default="127.0.0.1", help="GCS address (default 127.0.0.1)")
-    lk.add_argument("--gcs-port", default="14550", help="GCS port the plant sends to (14550)")
-    lk.add_argument("--api-host", default="127.0.0.1", help="API address (default 127.0.0.1)")
-    lk.add_argument("--api-port", default="14540",
+    lk.add_argument("--gcs-host", metavar="HOST", default="127.0.0.1", help="GCS address (default 127.0.0.1)")
+    lk.add_argument("--gcs-port", metavar="PORT", default="14550", help="GCS port the plant sends to (14550)")
+    lk.add_argument("--api-host", metavar="HOST", default="127.0.0.1", help="API address (default 127.0.0.1)")
+    lk.add_argument("--api-port", metavar="PORT", default="14540",
                     help="API port the plant sends to (14540; MAVSDK: udpin://0.0.0.0:14540)")
-    lk.add_argument("--companion-bind", default="0.0.0.0",
+    lk.add_argument("--companion-bind", metavar="ADDR", default="0.0.0.0",
                     help="address the companion link listens on (default 0.0.0.0)")
-    lk.add_argument("--companion-port", default="14560",
+    lk.add_argument("--companion-port", metavar="PORT", default="14560",
                     help="port the companion link listens on (default 14560)")
     sg = lk.add_mutually_exclusive_group()
     sg.add_argument("--signing-key", default=None, metavar="PATH",

@@ -166,6 +166,7 @@ class PlantServer:
         self._reported_rejects: Counter = Counter()
         self._statustext_id = 0
         self._warned: dict[tuple[str, str], int] = {}
+        self._cpu0 = time.process_time()
         self.ticks = 0
 
     # ------------------------------------------------------------------ public
@@ -207,6 +208,7 @@ class PlantServer:
         stop_at_us = (int(self.cfg.stop_at_s * 1e6) if self.cfg.stop_at_s is not None
                       else None)
         fds = list(self._by_fd)
+        self._cpu0 = time.process_time()
         try:
             while not self._stop:
                 if stop_at_us is not None and v.time_us >= stop_at_us:
@@ -313,7 +315,7 @@ class PlantServer:
                 self.truthlog.event(ev)
             if ev.kind in _EVENT_ECHO:
                 self.log(f"hexftc plant: t={ev.time_us * 1e-6:.3f} s {ev.kind} "
-                         f"{_fmt_data(ev.data)}")
+                         f"{_fmt_data(ev.data)}".rstrip())
         self._events_seen = len(events)
         if now_us - self._last_report_us >= self.cfg.report_period_s * 1e6:
             self._last_report_us = now_us
@@ -685,6 +687,9 @@ class PlantServer:
             "commands": dict(self.counters),
             "vehicle": dict(getattr(v, "counters", {}) or {}),
             "latency_samples": int(lat.size),
+            # CPU time of this process per tick (robust to other load on the machine)
+            "cpu_per_tick_us": ((time.process_time() - self._cpu0) / self.ticks * 1e6
+                                if self.ticks else 0.0),
         }
         if lat.size:
             out["latency_median_ms"] = float(np.median(lat) * 1e3)
