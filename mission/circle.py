@@ -399,6 +399,11 @@ class CircleMission:
             self.p.phase = "land"
             if o.follower == "offboard":
                 await self._stop_offboard()
+            else:
+                await action.hold()
+            self.event("braking to a hover before landing")
+            await self._until(lambda: float(np.hypot(*self.watch.pos.vel_N_m_s[:2])) < 0.3,
+                              20.0, "braking")
             await action.land()
             self.mark("land_s")
             self.event("landing")
