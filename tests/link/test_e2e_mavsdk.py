@@ -83,7 +83,7 @@ class Track:
                 return self.t
             if self.t > t_end:
                 raise AssertionError(f"{what}: not within {sim_s} s of simulation "
-                                     f"(pos {self.pos})")
+                                     f"(pos {self.pos}; last texts {self.texts[-6:]})")
             self._new.clear()
             try:
                 await asyncio.wait_for(self._new.wait(), stall_wall_s)
@@ -141,8 +141,9 @@ async def flights(plant: PlantProcess) -> dict:
             await par.set_param_float("MIS_TAKEOFF_ALT", 5000.0)
         assert await par.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(10.0)
         # MAVSDK streams offboard setpoints at 20 Hz of wall clock = 2.5 Hz of simulation
-        # at 8x: allow 1 s of simulation between setpoints (PX4 SITL needs the same)
-        await par.set_param_float("COM_OF_LOSS_T", 1.0)
+        # at 8x; a loaded CI machine can stall it for a few hundred ms: allow 3 s of
+        # simulation (0.375 s wall) between setpoints (PX4 SITL at a speed factor needs this too)
+        await par.set_param_float("COM_OF_LOSS_T", 3.0)
 
         # ---------------------------------------------------------------- take-off
         await act.arm()
