@@ -292,6 +292,7 @@ ROWS = (
     ("time_to_recover_s", "time to recover", "s"),
     ("time_fault_to_crash_s", "time from failure to crash", "s"),
     ("touchdown_speed_m_s", "touchdown speed", "m/s"),
+    ("hard_landing", "touchdown faster than 1.5 m/s", ""),
 )
 
 
@@ -299,7 +300,7 @@ def _fmt(v, unit: str) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
     if isinstance(v, bool):
-        return "yes" if v else "<b>no</b>"
+        return "yes" if v else "no"
     if isinstance(v, (list, tuple)):
         return ", ".join(str(x) for x in v) if v else "none"
     if unit == "ms":
@@ -356,6 +357,8 @@ def write_report(out_dir: Path, flights: list[FlightData], circle: Circle, scena
     parts.append("</tr>")
     for key, title, unit in ROWS:
         cells = [_fmt(getattr(fl.scores, key), unit) for fl in flights]
+        bad = {"survived": "no", "hard_landing": "yes"}.get(key)
+        cells = [f"<b style='color:#d62728'>{c}</b>" if c == bad else c for c in cells]
         if all(c == "—" for c in cells):
             continue
         parts.append(f"<tr><td>{e(title)}</td>" + "".join(f"<td class='num'>{c}</td>" for c in cells) + "</tr>")

@@ -401,9 +401,8 @@ class CircleMission:
                 await self._stop_offboard()
             else:
                 await action.hold()
-            self.event("braking to a hover before landing")
-            await self._until(lambda: float(np.hypot(*self.watch.pos.vel_N_m_s[:2])) < 0.3,
-                              20.0, "braking")
+            self.event("braking before landing")
+            await self._brake(max_s=5.0)
             await action.land()
             self.mark("land_s")
             self.event("landing")
@@ -435,6 +434,17 @@ class CircleMission:
                 self.result.companion = _companion_dict(self.watch)
             mavsdk.destroy()
         return self.result
+
+    async def _brake(self, max_s: float, slow_m_s: float = 0.5) -> None:
+        """Give the vehicle up to ``max_s`` (simulation) to slow below ``slow_m_s``.
+
+        Best effort: a vehicle that lost a motor may never hold still (it may spin), and it
+        must land anyway."""
+        t_end = self._t() + max_s
+        while self._t() < t_end and float(np.hypot(*self.watch.pos.vel_N_m_s[:2])) >= slow_m_s:
+            if self.lost.is_set():
+                raise _Lost(self.lost_reason)
+            await self.watch.wait_sample()
 
     async def _watch_the_fall(self, sim_s: float = 15.0) -> None:
         """After a loss keep listening until the vehicle is on the ground (for the logs)."""

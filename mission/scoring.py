@@ -15,8 +15,10 @@ Windows (all times are simulation seconds since the plant started):
 - *recovered*: the first time after the fault from which cross-track and altitude errors
   stay within ``recover_xtrack_m`` / ``recover_alt_m`` for ``hold_s``.
 
-A flight *survived* when the plant logged no crash, the vehicle came down with a
-touchdown slower than ``max_touchdown_m_s`` and never tipped past ``crash_tilt_deg``.
+A flight *survived* when it came down and the plant logged no crash (neither a ``crash``
+event nor a touchdown it judged a crash) and it never tipped past ``crash_tilt_deg``.
+Where no such judgement is logged (telemetry), a touchdown faster than
+``max_touchdown_m_s`` counts as a crash; ``hard_landing`` reports that speed test always.
 """
 
 from __future__ import annotations
@@ -133,6 +135,7 @@ class Scores:
     time_to_recover_s: float | None
     touchdown_s: float | None
     touchdown_speed_m_s: float | None
+    hard_landing: bool
     time_fault_to_crash_s: float | None
     circle_start_s: float
     circle_end_s: float
@@ -261,7 +264,12 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
 
     max_tilt = float(np.nanmax(tilt)) if np.any(np.isfinite(tilt)) else math.nan
     tipped = bool(np.any(tilt >= cfg.crash_tilt_deg))
-    crashed = crash_s is not None or tipped or (td_speed is not None and td_speed > cfg.max_touchdown_m_s)
+    hard = td_speed is not None and td_speed > cfg.max_touchdown_m_s
+    if touch is not None and isinstance(touch.data.get("crash"), bool):
+        hard_crash = touch.data["crash"]  # the plant's ground-contact model judged it
+    else:
+        hard_crash = hard  # no judgement logged (e.g. telemetry): fall back on the speed
+    crashed = crash_s is not None or tipped or hard_crash
     survived = (not crashed) and touch_s is not None
 
     mtilt_after = track.window(fault_s, math.inf) if fault_s is not None else np.zeros(len(track), bool)
@@ -297,6 +305,7 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
         time_to_recover_s=None if recovered is None else float(recovered - fault_s),
         touchdown_s=touch_s,
         touchdown_speed_m_s=td_speed,
+        hard_landing=bool(hard),
         time_fault_to_crash_s=(None if crash_s is None or fault_s is None
                                else float(crash_s - fault_s)),
         circle_start_s=float(c0),

@@ -88,7 +88,13 @@ def test_a_crash_is_not_survived():
 def test_hard_touchdown_and_tipping_are_crashes():
     tr = synthetic_flight()
     tr.vel_N_m_s[tr.t_s > 49.5] = [0.0, 0.0, 3.0]
-    assert score_flight(tr, CIRCLE, TIMELINE, EVENTS).crashed
+    assert score_flight(tr, CIRCLE, TIMELINE, EVENTS).crashed  # no judgement logged: speed
+    # The plant's own judgement of a touchdown wins over the speed threshold.
+    judged = [EVENTS[0], Event(50.0, "touchdown", {"speed_m_s": 1.6, "crash": False})]
+    s = score_flight(synthetic_flight(), CIRCLE, TIMELINE, judged)
+    assert s.survived and s.hard_landing and s.touchdown_speed_m_s == 1.6
+    judged = [EVENTS[0], Event(50.0, "touchdown", {"speed_m_s": 1.0, "crash": True})]
+    assert score_flight(synthetic_flight(), CIRCLE, TIMELINE, judged).crashed
     tr = synthetic_flight()
     tr.euler_deg[tr.t_s > 45.0, 0] = 120.0
     s = score_flight(tr, CIRCLE, TIMELINE, EVENTS)
