@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -310,6 +309,17 @@ def _fmt(v, unit: str) -> str:
     return f"{float(v):.2f} {unit}".strip()
 
 
+def _event_text(ev: Event) -> str:
+    def v(x):
+        if isinstance(x, float):
+            return f"{x:.4g}"
+        if isinstance(x, list):
+            return "[" + ", ".join(v(y) for y in x) + "]"
+        return str(x)
+
+    return " ".join([ev.kind, *(f"{k}={v(x)}" for k, x in ev.data.items())])
+
+
 def _img(path: Path, alt: str) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
     return (f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
@@ -373,7 +383,7 @@ def write_report(out_dir: Path, flights: list[FlightData], circle: Circle, scena
         if not fl.statustexts and not fl.events:
             continue
         parts.append(f"<h2>Events, {e(fl.label)}</h2><table><tr><th>t (s)</th><th>source</th><th>event</th></tr>")
-        rows = [(ev.t_s, "plant", f"{ev.kind} {json.dumps(ev.data) if ev.data else ''}") for ev in fl.events]
+        rows = [(ev.t_s, "plant", _event_text(ev)) for ev in fl.events]
         rows += [(t, "status", txt) for t, _sev, txt in fl.statustexts]
         for t, src, txt in sorted(rows, key=lambda r: r[0])[:200]:
             parts.append(f"<tr><td class='num'>{t:.3f}</td><td>{e(src)}</td><td>{e(txt)}</td></tr>")
