@@ -18,13 +18,14 @@ that way; no simulation maths depends on it.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
 from hexcore.errors import ConfigError
-from sitl_plant.link.wire import RawFrame, sign_frame, signature_of
+from sitl_plant.link.wire import RawFrame, pack_signed_frame, sign_frame, signature_of
 
 __all__ = [
     "load_key",
@@ -86,6 +87,7 @@ class SigningGuard:
         if len(key) != 32:
             raise ConfigError("signing key must be 32 bytes")
         self._key = bytes(key)
+        self._key_hash = hashlib.sha256(self._key)
         self.link_id = int(link_id) & 0xFF
         self._clock = clock
         self._streams: dict[tuple[int, int, int], int] = {}
@@ -124,9 +126,18 @@ class SigningGuard:
         return self._streams.get((sysid, compid, link_id))
 
     # ------------------------------------------------------------------ outgoing
-    def sign(self, frame: bytes) -> bytes:
-        """Sign an unsigned MAVLink 2 frame with a fresh, strictly increasing timestamp."""
+    def _next_ts(self) -> int:
         now = signing_time_now(self._clock)
         ts = now if now > self._tx_ts else self._tx_ts + 1
         self._tx_ts = ts
-        return sign_frame(frame, self._key, self.link_id, ts)
+        return ts
+
+    def sign(self, frame: bytes) -> bytes:
+        """Sign an unsigned MAVLink 2 frame with a fresh, strictly increasing timestamp."""
+        return sign_frame(frame, self._key, self.link_id, self._next_ts())
+
+    def pack_signed(self, msgid: int, payload: bytes, seq: int, sysid: int,
+                    compid: int) -> bytes:
+        """A signed frame straight from a wire-order payload (one pass, no re-CRC)."""
+        return pack_signed_frame(msgid, payload, seq, sysid, compid, self._key_hash,
+                                 self.link_id, self._next_ts())

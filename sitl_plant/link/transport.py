@@ -91,11 +91,24 @@ class UdpLink:
         """
         c = self.codec
         if isinstance(msg, tuple):
+            if self.signer is not None:
+                frame = self.signer.pack_signed(msg[0], msg[1], c.seq, c.srcSystem,
+                                                c.srcComponent)
+                c.seq = (c.seq + 1) & 0xFF
+                self._queue_signed(frame)
+                return
             frame = pack_frame(msg[0], msg[1], c.seq, c.srcSystem, c.srcComponent)
         else:
             frame = msg.pack(c)
         c.seq = (c.seq + 1) & 0xFF
         self.queue_frame(frame)
+
+    def _queue_signed(self, frame: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog.write(self.now_us(), frame)  # the tlog writer strips the signature
+        self._out.append(frame)
+        self._out_bytes += len(frame)
+        self.counters["tx_frames"] += 1
 
     def queue_frame(self, frame: bytes) -> None:
         """Queue one unsigned frame (signed here if the link signs); log it unsigned."""

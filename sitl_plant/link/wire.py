@@ -27,6 +27,7 @@ from sitl_plant.link.mav import mavlink
 
 __all__ = [
     "pack_frame",
+    "pack_signed_frame",
     "RawFrame",
     "split_frames",
     "crc_of",
@@ -64,6 +65,7 @@ def crc_of(frame_body: bytes | bytearray | memoryview, crc_extra: int) -> int:
 
 
 _HDR = struct.Struct("<BBBBBBBBBB")
+_LINK_TS = struct.Struct("<BQ")
 _MAGIC_BYTE = bytes((MAGIC_V2,))
 
 
@@ -79,6 +81,23 @@ def pack_frame(msgid: int, payload: bytes, seq: int, sysid: int, compid: int) ->
                     (msgid >> 8) & 0xFF, msgid >> 16)
     body = hdr + p
     return body + crc_of(memoryview(body)[1:], _CRC_EXTRA[msgid]).to_bytes(2, "little")
+
+
+def pack_signed_frame(msgid: int, payload: bytes, seq: int, sysid: int, compid: int,
+                      key_hash, link_id: int, timestamp: int) -> bytes:
+    """:func:`pack_frame` and :func:`sign_frame` in one pass (the signed per-tick path).
+
+    ``key_hash`` is ``hashlib.sha256(key)``, copied for each frame.
+    """
+    p = payload.rstrip(b"\x00") or payload[:1]
+    hdr = _HDR.pack(MAGIC_V2, len(p), IFLAG_SIGNED, 0, seq & 0xFF, sysid, compid,
+                    msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16)
+    body = hdr + p
+    body += crc_of(memoryview(body)[1:], _CRC_EXTRA[msgid]).to_bytes(2, "little")
+    body += _LINK_TS.pack(link_id & 0xFF, timestamp & 0xFFFFFFFFFFFF)[:7]
+    h = key_hash.copy()
+    h.update(body)
+    return body + h.digest()[:6]
 
 
 @dataclass(slots=True)

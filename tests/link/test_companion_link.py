@@ -360,3 +360,30 @@ def test_rejections_are_reported_on_the_gcs_link_periodically(rig):
     assert len(t) == 1  # reported once: nothing new was dropped after that
     assert "companion link dropped 2 new, 2 total" in t[0]
     assert "unsigned 1" in t[0] and "garbage 1" in t[0]
+
+
+def test_tlog_records_both_directions_of_the_signed_link_without_signatures(tmp_path):
+    import os
+
+    path = tmp_path / "c.tlog"
+    r = Rig(tlog=str(path))
+    try:
+        connect_companion(r)
+        r.tick(3)
+        r.comp.send(override(r.vehicle.time_us, hover_cmd(r.vehicle)))
+        r.pump()
+    finally:
+        r.close()
+    data = path.read_bytes()
+    assert KEY not in data
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), dialect="common")
+    seen = []
+    while (m := log.recv_match()) is not None:
+        assert not m._signed and not (m.get_header().incompat_flags & 1)
+        seen.append((m.get_type(), m.get_srcComponent()))
+    assert seen.count(("HIGHRES_IMU", 1)) == 12  # 3 ticks x 4 samples, plant -> companion
+    assert ("SET_ACTUATOR_CONTROL_TARGET", 191) in seen  # companion -> plant
+    assert ("HEARTBEAT", 191) in seen

@@ -111,3 +111,17 @@ def test_links_number_their_frames():
         assert seqs == [k % 256 for k in range(600)]
     finally:
         link.close()
+
+
+def test_one_pass_signed_packing_equals_pack_then_sign():
+    import hashlib
+
+    from sitl_plant.link.wire import pack_signed_frame, sign_frame
+
+    key = bytes(range(32))
+    payload = bytes(range(1, 64)) + bytes(5)
+    a = pack_signed_frame(105, payload, 9, 1, 1, hashlib.sha256(key), 4, 0x123456789A)
+    b = sign_frame(pack_frame(105, payload, 9, 1, 1), key, 4, 0x123456789A)
+    assert a == b
+    f = split_frames(a)[0]
+    assert f.signed and f.link_id == 4 and f.sign_timestamp == 0x123456789A
