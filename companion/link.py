@@ -247,7 +247,8 @@ class CompanionLink:
 
     def poll(self, timeout_s: float = 0.02) -> None:
         now = self.clock()
-        if now - self._last_hb >= 1.0:
+        # 1 Hz once the plant talks to us; 5 Hz until then, so it finds us quickly
+        if now - self._last_hb >= (1.0 if self._last_rx is not None else 0.2):
             self._last_hb = now
             self._send([self._heartbeat()])
         r, _, _ = select.select([self.sock], [], [], timeout_s)

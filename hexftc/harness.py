@@ -264,7 +264,8 @@ def fly_nominal(duration_s: float = 600.0, seed: int = 0, wind_mean_m_s: float =
     g = []
 
     def until(hh):
-        g.append(float(np.max(hh.loop.detector.last_g)))
+        det = hh.loop.detector
+        g.append(float(np.max(det.last_g)) / det.threshold_now)
         return hh.vehicle.crashed
 
     h.run(duration_s, until=until)
@@ -272,5 +273,7 @@ def fly_nominal(duration_s: float = 600.0, seed: int = 0, wind_mean_m_s: float =
     return {"duration_s": duration_s, "seed": seed, "wind_m_s": wind_mean_m_s,
             "false_alarms": len(h.loop.detections), "overridden": h.loop.counters["engagements"],
             "crashed": bool(h.vehicle.crashed),
-            "g_max": float(g.max()), "g_threshold": h.loop.detector.cfg.threshold,
+            # the largest test statistic relative to the (turbulence-adapted) threshold
+            "g_over_threshold_max": float(g.max()),
+            "g_threshold_nominal": h.loop.detector.cfg.threshold,
             "max_tilt_deg": float(h.rec.arrays()["tilt_deg"].max())}

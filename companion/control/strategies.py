@@ -32,7 +32,7 @@ from .controller import Strategy
 STRATEGY_CHOICES = ("auto", "yaw-relaxed", "yaw-held", "paper")
 
 #: What ``auto`` flies for a single complete failure of a yaw-relaxed set (measured, see docs).
-AUTO_SINGLE_FAILURE = "yaw-relaxed"
+AUTO_SINGLE_FAILURE = "yaw-held"
 
 
 @lru_cache(maxsize=64)

@@ -151,12 +151,18 @@ class DetectorConfig:
     isolation_ratio: float = 0.6  # second-best g must be below this fraction of the best
     eta_max: float = 1.3  # a motor cannot lose more than all of its effect (+ noise margin)
     misfit_fraction: float = 0.25  # unexplained part of the residual, relative to the explained
-    mismatch_torque_Nm: tuple[float, float, float] = (0.03, 0.03, 0.015)  # per tick, 1σ
+    # per tick, 1σ; yaw is the least certain row (rotor spin-up and spin-down reaction torques
+    # J_r·ω̇ reach 1 N·m while a rotor changes speed), so it weighs little in the tests
+    mismatch_torque_Nm: tuple[float, float, float] = (0.03, 0.03, 0.25)
     mismatch_thrust_N: float = 0.4
     disturbance_tau_s: float = 0.5
     track_s: float = 0.3
     track_update_ticks: int = 5
     complete_below: float = 0.25  # effectiveness below which a motor is declared failed
+    holdoff_s: float = 0.12  # after a complete failure: ~4 motor time constants of spin-down
+    level_tau_s: float = 2.0  # time constant of the residual-power tracking (CFAR)
+    level_ref: float = 0.5  # residual power (per row, whitened) the threshold is set for; the
+    # mismatch floor is conservative: calm flight measures ≈ 0.44, 10 m/s turbulence ≤ 1.4
     arm_thrust_fraction: float = 0.6  # detection runs when predicted thrust > this · weight
     arm_delay_s: float = 0.5  # ... for this long (not during spool-up or ground contact)
     rpm_loss_fraction: float = 0.5
@@ -205,6 +211,8 @@ class FailureDetector:
         self.effectiveness = np.ones(n)  # public: 0 for a failed motor
         self._model_eff = np.ones(n)  # what the residual model applies (1 for a dead rotor
         self._dead = np.zeros(n, dtype=bool)  # that spins down towards 0 in the motor model)
+        self._holdoff_until_us = -1
+        self._level = 1.0
         imu = af.sensors.imu
         sg = imu.gyro_noise_density_rad_s_rthz * math.sqrt(imu.rate_hz)
         sa = imu.accel_noise_density_m_s2_rthz * math.sqrt(imu.rate_hz)
@@ -310,11 +318,25 @@ class FailureDetector:
         self._filled = min(self._filled + 1, self._Kmax)
         if (time_us - self._armed_since_us) * 1e-6 < self.cfg.arm_delay_s:
             self._adapt_disturbance(r, T_dt)
+            self._adapt_level(r, T_dt)
             return out
         out += self._test(time_us, T_dt)
         if not st.active:
             self._adapt_disturbance(r, T_dt)
+            self._adapt_level(r, T_dt)
         return out
+
+    def _adapt_level(self, r: np.ndarray, dt: float) -> None:
+        """Constant false-alarm rate: the mean whitened one-tick residual power, slowly
+        tracked; when turbulence makes the residual noisier than the model says, the alarm
+        threshold rises in proportion (never below its nominal value)."""
+        zt = (r - self._dist) / self._sd_table(dt)[0]
+        a = min(1.0, dt / self.cfg.level_tau_s)
+        self._level += a * (float(zt @ zt) / 4.0 - self._level)
+
+    @property
+    def threshold_now(self) -> float:
+        return self.cfg.threshold * max(1.0, self._level / self.cfg.level_ref)
 
     def _adapt_disturbance(self, r: np.ndarray, dt: float) -> None:
         a = min(1.0, dt / self.cfg.disturbance_tau_s)
@@ -351,14 +373,22 @@ class FailureDetector:
             out += self._track(time_us, m, dt)
         candidates = [i for i in range(self.n)
                       if self.effectiveness[i] > 0 and (i + 1) not in self._tracking]
+        if self._holdoff_until_us >= 0:
+            if time_us < self._holdoff_until_us:
+                return out
+            # the failed rotor has spun down: start the windows afresh without its transient
+            self._holdoff_until_us = -1
+            self._filled = 0
+            return out
         if not candidates or self._tracking:  # no new isolation while one is being refined
             return out
         order = sorted(candidates, key=lambda i: -g_best[i])
         i = order[0]
         gi = g_best[i]
         st.last_g, st.last_best = float(gi), i + 1
-        st.active = gi > 0.25 * c.threshold
-        if gi < c.threshold or eta_best[i] < c.eta_min:
+        thr = self.threshold_now
+        st.active = gi > 0.25 * thr
+        if gi < thr or eta_best[i] < c.eta_min:
             return out
         second = g_best[order[1]] if len(order) > 1 else 0.0
         single_ok = (second <= c.isolation_ratio * gi and eta_best[i] <= c.eta_max
@@ -420,7 +450,7 @@ class FailureDetector:
                 if f is None:
                     continue
                 eta, g2, mis = f
-                if (eta.min() < c.eta_min or eta.max() > c.eta_max or g2 < c.threshold
+                if (eta.min() < c.eta_min or eta.max() > c.eta_max or g2 < self.threshold_now
                         or mis > c.misfit_fraction * g2):
                     continue
                 if best is None or g2 > best[2]:
@@ -436,6 +466,9 @@ class FailureDetector:
         complete = e_new < self.cfg.complete_below
         self.effectiveness[i] = 0.0 if complete else e_new
         if complete:
+            # no new isolation while the dead rotor spins down (its reaction torque and the
+            # remaining thrust are the least certain part of the model)
+            self._holdoff_until_us = time_us + int(self.cfg.holdoff_s * 1e6)
             # the rotor is still spinning down: model it from the speed its thrust implies
             if self.motor.omega_rpm is not None:
                 self.motor.omega_rpm[i] *= math.sqrt(max(e_new, 0.0))

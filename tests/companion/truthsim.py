@@ -1,7 +1,7 @@
 """A small truth-state hexarotor for detector tests (independent of the companion's model).
 
 Rigid body at 1 kHz with per-rotor forces summed from the rotor positions and spins (not from
-the effectiveness matrix), first-order motor lag, gyro/accelerometer noise, an optional random
+the effectiveness matrix), first-order motor lag, rotor spin-up reaction and gyroscopic torques, gyro/accelerometer noise, an optional random
 disturbance torque, and a hover controller on the true state that commands the motors every
 4 ms tick. Motor failures: ``off`` (commanded speed forced to 0, through the lag) and
 ``partial`` (thrust and torque scaled by the remaining effectiveness).
@@ -90,6 +90,14 @@ class TruthHex:
                 F += f
                 M += np.cross(r.position_B_m, f)
                 M[2] += r.yaw_sign * r.km_Nm_per_rpm2 * u[i]
+            # rotor inertia: spin-up reaction yaw_sign·J_r·ω̇ and gyroscopic −ω × h
+            Jr = af.motor.rotor_inertia_kg_m2
+            k = 2 * math.pi / 60
+            for i, r in enumerate(af.rotors):
+                M[2] += r.yaw_sign * Jr * (self.w[i] - w0[i]) * k / dt
+            hz = -Jr * k * sum(r.yaw_sign * 0.5 * (w0[i] + self.w[i])
+                               for i, r in enumerate(af.rotors))
+            M = M - np.cross(self.omega, [0.0, 0.0, hz])
             if self.dist_sigma > 0:
                 b = math.exp(-dt / self.dist_tau)
                 self.dist = b * self.dist + math.sqrt(1 - b * b) * self.rng.normal(

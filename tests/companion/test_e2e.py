@@ -1,0 +1,134 @@
+"""End to end with the real processes over UDP: hexftc plant + hexftc companion + MAVSDK.
+
+A MAVSDK v4 client (the native binding) arms, takes off, enables and injects a motor failure
+with the failure plugin, and watches the vehicle keep hovering; the plant's truth log then
+says what really happened (fault time, override, no crash) and carries the companion's
+STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import secrets
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import free_udp_port
+
+pytestmark = pytest.mark.e2e
+
+BIN = Path(sys.executable).parent / "hexftc"
+
+
+def _start(args, log_path):
+    f = open(log_path, "w")  # noqa: SIM115 - closed by the caller via the process
+    p = subprocess.Popen([str(BIN), *args], stdout=subprocess.PIPE, stderr=f, text=True,
+                         env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    lines: list[str] = []
+
+    def pump():
+        for line in p.stdout:
+            lines.append(line.rstrip())
+
+    threading.Thread(target=pump, daemon=True).start()
+    return p, lines, f
+
+
+def _stop(p):
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=5)
+
+
+async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.failure import FailureAsync, FailureType, FailureUnit
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        await mavsdk.add_any_connection(f"udpin://0.0.0.0:{api_port}")
+        system = await mavsdk.first_autopilot(timeout_s=20.0)
+        assert system is not None, "no autopilot heard"
+        action, telemetry = ActionAsync(system), TelemetryAsync(system)
+        await ParamAsync(system).set_param_int("SYS_FAILURE_EN", 1)
+        async with asyncio.timeout(40):
+            async for h in telemetry.subscribe_health():
+                if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
+                    break
+            while not any("estimate converged" in s for s in companion_lines):
+                await asyncio.sleep(0.2)
+        await action.set_takeoff_altitude(5.0)
+        await action.arm()
+        await action.takeoff()
+        alt = []
+
+        async def watch():
+            async for pos in telemetry.subscribe_position():
+                alt.append((time.monotonic(), pos.relative_altitude_m))
+
+        task = asyncio.create_task(watch())
+        async with asyncio.timeout(40):
+            while not alt or alt[-1][1] < 4.7:
+                await asyncio.sleep(0.1)
+        await asyncio.sleep(4.0)
+        result["alt_before"] = alt[-1][1]
+        await FailureAsync(system).inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
+        t_inj = time.monotonic()
+        await asyncio.sleep(8.0)
+        after = [a for t, a in alt if t > t_inj]
+        result["alt_min"], result["alt_max"] = min(after), max(after)
+        task.cancel()
+    finally:
+        mavsdk.destroy()
+
+
+def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):
+    key = tmp_path / "link.key"
+    key.write_text(secrets.token_hex(32) + "\n")
+    comp_port, api_port, gcs_port = free_udp_port(), free_udp_port(), free_udp_port()
+    truth = tmp_path / "truth"
+    plant, plant_lines, pf = _start(
+        ["plant", "--signing-key", str(key), "--companion-port", str(comp_port),
+         "--companion-bind", "127.0.0.1", "--api-port", str(api_port),
+         "--gcs-port", str(gcs_port), "--lockstep", "--truth-log", str(truth), "--seed", "5"],
+        tmp_path / "plant.err")
+    companion, comp_lines, cf = _start(
+        ["companion", "--connect", f"udpout:127.0.0.1:{comp_port}", "--signing-key", str(key)],
+        tmp_path / "companion.err")
+    result: dict = {}
+    try:
+        asyncio.run(asyncio.wait_for(_fly(api_port, comp_lines, result), timeout=150))
+    finally:
+        _stop(companion)
+        _stop(plant)
+        pf.close()
+        cf.close()
+    # MAVSDK's view: kept hovering within a metre of where it was
+    assert abs(result["alt_min"] - result["alt_before"]) < 1.0, result
+    assert abs(result["alt_max"] - result["alt_before"]) < 1.0, result
+    # the plant's truth: the fault, the override, the companion's statustext, no crash
+    events = [json.loads(s) for s in (truth / "events.jsonl").read_text().splitlines()]
+    kinds = [e["kind"] for e in events]
+    assert "fault" in kinds and "override_engaged" in kinds and "crash" not in kinds
+    t_fault = next(e["t_s"] for e in events if e["kind"] == "fault")
+    t_eng = next(e["t_s"] for e in events if e["kind"] == "override_engaged")
+    assert 0 < t_eng - t_fault <= 0.06
+    texts = [e.get("text", "") for e in events if e["kind"] == "companion_status"]
+    assert any(t.startswith("motor 1 failed") for t in texts), texts
+    assert any("estimate converged" in s for s in comp_lines)
+    assert not math.isnan(result["alt_before"])
