@@ -220,7 +220,8 @@ class PlantServer:
                         self.pacer.check_lag(next_us, now)
                         self.tick()
                         next_us = int(v.time_us) + tick_us
-                        self._service(fds, 0.0)
+                        if self.pacer.unpaced and self.gate.awaiting_us is None:
+                            self._service(fds, 0.0)  # free-running: still hear the links
                         continue
                     timeout = due - now
                 else:
