@@ -291,3 +291,36 @@ def test_offboard_body_ned_velocity_is_rotated_by_yaw():
         assert v_target == pytest.approx([0.0, 1.0, 0.0], abs=0.05)  # body forward = east
     finally:
         r.close()
+
+
+def test_do_set_actuator_is_honestly_unsupported(rig):
+    ack, msgs = rig.command(rig.api, M.MAV_CMD_DO_SET_ACTUATOR, 0.5, math.nan, math.nan,
+                            math.nan, math.nan, math.nan, 0)
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
+    assert any("auxiliary actuators" in t for t in texts(msgs))
+
+
+def test_orbit_via_command_int_uses_z_as_amsl_and_reports_execution_status(rig):
+    rig.command(rig.api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.command(rig.api, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, rig.vehicle.home.alt_m + 8)
+    rig.run_s(8.0)
+    proj = rig.server.projection()
+    lat, lon, _ = proj.to_geodetic(10.0, 0.0, 0.0)
+    amsl = rig.vehicle.home.alt_m + 8.0
+    # MAVSDK sends frame GLOBAL_RELATIVE_ALT_INT but an AMSL z
+    rig.api.send(M.MAVLink_command_int_message(
+        1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_ORBIT, 0, 0, 10.0, 3.0, 0,
+        math.nan, int(round(lat * 1e7)), int(round(lon * 1e7)), amsl))
+    rig.pump()
+    rig.tick()
+    acks = [m for m in rig.api.drain() if m.get_type() == "COMMAND_ACK"]
+    assert acks and acks[-1].command == M.MAV_CMD_DO_ORBIT and acks[-1].result == 0
+    assert rig.vehicle.mode == (3, 1)  # PX4 reports an orbit as POSCTL/ORBIT
+    rig.api.drain()
+    rig.run_s(2.0)
+    ois = rig.api.of_type("ORBIT_EXECUTION_STATUS", rig.api.drain())
+    assert 9 <= len(ois) <= 11  # 5 Hz
+    assert ois[-1].radius == pytest.approx(10.0)
+    assert ois[-1].z == pytest.approx(amsl, abs=0.01)  # centre altitude AMSL, as commanded
+    c = proj.to_ned(ois[-1].x * 1e-7, ois[-1].y * 1e-7, amsl)
+    assert c[0] == pytest.approx(10.0, abs=0.05) and c[1] == pytest.approx(0.0, abs=0.05)
