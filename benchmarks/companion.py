@@ -6,8 +6,8 @@
 2. In-process closed loop (plant + companion, hexftc.harness): simulated / wall time over the
    same flight. Goal ≥ 100×.
 3. Two processes over UDP in lockstep (``hexftc plant --lockstep --speed-factor 0`` and
-   ``hexftc companion``): the plant's achieved speed over 30 s of simulation with the same
-   failure. Goal ≥ 20×.
+   ``hexftc companion``): simulated / wall time between the companion's first and last frame
+   over 60 s of simulation, motor 1 failing 10 s before the end. Goal ≥ 20×.
 
 The last line is the summary figure.
 """
@@ -25,6 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+# this file is called companion.py: keep its folder off the import path so that
+# ``import companion`` finds the package, not this script
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 
 def in_process(seconds: float = 20.0):
@@ -69,7 +74,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def over_udp(sim_s: float = 30.0):
+def over_udp(sim_s: float = 60.0):
     exe = str(Path(sys.executable).parent / "hexftc")
     with tempfile.TemporaryDirectory() as d:
         key = Path(d) / "k"
@@ -80,19 +85,28 @@ def over_udp(sim_s: float = 30.0):
         comp = subprocess.Popen([exe, "companion", "--connect", f"udpout:127.0.0.1:{port}",
                                  "--signing-key", str(key)], stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True, env=env)
+        first = comp.stdout.readline()  # its ready line: loop built, link about to open
+        if not first.startswith("hexftc companion:"):
+            raise SystemExit(f"companion failed to start: {first}")
         plant = subprocess.run(
             [exe, "plant", "--signing-key", str(key), "--companion-port", str(port),
              "--companion-bind", "127.0.0.1", "--api-port", str(_free_port()),
              "--gcs-port", str(_free_port()), "--lockstep", "--speed-factor", "0",
-             "--initial-altitude", "3", "--fail", "1@10", "--duration", str(sim_s),
+             "--initial-altitude", "3", "--fail", f"1@{sim_s - 10:g}", "--duration", str(sim_s),
              "--stats-json", str(stats), "-q"],
             capture_output=True, text=True, env=env, timeout=600)
         comp.terminate()
-        out = comp.communicate(timeout=20)[0]
+        out = first + comp.communicate(timeout=20)[0]
         if plant.returncode != 0:
             raise SystemExit(f"plant failed: {plant.stderr.strip()}")
         s = json.loads(stats.read_text())
-        return float(s["achieved_speed"]), s, out
+        # the plant runs free until it first hears the companion: take the companion's own
+        # measurement over the frames it answered (lockstep from the first one on)
+        import re
+
+        m = re.search(r"([0-9.]+)x real time", out)
+        rtf = float(m.group(1)) if m else float("nan")
+        return rtf, s, out
 
 
 def main() -> None:
@@ -104,7 +118,7 @@ def main() -> None:
     print(f"in-process closed loop: {rtf:.1f}x real time (plant alone {plant_rtf:.1f}x; "
           f"isolated {list(failed)})")
     udp_rtf, stats, comp_out = over_udp()
-    lines = [s for s in comp_out.splitlines() if "failed" in s or "converged" in s]
+    lines = [s for s in comp_out.splitlines() if "real time" in s or "converged" in s]
     print(f"lockstep over UDP: {udp_rtf:.1f}x real time "
           f"(lockstep counters {stats.get('lockstep')})")
     for s in lines[:3]:

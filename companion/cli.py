@@ -64,6 +64,10 @@ def run(name: str, args: argparse.Namespace) -> int:
         c = dict(loop.counters)
         c.update({f"link_{k}": v for k, v in link.counters.items()})
         c.update({f"wire_{k}": v for k, v in link.checker.counters.items()})
+        sp = link.speed()
+        if sp is not None:
+            print(f"hexftc companion: {sp[0]:.2f} s of simulation in {sp[1]:.2f} s of wall "
+                  f"time ({sp[2]:.1f}x real time)", flush=True)
         print(f"hexftc companion: stopped; {c}", flush=True)
     return 0
 

@@ -159,6 +159,8 @@ class CompanionLink:
         self._last_hb = -1e9
         self._last_rx = None
         self._converged_said = False
+        self._first_rx: tuple[float, int] | None = None
+        self._last_frame_us = 0
         self.stop = False
 
     # ------------------------------------------------------------------ sending
@@ -235,6 +237,9 @@ class CompanionLink:
         if frame is None:
             return
         self._last_rx = self.clock()
+        if self._first_rx is None:
+            self._first_rx = (self._last_rx, frame.time_us)
+        self._last_frame_us = frame.time_us
         self.counters["frames"] += 1
         ans = self.loop.step(frame)
         self._send(self.answer_messages(frame, ans))
@@ -279,6 +284,14 @@ class CompanionLink:
 
     def close(self) -> None:
         self.sock.close()
+
+    def speed(self) -> tuple[float, float, float] | None:
+        """(simulated s, wall s, ratio) between the first and the last sensor frame."""
+        if self._first_rx is None or self._last_rx is None:
+            return None
+        sim = (self._last_frame_us - self._first_rx[1]) * 1e-6
+        wall = self._last_rx - self._first_rx[0]
+        return sim, wall, (sim / wall if wall > 0 else float("nan"))
 
 
 def status_messages(st, time_us: int) -> list:

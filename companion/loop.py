@@ -32,6 +32,7 @@ from hexcore.messages import CompanionStatus, OverrideCommand, SensorFrame
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
 from .control.paper import PaperController
+from .control.strategies import warm_up
 from .estimation import EkfConfig, ErrorStateEkf
 from .fdi import Detection, DetectorConfig, FailureDetector
 
@@ -53,6 +54,7 @@ class CompanionConfig:
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     ekf: EkfConfig = field(default_factory=EkfConfig)
     enable_override: bool = True  # False: detect and report only (shadow mode)
+    precompute_plans: bool = True  # analyse every 1- and 2-motor set at start-up (~1 s, once)
 
     def __post_init__(self):
         if self.strategy not in STRATEGY_CHOICES:
@@ -77,6 +79,8 @@ class CompanionLoop:
         self.ekf = ErrorStateEkf(airframe, self.cfg.ekf)
         self.detector = FailureDetector(airframe, self.cfg.detector)
         self._factory = controller_factory
+        if self.cfg.precompute_plans:
+            warm_up(airframe)
         self.strategy: Strategy | None = None
         self.controller = None
         self.state = "converging"

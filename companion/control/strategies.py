@@ -42,6 +42,17 @@ def _analysis(af: Airframe, failed: tuple[int, ...]):
     return analyze_failure(af, failed)
 
 
+def warm_up(af: Airframe, max_failed: int = 2) -> int:
+    """Analyse every set of up to ``max_failed`` failed motors now (≈ 0.8 s for a hexarotor),
+    so that reconfiguring after an isolation costs no LP solve inside the control tick."""
+    from hexcore.trim import failure_sets
+
+    sets = failure_sets(af.n_rotors, max_failed)
+    for f in sets:
+        _analysis(af, tuple(f))
+    return len(sets)
+
+
 def opposite(af: Airframe, motor: int) -> int:
     n = af.n_rotors
     return (motor - 1 + n // 2) % n + 1
