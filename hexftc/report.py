@@ -109,14 +109,15 @@ def plot_top_view(flights: list[FlightData], circle: Circle) -> Figure:
         if np.any(post):
             ax.plot(tr.pos_N_m[post, 1], tr.pos_N_m[post, 0], color="#ff7f0e", lw=1.6,
                     label="path after the failure")
-        for t, mk, col, lab in ((s.fault_s, "X", FAULT_C, f"motor {s.failed_motor} fails"),
-                                (s.detection_s, "o", DETECT_C, "companion detects"),
-                                (s.crash_s, "P", CRASH_C, "crash"),
-                                (s.touchdown_s, "v", "0.2", "touchdown")):
+        # The detection usually comes milliseconds after the fault: draw it smaller, on top.
+        for t, mk, col, lab, ms, z in ((s.fault_s, "X", FAULT_C, f"motor {s.failed_motor} fails", 14, 5),
+                                       (s.detection_s, "o", DETECT_C, "companion detects", 7, 6),
+                                       (s.crash_s, "P", CRASH_C, "crash", 12, 5),
+                                       (s.touchdown_s, "v", "0.2", "touchdown", 11, 5)):
             p = _interp_point(tr, t)
             if p is not None:
-                ax.plot([p[1]], [p[0]], marker=mk, color=col, ms=11, ls="none", label=lab,
-                        markeredgecolor="white", zorder=5)
+                ax.plot([p[1]], [p[0]], marker=mk, color=col, ms=ms, ls="none", label=lab,
+                        markeredgecolor="white", zorder=z)
         if fl.key == flights[0].key and np.any(airborne):
             lo = np.minimum(lo, [tr.pos_N_m[airborne, 1].min() - 1, tr.pos_N_m[airborne, 0].min() - 1])
             hi = np.maximum(hi, [tr.pos_N_m[airborne, 1].max() + 1, tr.pos_N_m[airborne, 0].max() + 1])
