@@ -51,7 +51,7 @@ class Harness:
     def __init__(self, airframe: Airframe | str | None = None,
                  plant: PlantConfig | None = None, companion: CompanionConfig | None = None,
                  seed: int = 0, truth_log_dir=None, with_companion: bool = True,
-                 record_nees: bool = False, controller_factory=None):
+                 record_nees: bool = False, controller_factory=None, frame_filter=None):
         af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
         self.af = af
         self.vehicle = Vehicle(af, plant or PlantConfig(), seed=seed)
@@ -60,6 +60,7 @@ class Harness:
                      if with_companion else None)
         self.rec = FlightRecord()
         self.record_nees = record_nees
+        self.frame_filter = frame_filter
         self.statustexts: list[tuple[float, int, str]] = []
         self.actions: list[tuple[float, str]] = []
         self._writer = None
@@ -71,11 +72,15 @@ class Harness:
         self.frame = None
 
     # ------------------------------------------------------------------ stepping
-    def tick(self):
+    def tick(self, deliver: bool = True):
+        """One control tick. ``deliver=False`` withholds the frame from the companion (a lost
+        datagram); ``frame_filter`` (constructor) may corrupt what it receives (tests)."""
         v = self.vehicle
         frame = v.tick()
         self.frame = frame
-        if self.loop is not None:
+        if self.loop is not None and deliver:
+            if self.frame_filter is not None:
+                frame = self.frame_filter(frame)
             ans = self.loop.step(frame)
             if ans.engage:
                 v.engage_override(True)
@@ -92,8 +97,8 @@ class Harness:
             for sev, text in self.loop.pop_statustexts():
                 self.statustexts.append((v.time_us * 1e-6, sev, text))
                 v.record_event("companion_status", text=text, severity=sev)
-        self._record(frame)
-        return frame
+        self._record(self.frame)
+        return self.frame
 
     def _record(self, frame) -> None:
         tr = self.vehicle.truth
@@ -277,3 +282,79 @@ def fly_nominal(duration_s: float = 600.0, seed: int = 0, wind_mean_m_s: float =
             "g_over_threshold_max": float(g.max()),
             "g_threshold_nominal": h.loop.detector.cfg.threshold,
             "max_tilt_deg": float(h.rec.arrays()["tilt_deg"].max())}
+
+
+# --------------------------------------------------------------------------- campaign
+def campaign(nominal_s: float = 600.0, out=print) -> dict:
+    """Every acceptance scenario of issue 5, seeded as in tests/companion/test_closed_loop.py."""
+    from hexcore.trim import analyze_failures
+
+    res: dict = {"single": [], "pairs": [], "uncontrollable": [], "partial": []}
+    out("single complete failures (seed = motor number)")
+    out(f"{'where':7s} {'motor':>5s} {'strategy':12s} {'det ms':>6s} {'tilt°':>6s} "
+        f"{'alt loss m':>10s} {'path err m':>10s} {'headroom rpm':>12s} {'yaw rate':>8s}")
+    for strategy in ("auto", "yaw-relaxed", "paper"):
+        for where in ("hover", "circle"):
+            for m in range(1, 7):
+                r = fly_failure(where, ((0.0, m, "off", 0.0),), seed=m, strategy=strategy)
+                res["single"].append(r)
+                d = r["detection_ms"][0]
+                out(f"{where:7s} {m:5d} {r['strategy']:12s} {d if d is not None else -1:6.0f} "
+                    f"{r['max_tilt_deg']:6.1f} {r['alt_loss_m']:10.3f} "
+                    f"{r['path_err_after_m']:10.2f} {r['min_headroom_rpm']:12.0f} "
+                    f"{r['max_yaw_rate_rad_s']:8.2f}" + ("  CRASHED" if r["crashed"] else ""))
+    cases = analyze_failures(load_airframe())
+    pairs = [c.failed for c in cases if len(c.failed) == 2]
+    cls = {c.failed: c.classification for c in cases}
+    out("\nsecond failure 1 s after the first, then land (hover at 3 m)")
+    for a, b in pairs:
+        fails = ((0.0, a, "off", 0.0), (1.0, b, "off", 0.0))
+        r = fly_failure("hover", fails, seed=10 * a + b, on_failure="land")
+        td = r["touchdown"] or {}
+        line = (f"({a},{b}) {cls[(a, b)]:14s} {r['strategy']:12s} det {r['detection_ms']} "
+                f"touchdown {td.get('v_down_m_s', float('nan')):.2f} m/s down"
+                + ("  CRASHED" if r["crashed"] else ""))
+        if cls[(a, b)] in ("boundary", "uncontrollable"):
+            base = fly_failure("hover", fails, seed=10 * a + b, with_companion=False)
+            btd = base["touchdown"] or {}
+            line += f"  (baseline {btd.get('v_down_m_s', float('nan')):.2f} m/s)"
+            res["uncontrollable"].append((r, base))
+        else:
+            res["pairs"].append(r)
+        out(line)
+    out("\npartial losses (50 %)")
+    for m in (2, 5):
+        r = fly_failure("hover", ((0.0, m, "partial", 0.5),), seed=20 + m)
+        res["partial"].append(r)
+        out(f"motor {m}: det {r['detection_ms']} ms, effectiveness {r['effectiveness'][m - 1]}, "
+            f"tilt {r['max_tilt_deg']:.1f}°, alt loss {r['alt_loss_m']:.3f} m")
+    if nominal_s > 0:
+        r = fly_nominal(nominal_s, seed=3, wind_mean_m_s=10.0)
+        res["nominal"] = r
+        out(f"\nnominal {nominal_s:.0f} s in 10 m/s seed-003 wind: {r['false_alarms']} false "
+            f"alarms, max statistic {r['g_over_threshold_max']:.2f} of the threshold")
+    lat = [r["detection_ms"][0] for r in res["single"] if r["strategy_asked"] == "auto"]
+    out(f"\nisolation latency over the 12 single failures: median {np.median(lat):.0f} ms, "
+        f"worst {max(lat):.0f} ms")
+    return res
+
+
+def main(argv=None) -> int:
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog="python -m hexftc.harness",
+                                description="in-process acceptance campaign of the companion")
+    p.add_argument("--nominal-s", type=float, default=600.0,
+                   help="length of the nominal turbulence flight (0 skips it)")
+    p.add_argument("--json", default=None, help="also write every result as JSON")
+    a = p.parse_args(argv)
+    res = campaign(a.nominal_s)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(res, f, indent=1, default=str)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -14,6 +14,7 @@ from __future__ import annotations
 import statistics
 from functools import cache
 
+import numpy as np
 import pytest
 
 from companion.control.strategies import AUTO_SINGLE_FAILURE, opposite
@@ -127,3 +128,90 @@ def test_no_false_alarm_in_ten_minutes_of_10ms_turbulence():
     assert not r["crashed"]
     assert r["false_alarms"] == 0 and r["overridden"] == 0
     assert r["g_over_threshold_max"] < 0.7  # margin: measured ≈ 0.4
+
+
+# --------------------------------------------------------------------------- bad input, in loop
+def _overriding_harness(seed=7, **kw):
+    from hexftc.harness import Harness
+    from sitl_plant.config import PlantConfig
+
+    h = Harness(plant=PlantConfig(initial_altitude_m=3.0, **kw.pop("plant", {})), seed=seed,
+                **kw)
+    assert h.run_until_converged()
+    h.run(1.0)
+    h.vehicle.inject_motor_failure(1, "off")
+    h.run(1.0)
+    assert h.loop.overriding and h.loop.failed == (1,)
+    return h
+
+
+def test_nees_against_plant_truth():
+    from hexftc.harness import Harness
+    from sitl_plant.config import PlantConfig
+
+    h = Harness(plant=PlantConfig(initial_altitude_m=3.0), seed=2, record_nees=True)
+    h.run(20.0)
+    nees = h.rec.arrays()["nees"]
+    m = nees[len(nees) // 2:].mean()
+    assert 9 / 4 < m < 2 * 9, m  # χ²₉ has mean 9
+
+
+def test_lost_link_then_back_while_overriding():
+    h = _overriding_harness()
+    for _ in range(50):  # 200 ms of frames lost: the plant's own controller takes over
+        h.tick(deliver=False)
+    kinds = [e.kind for e in h.vehicle.events]
+    assert "override_timeout" in kinds
+    h.run(4.0)
+    texts = [t for _, _, t in h.statustexts]
+    assert "companion: link lost, override stopped" in texts
+    assert "companion: link back" in texts
+    assert h.loop.counters["engagements"] == 2  # re-engaged with the failure still known
+    assert h.loop.overriding and not h.vehicle.crashed
+    a = h.rec.arrays()
+    assert abs(a["pos_N_m"][-1, 2] + 3.0) < 0.5
+
+
+def test_nan_sensor_fields_and_duplicates_in_flight():
+    import copy
+
+    rng = np.random.default_rng(0)
+    state = {"last": None}
+
+    def corrupt(frame):
+        if rng.random() < 0.05:
+            frame.imu[int(rng.integers(len(frame.imu)))].gyro_B_rad_s = np.array(
+                [np.nan, 0.0, 0.0])
+        if frame.gps is not None and rng.random() < 0.3:
+            frame.gps.lat_deg = float("nan")
+        if frame.baro is not None and rng.random() < 0.3:
+            frame.baro.pressure_alt_m = float("inf")
+        return frame
+
+    h = _overriding_harness(frame_filter=corrupt)
+    # and every 10th frame arrives twice
+    for k in range(1000):
+        fr = h.tick()
+        if k % 10 == 0:
+            state["last"] = h.loop.step(copy.deepcopy(fr))
+    c = h.loop.ekf.status.counters
+    assert c["imu_rejected"] > 20 and c["gps_rejected"] > 5 and c["baro_rejected"] > 20
+    assert h.loop.counters["frames_duplicate"] == 100
+    assert state["last"].command is None  # a duplicate is never acted on
+    assert not h.vehicle.crashed
+    assert abs(h.rec.arrays()["pos_N_m"][-1, 2] + 3.0) < 0.3
+
+
+def test_gps_dropout_while_overriding():
+    h = _overriding_harness(plant={"gps_outages_s": ((7.0, 12.0),)})
+    t0 = h.vehicle.time_s
+    assert t0 < 7.0
+    h.run(12.0 - t0 - 0.5)
+    assert not h.loop.ekf.status.gps_ok  # dead reckoning, reported
+    sig = h.loop.ekf.sigma()["pos_m"]
+    h.run(4.0)
+    assert h.loop.ekf.status.gps_ok and h.loop.ekf.sigma()["pos_m"] < sig
+    a = h.rec.arrays()
+    assert not h.vehicle.crashed
+    assert np.abs(a["pos_N_m"][:, 2] + 3.0).max() < 0.5
+    assert np.linalg.norm(a["pos_N_m"][-1, :2]) < 2.0
