@@ -31,7 +31,13 @@ import numpy as np
 
 from hexcore.frames import euler_from_quat
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
-from sitl_plant.link.companion import OverrideGuard, decode_controls, encode_sensor_frame
+from sitl_plant.link.companion import (
+    ID_SACT,
+    ActuatorTarget,
+    OverrideGuard,
+    decode_controls,
+    encode_sensor_frame,
+)
 from sitl_plant.link.mav import (
     COMPANION_COMPID,
     COMPANION_SYSID,
@@ -372,7 +378,10 @@ class PlantServer:
                 link.counters["own_id"] += 1
                 continue
             try:
-                msg = dec.decode(bytearray(f.buf))
+                if f.msgid == ID_SACT and f.v2:
+                    msg = ActuatorTarget(f)  # the per-tick answer: no pymavlink object
+                else:
+                    msg = dec.decode(bytearray(f.buf))
             except Exception:  # pymavlink raises its own MAVError and struct errors
                 link.counters["decode_error"] += 1
                 continue

@@ -125,3 +125,22 @@ def test_one_pass_signed_packing_equals_pack_then_sign():
     assert a == b
     f = split_frames(a)[0]
     assert f.signed and f.link_id == 4 and f.sign_timestamp == 0x123456789A
+
+
+@pytest.mark.parametrize("controls", [
+    [0.5, 0.25, 1.0, 0.0, -1.0, 0.75, 0.0, 0.0],  # trailing zeros: the payload is truncated
+    [math.nan, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7],
+    [0.0] * 8,
+])
+def test_fast_override_decode_matches_pymavlink(controls):
+    from sitl_plant.link.companion import ActuatorTarget
+
+    raw = ref(M.MAVLink_set_actuator_control_target_message(123456789, 0, 1, 0, controls),
+              sysid=1, compid=191)
+    (f,) = split_frames(raw)
+    a = ActuatorTarget(f)
+    b = new_codec().decode(bytearray(raw))
+    assert a.time_usec == b.time_usec and a.group_mlx == b.group_mlx
+    assert (a.target_system, a.target_component) == (b.target_system, b.target_component)
+    assert np.array_equal(np.array(a.controls), np.array(b.controls), equal_nan=True)
+    assert (a.get_srcSystem(), a.get_srcComponent()) == (1, 191)
