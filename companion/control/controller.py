@@ -120,13 +120,19 @@ class CascadeController:
         self.unusable = tuple(sorted(unusable))
         B = hover_effectiveness(af) * e[None, :]
         self.B = B
+        B_alloc = B
+        if strategy.yaw_mode == "none":
+            # yaw is not asked for: leave its row out of the allocation (zeros), so that the
+            # yaw the other rows imply never makes the request "unattainable"
+            B_alloc = B.copy()
+            B_alloc[2] = 0.0
         u_pref = strategy.u_pref_rpm2
         if u_pref is None:
             u_pref = np.full(n, hover_u_rpm2(af))
         self.u_pref = np.asarray(u_pref, float).copy()
         # an ESC runs a motor in [idle, top] or stops it; with allow_stop the allocator may use
         # [0, top] and speeds below half the idle become a stop (the rest idle)
-        self.alloc = Allocator(af, failed=self.unusable, B=B, u_pref_rpm2=self.u_pref,
+        self.alloc = Allocator(af, failed=self.unusable, B=B_alloc, u_pref_rpm2=self.u_pref,
                                omega_min_rpm=0.0 if strategy.allow_stop else None)
         self.Mz_pref = float(B[2] @ np.where(self.alloc.running, self.u_pref, 0.0))
         self.tau = af.motor.time_constant_s
@@ -258,7 +264,7 @@ class CascadeController:
             cmd = np.where(w < 0.5 * lo, MOTOR_STOP, cmd)
         n_run = max(int(run.sum()), 1)
         sat = float(np.sum(res.saturated_low | res.saturated_high)) / n_run
-        return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=res.achieved,
+        return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=self.B @ u,
                              saturation=sat, tilt_err_rad=float(math.hypot(e_B[0], e_B[1])),
                              info={"a_N": a_N})
 

@@ -95,6 +95,91 @@ def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table):
     return g_best, eta_best
 
 
+@njit
+def motor_step(omega_rpm, omega_cmd_rpm, dts, tau_s):
+    """First-order lag over the sample intervals: (mean ω² per interval (k, n), ω at the end,
+    mean ω over the tick)."""
+    k = dts.shape[0]
+    n = omega_rpm.shape[0]
+    u = np.empty((k, n))
+    w = omega_rpm.copy()
+    wsum = np.zeros(n)
+    T = 0.0
+    for j in range(k):
+        a = math.exp(-dts[j] / tau_s)
+        for i in range(n):
+            w1 = omega_cmd_rpm[i] + (w[i] - omega_cmd_rpm[i]) * a
+            u[j, i] = (w[i] * w[i] + w[i] * w1 + w1 * w1) / 3.0
+            wsum[i] += 0.5 * (w[i] + w1) * dts[j]
+            w[i] = w1
+        T += dts[j]
+    if T <= 0.0:
+        T = 1e-9
+    for i in range(n):
+        wsum[i] /= T
+    return u, w, wsum
+
+
+@njit
+def tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot, kf, J, m, Jr,
+                  yaw_signs, wbar, prev_wbar):
+    """Residual r (4: torque impulse N·m·s, thrust impulse N·s) of one tick and the loss
+    signatures (4, n); see the module docstring. ``wbar`` mean rotor speeds in rad/s."""
+    kp = prev_dts.shape[0]
+    k = dts.shape[0]
+    n = ue.shape[1]
+    imp = np.zeros(n)
+    T_w = 0.0
+    for j in range(kp):
+        wdt = (j + 0.5) / kp * prev_dts[j]
+        T_w += wdt
+        for i in range(n):
+            imp[i] += wdt * prev_ue[j, i]
+    for j in range(k):
+        wdt = (1.0 - (j + 0.5) / k) * dts[j]
+        T_w += wdt
+        for i in range(n):
+            imp[i] += wdt * ue[j, i]
+    om = 0.5 * (gyro + prev_gyro)
+    Jom = J @ om
+    gt = np.empty(3)
+    gt[0] = (om[1] * Jom[2] - om[2] * Jom[1]) * T_w
+    gt[1] = (om[2] * Jom[0] - om[0] * Jom[2]) * T_w
+    gt[2] = (om[0] * Jom[1] - om[1] * Jom[0]) * T_w
+    dJ = J @ (gyro - prev_gyro)
+    r = np.empty(4)
+    sig = np.empty((4, n))
+    for a in range(3):
+        acc = 0.0
+        for i in range(n):
+            acc += B_rot[a, i] * imp[i]
+            sig[a, i] = -B_rot[a, i] * imp[i]
+        r[a] = dJ[a] - (acc - gt[a])
+    if Jr > 0.0:
+        hz = 0.0
+        dw = 0.0
+        for i in range(n):
+            hz += yaw_signs[i] * 0.5 * (wbar[i] + prev_wbar[i])
+            dw += yaw_signs[i] * (wbar[i] - prev_wbar[i])
+        hz *= -Jr
+        r[0] -= -om[1] * hz * T_w  # −ω × (0, 0, hz) = (−ω_y hz, ω_x hz, 0)
+        r[1] -= om[0] * hz * T_w
+        r[2] -= Jr * dw
+    T_dt = 0.0
+    T_pred = 0.0
+    for j in range(k):
+        T_dt += dts[j]
+    for i in range(n):
+        su = 0.0
+        for j in range(k):
+            su += dts[j] * ue[j, i]
+        sig[3, i] = -kf[i] * su
+        T_pred += kf[i] * su
+    T_pred /= T_dt
+    r[3] = (-m * f_z - T_pred) * T_dt
+    return r, sig, T_pred
+
+
 def commands_to_rpm(af: Airframe, command: np.ndarray) -> np.ndarray:
     """Normalised commands → commanded rotor speed (rpm); MOTOR_STOP → 0."""
     c = np.asarray(command, dtype=float)
@@ -127,19 +212,9 @@ class MotorModel:
         """Advance over the sample intervals ``dts`` (s); returns (k, n) mean ω² per interval."""
         if self.omega_rpm is None:
             self.omega_rpm = omega_cmd_rpm.copy()
-        k = len(dts)
-        u = np.empty((k, len(omega_cmd_rpm)))
-        w = self.omega_rpm
-        wsum = np.zeros(len(omega_cmd_rpm))
-        for j in range(k):
-            a = math.exp(-dts[j] / self.tau_s)
-            w1 = omega_cmd_rpm + (w - omega_cmd_rpm) * a
-            # mean of ω² over the interval (exact for the exponential would differ < 0.1 %)
-            u[j] = (w * w + w * w1 + w1 * w1) / 3.0
-            wsum += 0.5 * (w + w1) * dts[j]
-            w = w1
-        self.omega_rpm = w
-        self.mean_rpm = wsum / max(float(np.sum(dts)), 1e-9)
+        u, self.omega_rpm, self.mean_rpm = motor_step(
+            np.asarray(self.omega_rpm, float), np.asarray(omega_cmd_rpm, float),
+            np.asarray(dts, float), self.tau_s)
         return u
 
 
@@ -198,13 +273,13 @@ class FailureDetector:
         n = af.n_rotors
         self.n = n
         B = hover_effectiveness(af)
-        self.B_rot = B[0:3]
-        self.kf = B[3]
+        self.B_rot = np.ascontiguousarray(B[0:3])
+        self.kf = np.ascontiguousarray(B[3])
         self.J = af.body.inertia_B_kg_m2
         # rotor inertia terms (from the airframe): spin-up reaction yaw_sign·J_r·ω̇ about z and
         # the gyroscopic moment −ω × h, h = Σ J_r ω_i (−yaw_sign_i) e_z
         self.Jr = af.motor.rotor_inertia_kg_m2
-        self.yaw_signs = af.yaw_signs
+        self.yaw_signs = np.asarray(af.yaw_signs, float)
         self._rpm2rad = 2.0 * math.pi / 60.0
         self.m = af.mass_kg
         self.motor = MotorModel(af)
@@ -247,12 +322,6 @@ class FailureDetector:
         self.motor.reset()
         self._armed_since_us = -1
 
-    def _weights(self, k_prev: int, k_cur: int) -> np.ndarray:
-        # triangle over the previous and the current tick, peak at their boundary
-        wp = (np.arange(k_prev) + 0.5) / k_prev
-        wc = 1.0 - (np.arange(k_cur) + 0.5) / k_cur
-        return np.concatenate([wp, wc])
-
     # ------------------------------------------------------------------ main entry
     def update(self, time_us: int, gyro_mean_B: np.ndarray, f_mean_B: np.ndarray,
                command: np.ndarray | None, dts: np.ndarray, airborne: bool,
@@ -269,39 +338,21 @@ class FailureDetector:
             return out
         w_cmd = np.where(self._dead, 0.0, commands_to_rpm(self.af, command))
         u = self.motor.step(w_cmd, dts)  # (k, n)
-        e = self._model_eff
-        ue = u * e
-        T_pred = float(self.kf @ ue.mean(axis=0))
+        ue = u * self._model_eff
         if rpm is not None:
             out += self._rpm_check(time_us, rpm, w_cmd)
         wbar = self.motor.mean_rpm * self._rpm2rad
+        gyro = np.asarray(gyro_mean_B, float)
         if self._prev_u is None:
-            self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro_mean_B.copy()
+            self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro.copy()
             self._prev_wbar = wbar
             return out
-        # ---- residual of this tick
-        w = self._weights(len(self._prev_dts), len(dts))
-        dt_all = np.concatenate([self._prev_dts, dts])
-        u_all = np.vstack([self._prev_u, ue])
-        wdt = w * dt_all
-        imp = wdt @ u_all  # (n,) weighted rpm²·s
-        om = 0.5 * (gyro_mean_B + self._prev_omega)
-        T_w = float(np.sum(wdt))
-        gyro_term = _cross(om, self.J @ om) * T_w
-        r = np.empty(4)
-        r[0:3] = self.J @ (gyro_mean_B - self._prev_omega) - (self.B_rot @ imp - gyro_term)
-        if self.Jr > 0:
-            hz = -self.Jr * float(self.yaw_signs @ (0.5 * (wbar + self._prev_wbar)))
-            r[0] -= -om[1] * hz * T_w  # −ω × (0, 0, hz) = (−ω_y hz, ω_x hz, 0)
-            r[1] -= om[0] * hz * T_w
-            r[2] -= self.Jr * float(self.yaw_signs @ (wbar - self._prev_wbar))
+        r, sig, T_pred = tick_residual(self._prev_u, self._prev_dts, ue, dts, self._prev_omega,
+                                       gyro, float(f_mean_B[2]), self.B_rot, self.kf, self.J,
+                                       self.m, self.Jr, self.yaw_signs, wbar, self._prev_wbar)
         self._prev_wbar = wbar
         T_dt = float(np.sum(dts))
-        r[3] = (-self.m * f_mean_B[2] - T_pred) * T_dt
-        sig = np.empty((4, self.n))
-        sig[0:3] = -self.B_rot * imp
-        sig[3] = -self.kf * (dts @ ue)
-        self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro_mean_B.copy()
+        self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro.copy()
         # ---- detection only in flight with thrust near hover, after spool-up
         thrust_ok = T_pred > self.cfg.arm_thrust_fraction * self.af.weight_N
         if not (airborne and thrust_ok):

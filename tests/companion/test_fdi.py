@@ -102,3 +102,34 @@ def test_no_detection_without_commands_or_on_ground(hexa):
     cmd = np.zeros(6)  # idle on the ground: thrust far below the weight
     for k in range(300):
         assert det.update(k * 4000, z, np.zeros(3), cmd, DTS, airborne=False) == []
+
+
+def test_tick_residual_kernel_against_plain_numpy(hexa):
+    from companion.fdi.detector import tick_residual
+    from hexcore.effectiveness import hover_effectiveness
+
+    rng = np.random.default_rng(3)
+    B = hover_effectiveness(hexa)
+    J = hexa.body.inertia_B_kg_m2
+    Jr = hexa.motor.rotor_inertia_kg_m2
+    ys = np.asarray(hexa.yaw_signs, float)
+    pu, u = rng.uniform(1e7, 3e7, (4, 6)), rng.uniform(1e7, 3e7, (4, 6))
+    pd, d = np.full(4, 1e-3), np.array([1e-3, 1.1e-3, 0.9e-3, 1e-3])
+    g0, g1 = rng.normal(0, 1, 3), rng.normal(0, 1, 3)
+    wb0, wb1 = rng.uniform(300, 600, 6), rng.uniform(300, 600, 6)
+    r, sig, T_pred = tick_residual(pu, pd, u, d, g0, g1, -9.5, np.ascontiguousarray(B[0:3]),
+                                   np.ascontiguousarray(B[3]), J, 2.0, Jr, ys, wb1, wb0)
+    # reference: triangle weights over the two ticks, peak at their boundary
+    w = np.concatenate([(np.arange(4) + 0.5) / 4, 1 - (np.arange(4) + 0.5) / 4])
+    wdt = w * np.concatenate([pd, d])
+    imp = wdt @ np.vstack([pu, u])
+    om = 0.5 * (g0 + g1)
+    hz = -Jr * ys @ (0.5 * (wb0 + wb1))
+    M_imp = B[0:3] @ imp - np.cross(om, J @ om) * wdt.sum() - np.cross(om, [0, 0, hz]) * wdt.sum()
+    M_imp[2] += Jr * ys @ (wb1 - wb0)
+    np.testing.assert_allclose(r[0:3], J @ (g1 - g0) - M_imp, rtol=1e-12, atol=1e-15)
+    T_ref = B[3] @ (d @ u) / d.sum()
+    assert T_pred == pytest.approx(T_ref, rel=1e-12)
+    assert r[3] == pytest.approx((2.0 * 9.5 - T_ref) * d.sum(), rel=1e-12)
+    np.testing.assert_allclose(sig[0:3], -B[0:3] * imp, rtol=1e-12)
+    np.testing.assert_allclose(sig[3], -B[3] * (d @ u), rtol=1e-12)
