@@ -128,6 +128,9 @@ def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):
     t_fault = next(e["t_s"] for e in events if e["kind"] == "fault")
     t_eng = next(e["t_s"] for e in events if e["kind"] == "override_engaged")
     assert 0 < t_eng - t_fault <= 0.06
+    print(f"e2e: altitude before {result['alt_before']:.2f} m, after the failure "
+          f"{result['alt_min']:.2f}..{result['alt_max']:.2f} m; override engaged "
+          f"{(t_eng - t_fault) * 1000:.0f} ms after the fault")
     texts = [e.get("text", "") for e in events if e["kind"] == "companion_status"]
     assert any(t.startswith("motor 1 failed") for t in texts), texts
     assert any("estimate converged" in s for s in comp_lines)
