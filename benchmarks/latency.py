@@ -2,7 +2,7 @@
 
 The plant runs at ``--speed-factor 1`` (wall-clock paced, no lockstep), hovering
 (``--initial-altitude 10``), with a signed companion link. The trivial client
-(``_overrideclient.py``) answers every sensor datagram with one signed
+(``sitl_plant/link/trivialclient.py``) answers every sensor datagram with one signed
 SET_ACTUATOR_CONTROL_TARGET carrying the tick's ``time_usec``.
 
 How it is measured, from the plant's side: right after ``sendto`` of a tick's companion
@@ -29,9 +29,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _overrideclient import free_port, serve, start_plant  # noqa: E402
+from sitl_plant.link.trivialclient import free_port, serve, start_plant  # noqa: E402
 
 
 def run_once(duration_s: float, unsigned: bool, tmp: Path) -> dict:

@@ -3,7 +3,7 @@
 The plant runs ``--lockstep --speed-factor 0`` (each control tick waits for the companion's
 answer to the previous sensor datagram, no wall-clock pacing), hovering
 (``--initial-altitude 10``: the autopilot's controller runs every tick). The client
-(``_overrideclient.py``) answers each tick with one SET_ACTUATOR_CONTROL_TARGET. The figure
+(``sitl_plant/link/trivialclient.py``) answers each tick with one SET_ACTUATOR_CONTROL_TARGET. The figure
 is the plant's own measurement, simulated seconds per wall second over the run, once with
 ``--no-signing`` and once with a signed companion link (the plant verifies every answer and
 signs every frame it sends; the client signs its answers).
@@ -27,9 +27,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _overrideclient import free_port, serve, start_plant  # noqa: E402
+from sitl_plant.link.trivialclient import free_port, serve, start_plant  # noqa: E402
 
 
 def run_once(duration_s: float, key: bytes | None, tmp: Path, same_core: bool) -> dict:

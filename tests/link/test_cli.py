@@ -201,3 +201,24 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
     events = [json.loads(x) for x in (tmp_path / "truth" / "events.jsonl").read_text().splitlines()]
     kinds = [e["kind"] for e in events]
     assert "override_engaged" in kinds and "override_timeout" in kinds and "crash" not in kinds
+
+
+@pytest.mark.e2e
+def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
+    from sitl_plant.link.trivialclient import free_port, serve, start_plant
+
+    port = free_port()
+    stats = tmp_path / "s.json"
+    plant = start_plant("--lockstep", "--speed-factor", "0", "--duration", "2", "--no-signing",
+                        "--stats-json", str(stats), companion_port=port)
+    try:
+        answers = serve(port, None, stop_after_idle_s=1.0)
+        plant.wait(timeout=60)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+    s = json.loads(stats.read_text())
+    assert s["ticks"] == 500 and s["sim_time_s"] == pytest.approx(2.0)
+    # every tick after the client's first heartbeat waited for, and got, its answer
+    assert s["lockstep"]["answered"] >= 495 and answers >= 495
+    assert s["lockstep"].get("answer_timeouts", 0) == 0 and not s["rejected"]

@@ -1,31 +1,26 @@
-"""A trivial companion for the link benchmarks: answers every sensor datagram of the plant.
+"""A trivial companion for benchmarks and experiments: answers every sensor datagram.
 
 It sends a HEARTBEAT as system 1 / component 191, then for every datagram that holds a
 tick's HIGHRES_IMU frames replies with one SET_ACTUATOR_CONTROL_TARGET whose ``time_usec``
 is the tick's time (the last HIGHRES_IMU's), signed when a key is given. It does no
 estimation and no control: it measures the plant's link and pacing, not a controller.
-The plant is started by the caller (``hexftc plant`` on free ports, ``--initial-altitude`` so
-that the vehicle is flying and its controller runs every tick).
+:func:`start_plant` starts ``hexftc plant`` on free ports with ``--initial-altitude 10`` so
+that the vehicle is flying and its controller runs every tick. Used by
+``benchmarks/lockstep.py`` and ``benchmarks/latency.py``; also the smallest example of the
+companion side of the link (docs/mavlink.md).
 """
 
 from __future__ import annotations
 
-import os
 import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("MAVLINK20", "1")
-
-from pymavlink.dialects.v20 import common as M  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from sitl_plant.link.signing import signing_time_now  # noqa: E402
-from sitl_plant.link.wire import sign_frame, split_frames  # noqa: E402
+from sitl_plant.link.mav import mavlink as M
+from sitl_plant.link.signing import signing_time_now
+from sitl_plant.link.wire import sign_frame, split_frames
 
 HEXFTC = str(Path(sys.executable).with_name("hexftc"))
 HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU
