@@ -128,6 +128,7 @@ class FrameDecoder:
             motors.time_us = t_us
         if target is not None:
             target.time_us = t_us
+            target.kind = self.kind  # the heartbeat may come after the target in a datagram
         return SensorFrame(time_us=t_us, imu=imu, mag=mag, baro=baro, gps=gps, motors=motors,
                            target=target, home=self.home, armed=self.armed,
                            override_engaged=override)
