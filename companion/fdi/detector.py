@@ -31,8 +31,10 @@ Model-based residual (the design model is the airframe's effectiveness matrix):
   the spin-down is not mistaken for a second failure.
 * A second failure is found the same way: failed motors drop out of the model and of the
   hypothesis bank (their signature is zero), as do motors deliberately stopped.
-* With rpm telemetry (``SensorFrame.rpm``) a motor whose measured speed falls far below its
-  predicted speed on two consecutive samples is isolated at once (the faster path).
+* With rpm telemetry (``SensorFrame.rpm``) a motor whose measured speed falls more than 20 %
+  (and 200 rpm) below its predicted speed on two consecutive samples is declared failed at once.
+  This sees rotors that stop, not propellers that lose thrust at normal speed (partial losses
+  stay with the IMU path).
 
 Pure maths: no I/O, no clock; times are simulation microseconds.
 """
@@ -240,8 +242,10 @@ class DetectorConfig:
     # mismatch floor is conservative: calm flight measures ≈ 0.44, 10 m/s turbulence ≤ 1.4
     arm_thrust_fraction: float = 0.6  # detection runs when predicted thrust > this · weight
     arm_delay_s: float = 0.5  # ... for this long (not during spool-up or ground contact)
-    rpm_loss_fraction: float = 0.5
-    rpm_loss_margin_rpm: float = 300.0
+    # rpm path: measured more than this fraction (and margin) below the predicted speed on two
+    # consecutive samples; the fraction covers the telemetry's latency during fast commands
+    rpm_loss_fraction: float = 0.2
+    rpm_loss_margin_rpm: float = 200.0
 
 
 @dataclass
@@ -579,12 +583,14 @@ class FailureDetector:
         rpm = np.asarray(rpm, float)
         if pred is None or rpm.shape != (self.n,) or not np.all(np.isfinite(rpm)):
             return []
-        low = rpm < c.rpm_loss_fraction * pred - c.rpm_loss_margin_rpm
+        low = rpm < (1.0 - c.rpm_loss_fraction) * pred - c.rpm_loss_margin_rpm
         self._rpm_low = np.where(low, self._rpm_low + 1, 0)
         out = []
         for i in np.flatnonzero(self._rpm_low >= 2):
             if self.effectiveness[i] > 0:
-                out.append(self._declare(time_us, int(i) + 1, 0.0, float("inf"), "rpm", True))
+                seen = any(d.motor == i + 1 for d in self.detections)
+                out.append(self._declare(time_us, int(i) + 1, 0.0, float("inf"), "rpm",
+                                         first=not seen))
         return out
 
 

@@ -133,3 +133,25 @@ def test_tick_residual_kernel_against_plain_numpy(hexa):
     assert r[3] == pytest.approx((2.0 * 9.5 - T_ref) * d.sum(), rel=1e-12)
     np.testing.assert_allclose(sig[0:3], -B[0:3] * imp, rtol=1e-12)
     np.testing.assert_allclose(sig[3], -B[3] * (d @ u), rtol=1e-12)
+
+
+def test_rpm_telemetry_path_declares_a_stopping_motor(hexa):
+    sim = TruthHex(hexa, np.random.default_rng(8), disturbance_Nm=0.02)
+    det = FailureDetector(hexa)
+    rng = np.random.default_rng(9)
+    t_fail = None
+    found = []
+    for k in range(400):
+        if k == 300:
+            sim.fail(4, "off")
+            t_fail = sim.t_us
+        gy, ac, cmd = sim.tick()
+        rpm = sim.w * (1 + rng.normal(0, 0.005, 6))  # 0.5 % telemetry noise
+        found += det.update(sim.t_us, gy.mean(0), ac.mean(0), cmd, DTS, True, rpm=rpm)
+    rpm_d = [d for d in found if d.source == "rpm"]
+    assert found[0].motor == 4 and rpm_d and rpm_d[0].motor == 4
+    # the IMU isolates it first (12 ms); the measured spin-down confirms it complete within
+    # 16 ms, about twice as fast as the effectiveness tracking alone (~32 ms)
+    assert rpm_d[0].kind == "complete" and (rpm_d[0].time_us - t_fail) / 1000 <= 16
+    assert not rpm_d[0].first  # the same failure, not a new one
+    assert det.failed == {4}
