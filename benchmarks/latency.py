@@ -72,6 +72,8 @@ def main() -> None:
                   f"{s['client_answers']} answers, {s['latency_samples']} latency samples, "
                   f"signing {'off' if args.unsigned else 'on'}: median "
                   f"{s['latency_median_ms']:.3f} ms, p99 {s['latency_p99_ms']:.3f} ms, "
+                  f"max {s['latency_max_ms']:.1f} ms, {s['latency_over_2ms']} over 2 ms, "
+                  f"unmatched answers {s['links']['companion'].get('answers_unmatched', 0)}, "
                   f"dropped {s.get('rejected') or {}}", flush=True)
     best = min(runs, key=lambda s: s["latency_p99_ms"])
     print(f"companion frame latency (best of {len(runs)} by p99): median "

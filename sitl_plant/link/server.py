@@ -166,7 +166,10 @@ class PlantServer:
         self._mission_seq = None
         self._events_seen = 0
         self._home_key = None
-        self._sent_at: deque[tuple[int, float]] = deque(maxlen=8)
+        # wall time each recent tick's datagram went out (10 s of ticks), for the latency of
+        # the companion's first answer to it; answers to older or unknown ticks are counted
+        self._sent_at: dict[int, float] = {}
+        self._sent_order: deque[int] = deque()
         self.latencies_s: list[float] = []
         self._last_report_us = 0
         self._reported_rejects: Counter = Counter()
@@ -290,7 +293,11 @@ class PlantServer:
                     comp.queue_msg(m)
             comp.flush()
             t_sent = self.clock()
-            self._sent_at.append((int(frame.time_us), t_sent))
+            tk = int(frame.time_us)
+            self._sent_at[tk] = t_sent
+            self._sent_order.append(tk)
+            if len(self._sent_order) > 2500:
+                self._sent_at.pop(self._sent_order.popleft(), None)
             self.gate.sent(int(frame.time_us), t_sent)
 
         # GCS / API telemetry
@@ -604,10 +611,11 @@ class PlantServer:
             return
         t_rx = self.clock()
         tu = int(msg.time_usec)
-        for t_us, t_sent in self._sent_at:
-            if t_us == tu:
-                self.latencies_s.append(t_rx - t_sent)
-                break
+        t_sent = self._sent_at.pop(tu, None)
+        if t_sent is not None:
+            self.latencies_s.append(t_rx - t_sent)
+        else:
+            link.counters["answers_unmatched"] += 1  # repeated, or for no tick sent lately
         self.gate.answered(tu)
         v = self.vehicle
         # the vehicle checks the values (finite, [0, 1] or -1, right length) and counts;
@@ -704,6 +712,8 @@ class PlantServer:
         if lat.size:
             out["latency_median_ms"] = float(np.median(lat) * 1e3)
             out["latency_p99_ms"] = float(np.percentile(lat, 99) * 1e3)
+            out["latency_max_ms"] = float(lat.max() * 1e3)
+            out["latency_over_2ms"] = int(np.count_nonzero(lat > 2e-3))
         if self.tlog is not None:
             out["tlog_frames"] = self.tlog.frames
         return out
