@@ -215,3 +215,16 @@ def test_gps_dropout_while_overriding():
     assert not h.vehicle.crashed
     assert np.abs(a["pos_N_m"][:, 2] + 3.0).max() < 0.5
     assert np.linalg.norm(a["pos_N_m"][-1, :2]) < 2.0
+
+
+def test_full_class_flies_yaw_held_lqr_on_the_octorotor():
+    # no hexarotor set is `full`; the octorotor's single failures are: LQR with heading held
+    from hexcore.airframe import load_airframe
+
+    r = fly_failure("hover", ((0.0, 1, "off", 0.0),), seed=1,
+                    airframe=load_airframe("octo-seed000"))
+    assert not r["crashed"] and r["isolated"] == [1]
+    assert r["class"] == "full" and r["strategy"] == "lqr-yaw-held"
+    assert r["detection_ms"][0] <= 30
+    assert r["max_tilt_deg"] <= 15 and r["alt_loss_m"] <= 0.2 and r["path_err_after_m"] <= 0.5
+    assert r["max_yaw_rate_rad_s"] < 0.6  # heading held, only the transient turns it
