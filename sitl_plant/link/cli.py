@@ -78,6 +78,8 @@ def configure(name: str, parser) -> None:
                     help="write DIR/truth.csv (100 Hz) and DIR/events.jsonl for scoring")
     lg.add_argument("--stats-json", default=None, metavar="PATH",
                     help="write the final summary (counters, latency) as JSON")
+    lg.add_argument("--ready-file", default=None, metavar="PATH",
+                    help="also write the ready line to PATH when ready (container health checks)")
     lg.add_argument("-q", "--quiet", action="store_true", help="no event lines on stderr")
 
 
@@ -176,7 +178,7 @@ def build(args):
     from sitl_plant.config import PlantConfig
     from sitl_plant.link.server import ServerConfig
     from sitl_plant.link.signing import load_key
-    from sitl_plant.link.transport import resolve
+    from sitl_plant.link.transport import resolve, try_resolve
     from sitl_plant.vehicle import Vehicle
 
     af = load_airframe(args.airframe)
@@ -199,9 +201,13 @@ def build(args):
     # no key and no --no-signing: no companion link at all (never accept unsigned overrides
     # by default); the ready line says how to turn it on
     companion = key is not None or bool(args.no_signing)
+    gcs_port = _port(args.gcs_port, "--gcs-port")
+    api_port = _port(args.api_port, "--api-port")
+    gcs_peer = try_resolve(args.gcs_host, gcs_port)
+    api_peer = try_resolve(args.api_host, api_port)
     cfg = ServerConfig(
-        gcs_peer=resolve(args.gcs_host, _port(args.gcs_port, "--gcs-port"), "--gcs-host"),
-        api_peer=resolve(args.api_host, _port(args.api_port, "--api-port"), "--api-host"),
+        gcs_peer=gcs_peer, gcs_peer_name=None if gcs_peer else (args.gcs_host, gcs_port),
+        api_peer=api_peer, api_peer_name=None if api_peer else (args.api_host, api_port),
         companion_bind=resolve(args.companion_bind,
                                _port(args.companion_port, "--companion-port"),
                                "--companion-bind"),
@@ -230,7 +236,10 @@ def run(name: str, args) -> int:
 
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        print(server.ready_line(), flush=True)
+        line = server.ready_line()
+        print(line, flush=True)
+        if args.ready_file:
+            _write_ready_file(args.ready_file, line)
         summary = server.run()
     finally:
         for s, h in old.items():
@@ -243,6 +252,19 @@ def run(name: str, args) -> int:
         except OSError as e:
             raise ConfigError(f"--stats-json {args.stats_json}: {e.strerror or e}") from None
     return 0
+
+
+def _write_ready_file(path: str, line: str) -> None:
+    """Write the ready line atomically, so a health check never reads half of it."""
+    import os
+
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w") as f:
+            f.write(line + "\n")
+        os.replace(tmp, path)
+    except OSError as e:
+        raise ConfigError(f"--ready-file {path}: {e.strerror or e}") from None
 
 
 def _print_summary(s: dict, cfg) -> None:

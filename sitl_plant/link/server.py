@@ -86,8 +86,12 @@ _EVENT_ECHO = {"fault", "crash", "touchdown", "takeoff", "override_engaged", "ov
 
 @dataclass
 class ServerConfig:
-    gcs_peer: Addr = ("127.0.0.1", 14550)
-    api_peer: Addr = ("127.0.0.1", 14540)
+    gcs_peer: Addr | None = ("127.0.0.1", 14550)
+    api_peer: Addr | None = ("127.0.0.1", 14540)
+    # (host, port) of a peer whose name does not resolve yet (a container not started yet):
+    # the link retries once a second, as PX4 keeps sending to an absent partner
+    gcs_peer_name: tuple[str, int] | None = None
+    api_peer_name: tuple[str, int] | None = None
     companion_bind: Addr = ("0.0.0.0", 14560)
     local_bind_host: str = "0.0.0.0"
     companion: bool = True  # False: no companion link at all (no key and no --no-signing)
@@ -127,9 +131,11 @@ class PlantServer:
         mk = dict(tlog=self.tlog, now_us=now_us, max_datagram=cfg.max_datagram)
         links = []
         try:
-            self.gcs = UdpLink("gcs", (cfg.local_bind_host, 0), cfg.gcs_peer, **mk)
+            self.gcs = UdpLink("gcs", (cfg.local_bind_host, 0), cfg.gcs_peer,
+                               peer_name=cfg.gcs_peer_name, **mk)
             links.append(self.gcs)
-            self.api = UdpLink("api", (cfg.local_bind_host, 0), cfg.api_peer, **mk)
+            self.api = UdpLink("api", (cfg.local_bind_host, 0), cfg.api_peer,
+                               peer_name=cfg.api_peer_name, **mk)
             links.append(self.api)
             self.companion = None
             if cfg.companion:
@@ -201,9 +207,15 @@ class PlantServer:
                     else "UNSIGNED (--no-signing)")
             comp = f"companion udp {c[0]}:{c[1]} ({sign})"
         speed = "unpaced" if self.cfg.speed_factor == 0 else f"{self.cfg.speed_factor:g}x"
+
+        def peer(addr, name):
+            if addr is not None:
+                return f"{addr[0]}:{addr[1]}"
+            return f"{name[0]}:{name[1]} (not resolvable yet, retrying)"
+
         return (f"hexftc plant ready: sysid {PLANT_SYSID}, "
-                f"api udp {self.cfg.api_peer[0]}:{self.cfg.api_peer[1]}, "
-                f"gcs udp {self.cfg.gcs_peer[0]}:{self.cfg.gcs_peer[1]}, "
+                f"api udp {peer(self.cfg.api_peer, self.cfg.api_peer_name)}, "
+                f"gcs udp {peer(self.cfg.gcs_peer, self.cfg.gcs_peer_name)}, "
                 f"{comp}, "
                 f"lockstep {'on' if self.cfg.lockstep else 'off'}, speed {speed}, "
                 f"airframe {self.airframe.name}")

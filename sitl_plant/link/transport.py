@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import errno
 import socket
+import time
 from collections import Counter
 from collections.abc import Callable
 
@@ -21,7 +22,7 @@ from sitl_plant.link.signing import SigningGuard
 from sitl_plant.link.tlog import TlogWriter
 from sitl_plant.link.wire import pack_frame
 
-__all__ = ["UdpLink", "resolve"]
+__all__ = ["UdpLink", "resolve", "try_resolve"]
 
 Addr = tuple[str, int]
 
@@ -37,12 +38,23 @@ def resolve(host: str, port: int, what: str) -> Addr:
     return infos[0][4][0], int(port)
 
 
+def try_resolve(host: str, port: int) -> Addr | None:
+    """Like :func:`resolve` but ``None`` while the host name does not resolve (yet)."""
+    try:
+        infos = socket.getaddrinfo(host, int(port), socket.AF_INET, socket.SOCK_DGRAM)
+    except socket.gaierror:
+        return None
+    return infos[0][4][0], int(port)
+
+
 class UdpLink:
     """One MAVLink channel over UDP.
 
     ``bind`` is the local address (port 0 = ephemeral); ``peer`` where datagrams go (``None``
-    until learned, for the companion link). ``now_us`` returns the simulation time used to
-    stamp tlog records.
+    until learned, for the companion link). ``peer_name`` is a (host, port) still to be
+    resolved: in a container network a peer's name appears only when its container starts,
+    so the link retries once a second until it resolves, as PX4 keeps sending to a partner
+    that is not there yet. ``now_us`` returns the simulation time used to stamp tlog records.
     """
 
     def __init__(
@@ -55,9 +67,12 @@ class UdpLink:
         tlog: TlogWriter | None = None,
         now_us: Callable[[], int] = lambda: 0,
         max_datagram: int = 1400,
+        peer_name: tuple[str, int] | None = None,
     ):
         self.name = name
         self.peer = peer
+        self.peer_name = peer_name if peer is None else None
+        self._next_resolve = 0.0
         self.signer = signer
         self.tlog = tlog
         self.now_us = now_us
@@ -129,6 +144,13 @@ class UdpLink:
         if not self._out:
             return 0
         frames, self._out, self._out_bytes = self._out, [], 0
+        if self.peer is None and self.peer_name is not None:
+            now = time.monotonic()  # I/O adapter: wall clock only paces the DNS retries
+            if now >= self._next_resolve:
+                self._next_resolve = now + 1.0
+                self.peer = try_resolve(*self.peer_name)
+                if self.peer is not None:
+                    self.counters["peer_resolved"] += 1
         if self.peer is None:
             self.counters["tx_no_peer"] += len(frames)
             return 0
