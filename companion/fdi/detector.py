@@ -228,6 +228,8 @@ class DetectorConfig:
     isolation_ratio: float = 0.6  # second-best g must be below this fraction of the best
     eta_max: float = 1.3  # a motor cannot lose more than all of its effect (+ noise margin)
     misfit_fraction: float = 0.25  # unexplained part of the residual, relative to the explained
+    pair_ratio: float = 0.6  # a pair's misfit must be at most this fraction of the next pair's
+    thrust_tolerance: float = 0.3  # thrust row: 3σ plus this fraction of the predicted loss
     # per tick, 1σ; yaw is the least certain row (rotor spin-up and spin-down reaction torques
     # J_r·ω̇ reach 1 N·m while a rotor changes speed), so it weighs little in the tests
     mismatch_torque_Nm: tuple[float, float, float] = (0.03, 0.03, 0.25)
@@ -447,7 +449,8 @@ class FailureDetector:
             return out
         second = g_best[order[1]] if len(order) > 1 else 0.0
         single_ok = (second <= c.isolation_ratio * gi and eta_best[i] <= c.eta_max
-                     and self._misfit([i], dt) <= c.misfit_fraction * gi)
+                     and self._misfit([i], dt) <= c.misfit_fraction * gi
+                     and self._thrust_consistent([i], dt))
         if not single_ok:
             # no single column explains it: test pairs of the best three (simultaneous
             # failures); otherwise wait for more data
@@ -487,32 +490,45 @@ class FailureDetector:
                 continue
             g = float(zt @ S @ eta)
             if best is None or g > best[1]:
-                best = (eta, g, float(zt @ zt) - g)
+                pred_T = float(S[3] @ eta)
+                best = (eta, g, float(zt @ zt) - g, float(zt[3] - pred_T), pred_T)
         return best
+
+    def _thrust_consistent(self, cols, dt: float) -> bool:
+        """Does the thrust row agree with the loss the moment rows imply? (Two neighbours of a
+        motor fail together and their moments add up to its column: only the doubled thrust
+        loss — and yaw — tells them apart.)"""
+        f = self._fit(cols, dt)
+        if f is None:
+            return False
+        return abs(f[3]) <= 3.0 + self.cfg.thrust_tolerance * abs(f[4])
 
     def _misfit(self, cols, dt: float) -> float:
         f = self._fit(cols, dt)
         return float("inf") if f is None else f[2]
 
     def _pair_test(self, cands, dt: float):
-        """The best pair among ``cands`` that explains the residual (simultaneous failures)."""
+        """The pair among ``cands`` that explains the residual (simultaneous failures), if it
+        is clearly better than every other pair (its misfit at most ``pair_ratio`` of the
+        runner-up's); otherwise None (wait for more data: a wrong pair is worse than a late
+        one)."""
         c = self.cfg
-        best = None
+        fits = []
         for a_ in range(len(cands)):
             for b_ in range(a_ + 1, len(cands)):
                 i, j = cands[a_], cands[b_]
                 f = self._fit([i, j], dt)
-                if f is None:
-                    continue
-                eta, g2, mis = f
-                if (eta.min() < c.eta_min or eta.max() > c.eta_max or g2 < self.threshold_now
-                        or mis > c.misfit_fraction * g2):
-                    continue
-                if best is None or g2 > best[2]:
-                    best = (i, j, g2, eta)
-        if best is None:
+                if f is not None:
+                    fits.append((f[2], i, j, f[1], f[0]))
+        if not fits:
             return None
-        i, j, g2, eta = best
+        fits.sort(key=lambda x: x[0])
+        mis, i, j, g2, eta = fits[0]
+        if (eta.min() < c.eta_min or eta.max() > c.eta_max or g2 < self.threshold_now
+                or mis > c.misfit_fraction * g2):
+            return None
+        if len(fits) > 1 and mis > c.pair_ratio * fits[1][0]:
+            return None
         return [(i, float(eta[0]), g2), (j, float(eta[1]), g2)]
 
     def _declare(self, time_us, motor, e_new, g, source, first,

@@ -228,3 +228,16 @@ def test_full_class_flies_yaw_held_lqr_on_the_octorotor():
     assert r["detection_ms"][0] <= 30
     assert r["max_tilt_deg"] <= 15 and r["alt_loss_m"] <= 0.2 and r["path_err_after_m"] <= 0.5
     assert r["max_yaw_rate_rad_s"] < 0.6  # heading held, only the transient turns it
+
+
+@pytest.mark.parametrize("pair", [(1, 3), (3, 5)])
+def test_simultaneous_non_adjacent_pair_is_isolated_as_a_pair(pair):
+    # motors 60° either side of a third add up to its roll/pitch column: only the doubled
+    # thrust loss tells them apart, and a wrong single isolation would crash a vehicle that
+    # can fly on (class yaw-relaxed)
+    a, b = pair
+    r = fly_failure("hover", ((0.0, a, "off", 0.0), (0.0, b, "off", 0.0)), seed=9 + a + b,
+                    on_failure="land")
+    assert sorted(r["isolated"]) == [a, b]
+    assert max(r["detection_ms"]) <= 30
+    assert not r["crashed"] and r["touchdown"] is not None and not r["touchdown"]["crash"]
