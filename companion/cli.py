@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 
@@ -27,6 +28,8 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                         help="what the mission does after a failure (default continue)")
     parser.add_argument("--shadow", action="store_true",
                         help="detect and report only, never override the motors")
+    parser.add_argument("--ready-file", default=None, metavar="PATH",
+                        help="also write the converged line to PATH (container health checks)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="exit after S seconds of wall time (default: run until stopped)")
 
@@ -43,12 +46,26 @@ def run(name: str, args: argparse.Namespace) -> int:
                           "--no-signing")
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 (got {args.duration})")
+    if args.ready_file and not os.path.isdir(os.path.dirname(os.path.abspath(args.ready_file))):
+        raise ConfigError(f"--ready-file {args.ready_file}: no such directory")
     key = load_key(args.signing_key) if args.signing_key else None
     af = load_airframe(args.airframe)
     cfg = CompanionConfig(strategy=args.strategy, on_failure=args.on_failure,
                           enable_override=not args.shadow)
     loop = CompanionLoop(af, cfg)
-    link = CompanionLink(af, loop, args.connect, key, log=lambda s: print(s, flush=True))
+    def _ready(line: str) -> None:
+        if args.ready_file:
+            tmp = f"{args.ready_file}.tmp{os.getpid()}"
+            try:
+                with open(tmp, "w") as f:
+                    f.write(line + "\n")
+                os.replace(tmp, args.ready_file)
+            except OSError as e:
+                print(f"hexftc companion: cannot write --ready-file {args.ready_file}: "
+                      f"{e.strerror or e}", file=sys.stderr, flush=True)
+
+    link = CompanionLink(af, loop, args.connect, key, log=lambda s: print(s, flush=True),
+                         on_converged=_ready)
 
     def _stop(*_):
         link.stop = True

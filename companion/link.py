@@ -138,8 +138,10 @@ class CompanionLink:
     """Runs a CompanionLoop against the plant over UDP. ``run()`` blocks until stopped."""
 
     def __init__(self, af, loop, connect: str = "udpout:127.0.0.1:14560",
-                 signing_key: bytes | None = None, log=print, clock=time.monotonic):
+                 signing_key: bytes | None = None, log=print, clock=time.monotonic,
+                 on_converged=None):
         self.af = af
+        self.on_converged = on_converged  # called once with the converged line (ready file)
         self.loop = loop
         self.kind, self.addr = parse_connect(connect)
         self.key = signing_key
@@ -166,7 +168,11 @@ class CompanionLink:
 
     # ------------------------------------------------------------------ sending
     def _pack(self, msg) -> bytes:
-        return msg.pack(self.enc)
+        frame = msg.pack(self.enc)
+        # pack() uses the channel's sequence number but only send() advances it: advance it
+        # here, or every frame goes out as seq 0 and MAVLink tools report packet loss
+        self.enc.seq = (self.enc.seq + 1) % 256
+        return frame
 
     def _send(self, msgs) -> None:
         if self.peer is None or not msgs:
@@ -248,8 +254,11 @@ class CompanionLink:
             self._converged_said = True
             e = self.loop.ekf
             s = e.sigma()
-            self.log(f"hexftc companion: estimate converged at t={frame.time_us * 1e-6:.2f} s "
-                     f"(σ pos {s['pos_m']:.2f} m, yaw {math.degrees(s['yaw_rad']):.1f}°)")
+            line = (f"hexftc companion: estimate converged at t={frame.time_us * 1e-6:.2f} s "
+                    f"(σ pos {s['pos_m']:.2f} m, yaw {math.degrees(s['yaw_rad']):.1f}°)")
+            self.log(line)
+            if self.on_converged is not None:
+                self.on_converged(line)
 
     def poll(self, timeout_s: float = 0.02) -> None:
         now = self.clock()
