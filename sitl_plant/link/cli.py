@@ -235,22 +235,24 @@ def run(name: str, args) -> int:
         server.stop()
 
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # the handlers stay ours until the summary and the stats are written: a second Ctrl-C or a
+    # SIGTERM followed by SIGINT (as supervisors send) must not turn a clean stop into exit 130
     try:
         line = server.ready_line()
         print(line, flush=True)
         if args.ready_file:
             _write_ready_file(args.ready_file, line)
         summary = server.run()
+        _print_summary(summary, cfg)
+        if args.stats_json:
+            try:
+                with open(args.stats_json, "w") as f:
+                    json.dump(summary, f, indent=1, default=str)
+            except OSError as e:
+                raise ConfigError(f"--stats-json {args.stats_json}: {e.strerror or e}") from None
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    _print_summary(summary, cfg)
-    if args.stats_json:
-        try:
-            with open(args.stats_json, "w") as f:
-                json.dump(summary, f, indent=1, default=str)
-        except OSError as e:
-            raise ConfigError(f"--stats-json {args.stats_json}: {e.strerror or e}") from None
     return 0
 
 
