@@ -14,7 +14,14 @@ $(STAMP): pyproject.toml
 
 ## make run: the main job (plant + companion + circle mission with a motor failure, ending in a report)
 run: $(STAMP)
+	$(BIN)/hexftc run
+
+## make analyze: the failure-set table of the seed 000 hexarotor
+analyze: $(STAMP)
 	$(BIN)/hexftc analyze
+
+## make reproduce: seed 000's examples and figures, ideal vs real motors (runs/seed000/)
+reproduce: $(STAMP)
 	$(BIN)/hexftc reproduce seed000
 
 ## make test: the whole test suite (unit, closed-loop, end-to-end)
