@@ -100,6 +100,8 @@ class CompanionLoop:
         self._released = False
         self._last_cmd: np.ndarray | None = None
         self._tick_s = 0.004
+        if self.cfg.precompute_plans:
+            self._warm_controller()
         self.converged_at_us = -1
         self.last_output = None
         self.mission_phase = "fly"
@@ -225,6 +227,21 @@ class CompanionLoop:
         self._say(SEV_INFO, f"companion: override released ({why})")
 
     # ------------------------------------------------------------------ reconfiguration
+    def _warm_controller(self) -> None:
+        """Build and step the default controller for motor 1 failed once, now.
+
+        The first override tick must not pay for loading (or, on a fresh machine, compiling)
+        the allocator's numba kernel and solving the controller's Riccati equations: in real
+        time that delayed the first command by several ticks."""
+        if self._factory is not None or self.af.n_rotors < 4:
+            return
+        s = plan(self.af, (1,), None, "auto" if self.cfg.strategy == "paper" else self.cfg.strategy)
+        c = CascadeController(self.af, s, self._tick_s)
+        z = np.zeros(3)
+        c.step(ControlInput(pos_N_m=z.copy(), vel_N_m_s=z.copy(), R_NB=np.eye(3),
+                            omega_B_rad_s=z.copy(), pos_ref_N_m=z.copy(),
+                            vel_ref_N_m_s=z.copy()))
+
     def _on_detection(self, d: Detection, frame: SensorFrame) -> None:
         det = self.detector
         failed = tuple(sorted(det.failed))

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -84,6 +85,14 @@ class ControlOutput:
 def attitude_gains(tau_s: float, max_angle_rad=0.08, max_rate_rad_s=0.8,
                    max_acc_rad_s2=25.0, max_cmd_rad_s2=40.0) -> np.ndarray:
     """LQR (Bryson's rule) gain [k_angle, k_rate, k_acc] for ë = a, ȧ = (a_cmd − a)/τ."""
+    return _attitude_gains(float(tau_s), float(max_angle_rad), float(max_rate_rad_s),
+                           float(max_acc_rad_s2), float(max_cmd_rad_s2)).copy()
+
+
+@lru_cache(maxsize=64)
+def _attitude_gains(tau_s, max_angle_rad, max_rate_rad_s, max_acc_rad_s2, max_cmd_rad_s2):
+    # cached: a reconfiguration happens inside the tick that isolates a failure, where three
+    # Riccati solves (~5 ms) would delay the first override command by a tick or more
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau_s]])
     B = np.array([[0.0], [0.0], [1.0 / tau_s]])
     Q, R = bryson([max_angle_rad, max_rate_rad_s, max_acc_rad_s2], [max_cmd_rad_s2])
@@ -93,6 +102,12 @@ def attitude_gains(tau_s: float, max_angle_rad=0.08, max_rate_rad_s=0.8,
 def position_gains(max_int_m_s=0.5, max_pos_m=0.15, max_vel_m_s=0.6,
                    max_acc_m_s2=4.0) -> np.ndarray:
     """LQR (Bryson's rule) gain [k_int, k_pos, k_vel] for a double integrator with integral."""
+    return _position_gains(float(max_int_m_s), float(max_pos_m), float(max_vel_m_s),
+                           float(max_acc_m_s2)).copy()
+
+
+@lru_cache(maxsize=64)
+def _position_gains(max_int_m_s, max_pos_m, max_vel_m_s, max_acc_m_s2):
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     B = np.array([[0.0], [0.0], [1.0]])
     Q, R = bryson([max_int_m_s, max_pos_m, max_vel_m_s], [max_acc_m_s2])
