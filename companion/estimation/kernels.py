@@ -11,51 +11,17 @@ import math
 
 import numpy as np
 
+from hexcore.frames import quat_from_rotvec, quat_multiply, quat_to_dcm
 from hexcore.jit import njit
 
 
 @njit
-def _quat_mul(p, q):
-    out = np.empty(4)
-    out[0] = p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3]
-    out[1] = p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2]
-    out[2] = p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1]
-    out[3] = p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0]
-    return out
-
-
-@njit
 def _quat_exp(rx, ry, rz):
-    th = math.sqrt(rx * rx + ry * ry + rz * rz)
-    out = np.empty(4)
-    if th < 1e-10:
-        out[0] = 1.0
-        out[1] = 0.5 * rx
-        out[2] = 0.5 * ry
-        out[3] = 0.5 * rz
-    else:
-        s = math.sin(0.5 * th) / th
-        out[0] = math.cos(0.5 * th)
-        out[1] = rx * s
-        out[2] = ry * s
-        out[3] = rz * s
-    return out
-
-
-@njit
-def _rot(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R = np.empty((3, 3))
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - w * z)
-    R[0, 2] = 2.0 * (x * z + w * y)
-    R[1, 0] = 2.0 * (x * y + w * z)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - w * x)
-    R[2, 0] = 2.0 * (x * z - w * y)
-    R[2, 1] = 2.0 * (y * z + w * x)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return R
+    rv = np.empty(3)
+    rv[0] = rx
+    rv[1] = ry
+    rv[2] = rz
+    return quat_from_rotvec(rv)
 
 
 @njit
@@ -83,8 +49,8 @@ def propagate_nominal(p, v, q, bg, ba, gyro, accel, dts, g):
         fy = accel[j, 1] - ba[1]
         fz = accel[j, 2] - ba[2]
         # specific force rotated with the attitude at the middle of the interval
-        qm = _quat_mul(q, _quat_exp(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt))
-        R = _rot(qm)
+        qm = quat_multiply(q, _quat_exp(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt))
+        R = quat_to_dcm(qm)
         aN0 = R[0, 0] * fx + R[0, 1] * fy + R[0, 2] * fz
         aN1 = R[1, 0] * fx + R[1, 1] * fy + R[1, 2] * fz
         aN2 = R[2, 0] * fx + R[2, 1] * fy + R[2, 2] * fz
@@ -98,7 +64,7 @@ def propagate_nominal(p, v, q, bg, ba, gyro, accel, dts, g):
         v[0] += aN0 * dt
         v[1] += aN1 * dt
         v[2] += aN2 * dt
-        q = _quat_mul(q, _quat_exp(wx * dt, wy * dt, wz * dt))
+        q = quat_multiply(q, _quat_exp(wx * dt, wy * dt, wz * dt))
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         for i in range(4):
             q[i] /= n
@@ -143,7 +109,7 @@ def error_transition(R, omega_B, f_B, dt, F):
             F[3 + i, 6 + j] = -acc * dt
             F[3 + i, 12 + j] = -R[i, j] * dt
     # δθ' = -[ω]x δθ - δb_g  (exact rotation over the tick for the first term)
-    Rw = _rot(_quat_exp(-omega_B[0] * dt, -omega_B[1] * dt, -omega_B[2] * dt))
+    Rw = quat_to_dcm(_quat_exp(-omega_B[0] * dt, -omega_B[1] * dt, -omega_B[2] * dt))
     for i in range(3):
         for j in range(3):
             F[6 + i, 6 + j] = Rw[i, j]
