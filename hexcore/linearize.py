@@ -253,13 +253,8 @@ def _u_step(af: Airframe) -> float:
     return 1e-6 * af.motor.omega_max_rpm**2  # ~49 rpm² for 7000 rpm: round-off is ~1e-9 of it
 
 
-def linearize_rotational(af: Airframe, failed, u_op_rpm2, x_op=None):
-    """Seed 000 eqs. 3.17–3.23: ``(F, G, remaining)`` of the rotational model at an operating point.
-
-    ``u_op_rpm2``: squared speeds of the remaining motors (or of all n motors; failed ones are
-    then ignored). ``x_op``: (ψ, θ, φ, ψ̇, θ̇, φ̇), default level and still. ``F`` is 6×6, ``G``
-    is 6×m with columns in the order of ``remaining`` (1-based motor numbers).
-    """
+def _operating_point(af: Airframe, failed, u_op_rpm2):
+    """Validated (failed, remaining, u_op of the remaining motors) for the linearisers."""
     failed = af.check_motor_numbers(failed, "failed motor")
     remaining = tuple(m for m in range(1, af.n_rotors + 1) if m not in failed)
     u_op = np.asarray(u_op_rpm2, dtype=float)
@@ -267,6 +262,17 @@ def linearize_rotational(af: Airframe, failed, u_op_rpm2, x_op=None):
         u_op = u_op[[m - 1 for m in remaining]]
     if u_op.shape != (len(remaining),):
         raise ValueError(f"u_op_rpm2 must have {len(remaining)} or {af.n_rotors} entries")
+    return failed, remaining, u_op
+
+
+def linearize_rotational(af: Airframe, failed, u_op_rpm2, x_op=None):
+    """Seed 000 eqs. 3.17–3.23: ``(F, G, remaining)`` of the rotational model at an operating point.
+
+    ``u_op_rpm2``: squared speeds of the remaining motors (or of all n motors; failed ones are
+    then ignored). ``x_op``: (ψ, θ, φ, ψ̇, θ̇, φ̇), default level and still. ``F`` is 6×6, ``G``
+    is 6×m with columns in the order of ``remaining`` (1-based motor numbers).
+    """
+    failed, remaining, u_op = _operating_point(af, failed, u_op_rpm2)
     x_op = np.zeros(6) if x_op is None else np.asarray(x_op, dtype=float)
     B6 = effectiveness_matrix(af)
 
@@ -303,13 +309,7 @@ def linearize_full(af: Airframe, failed, u_op_rpm2, x_op=None, aero: bool = True
     squared speeds (or all n). ``x_op`` defaults to level, still, at the origin; position and
     yaw do not enter the dynamics, so the model holds anywhere for any heading.
     """
-    failed = af.check_motor_numbers(failed, "failed motor")
-    remaining = tuple(m for m in range(1, af.n_rotors + 1) if m not in failed)
-    u_op = np.asarray(u_op_rpm2, dtype=float)
-    if u_op.shape == (af.n_rotors,):
-        u_op = u_op[[m - 1 for m in remaining]]
-    if u_op.shape != (len(remaining),):
-        raise ValueError(f"u_op_rpm2 must have {len(remaining)} or {af.n_rotors} entries")
+    failed, remaining, u_op = _operating_point(af, failed, u_op_rpm2)
     x_op = np.zeros(12) if x_op is None else np.asarray(x_op, dtype=float)
     B6 = effectiveness_matrix(af)
 
