@@ -220,8 +220,8 @@ class LocalService:
         cmd = self.svc.get("command") or []
         cmd = shlex.split(cmd) if isinstance(cmd, str) else list(cmd)
         exe = {"hexftc": str(BIN / "hexftc"), "python": sys.executable}
-        entry[0] = exe.get(entry[0], entry[0])
-        return [self.local(a) for a in entry + cmd]
+        # the local executable is not a container path: only the file's arguments are mapped
+        return [exe.get(entry[0], entry[0])] + [self.local(a) for a in entry[1:] + cmd]
 
     def start(self):
         self.proc = subprocess.Popen(self.argv(), env=self.env, cwd=self.tmp,
