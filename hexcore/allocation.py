@@ -38,6 +38,56 @@ PRIORITY_LEVELS = ((0, 1), (3,), (2,))
 
 
 @njit
+def lstsq_full_rank(A, b):
+    """min ‖A x − b‖ for a small tall A of full column rank: Householder QR, back-substitution.
+
+    A few dozen flops per entry and no LAPACK call: for the ≤ 16×12 problems of allocation this
+    is an order of magnitude cheaper than a general least-squares driver (checked against
+    numpy.linalg.lstsq in the tests)."""
+    m, n = A.shape
+    R = A.copy()
+    y = b.copy()
+    for j in range(n):
+        norm = 0.0
+        for i in range(j, m):
+            norm += R[i, j] * R[i, j]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            continue
+        alpha = -norm if R[j, j] >= 0.0 else norm
+        v0 = R[j, j] - alpha
+        vnorm2 = v0 * v0
+        for i in range(j + 1, m):
+            vnorm2 += R[i, j] * R[i, j]
+        if vnorm2 == 0.0:
+            continue
+        # apply H = I - 2 v v^T / (v^T v), v = (v0, R[j+1:, j]), to the remaining columns and y
+        for c in range(j + 1, n):
+            d = v0 * R[j, c]
+            for i in range(j + 1, m):
+                d += R[i, j] * R[i, c]
+            f = 2.0 * d / vnorm2
+            R[j, c] -= f * v0
+            for i in range(j + 1, m):
+                R[i, c] -= f * R[i, j]
+        d = v0 * y[j]
+        for i in range(j + 1, m):
+            d += R[i, j] * y[i]
+        f = 2.0 * d / vnorm2
+        y[j] -= f * v0
+        for i in range(j + 1, m):
+            y[i] -= f * R[i, j]
+        R[j, j] = alpha
+    x = np.zeros(n)
+    for j in range(n - 1, -1, -1):
+        acc = y[j]
+        for c in range(j + 1, n):
+            acc -= R[j, c] * x[c]
+        x[j] = acc / R[j, j] if R[j, j] != 0.0 else 0.0
+    return x
+
+
+@njit
 def bvls_active_set(A, b, lo, hi, x0, max_iter):
     """min ‖A x − b‖ subject to lo ≤ x ≤ hi (A with full column rank).
 
@@ -82,7 +132,7 @@ def bvls_active_set(A, b, lo, hi, x0, max_iter):
             Af = np.empty((A.shape[0], nf))
             for k in range(nf):
                 Af[:, k] = A[:, free[k]]
-            sol = np.linalg.lstsq(Af, r, -1.0)[0]
+            sol = lstsq_full_rank(Af, r)
             for k in range(nf):
                 xopt[free[k]] = sol[k]
         # step towards xopt, stopping at the first blocking bound
@@ -130,6 +180,44 @@ def bvls_active_set(A, b, lo, hi, x0, max_iter):
             return x, it + 1, True
         ws[worst] = 0
     return x, max_iter, False
+
+
+@njit
+def prioritised_wls(Bn, As, Ws, level_of_row, n_levels, sqrt_eps, pref, lo, hi, vn, x0,
+                    max_iter):
+    """The whole allocation in one compiled call: the weighted problem ``As[0]``/``Ws[0]``,
+    and when the request is not attainable the cascade ``As[1..]`` that fixes each priority
+    level at what it achieved before the next level is solved. Returns (x, iterations, ok)."""
+    m = Bn.shape[0]
+    k = Bn.shape[1]
+    b = np.empty(m + k)
+    for i in range(m):
+        b[i] = Ws[0, i] * vn[i]
+    for j in range(k):
+        b[m + j] = sqrt_eps * pref[j]
+    x, iters, ok = bvls_active_set(As[0], b, lo, hi, x0, max_iter)
+    worst = 0.0
+    for i in range(m):
+        r = -vn[i]
+        for j in range(k):
+            r += Bn[i, j] * x[j]
+        worst = max(worst, abs(r))
+    if worst <= 1e-6:
+        return x, iters, ok
+    target = vn.copy()
+    for lev in range(n_levels):
+        for i in range(m):
+            b[i] = Ws[lev + 1, i] * target[i]
+        x, it_k, ok_k = bvls_active_set(As[lev + 1], b, lo, hi, x, max_iter)
+        iters += it_k
+        ok = ok and ok_k
+        for i in range(m):
+            if level_of_row[i] == lev:
+                a = 0.0
+                for j in range(k):
+                    a += Bn[i, j] * x[j]
+                target[i] = a
+    return x, iters, ok
 
 
 @dataclass(frozen=True)
@@ -207,13 +295,18 @@ class Allocator:
         # One weighted problem when the request is attainable; when it is not, a cascade that
         # fixes each priority level at what it achieved before the next level is solved.
         self._A_main, self._w_main = self._stack(weights)
-        self._cascade = []
+        stacks = [(self._A_main, self._w_main)]
         for k in range(len(PRIORITY_LEVELS)):
             w = np.empty(4)
             for j, level in enumerate(PRIORITY_LEVELS):
                 for row in level:
                     w[row] = 1e4 if j < k else (1.0 if j == k else 1e-3)
-            self._cascade.append(self._stack(w))
+            stacks.append(self._stack(w))
+        self._As = np.ascontiguousarray(np.stack([a for a, _ in stacks]))
+        self._Ws = np.ascontiguousarray(np.stack([w for _, w in stacks]))
+        self._level_of_row = np.array(
+            [next(j for j, lv in enumerate(PRIORITY_LEVELS) if r in lv) for r in range(4)],
+            dtype=np.int64)
         if u_pref_rpm2 is None:
             from hexcore.effectiveness import hover_u_rpm2
 
@@ -226,11 +319,6 @@ class Allocator:
         A = np.vstack([w[:, None] * self._Bn, self._sqrt_eps * np.eye(len(self._cols))])
         return A, w
 
-    def _solve(self, Aw, target_n, x0):
-        A, w = Aw
-        b = np.concatenate([w * target_n, self._sqrt_eps * self._pref])
-        return bvls_active_set(A, b, self._lo, self._hi, x0, 60)
-
     def set_preferred(self, u_pref_rpm2) -> None:
         u = np.broadcast_to(np.asarray(u_pref_rpm2, dtype=float), (self.airframe.n_rotors,))
         self._pref = u[self._cols] / self._u_scale
@@ -242,16 +330,9 @@ class Allocator:
             raise ValueError(f"wrench must be 4 finite numbers [Mx, My, Mz, T], got {wrench!r}")
         vn = v / self._rowscale
         x0 = self._last if warm_start else self._pref
-        x, iters, ok = self._solve((self._A_main, self._w_main), vn, x0)
-        if np.max(np.abs(self._Bn @ x - vn)) > 1e-6:
-            target = vn.copy()
-            for k, level in enumerate(PRIORITY_LEVELS):
-                x, it_k, ok_k = self._solve(self._cascade[k], target, x)
-                iters += it_k
-                ok = ok and ok_k
-                ach = self._Bn @ x
-                for row in level:
-                    target[row] = ach[row]
+        x, iters, ok = prioritised_wls(self._Bn, self._As, self._Ws, self._level_of_row,
+                                       len(PRIORITY_LEVELS), self._sqrt_eps, self._pref,
+                                       self._lo, self._hi, vn, x0, 60)
         self._last = x
         n = self.airframe.n_rotors
         u = np.zeros(n)

@@ -196,6 +196,7 @@ class Autopilot:
         self.last_sp: Setpoint | None = None
         self.landing = False
         self._last_cmd = np.full(self.n, MOTOR_STOP)
+        self._idle_controller = False  # True while the companion's override drives the motors
 
     # ------------------------------------------------------------------ messages
     def _say(self, severity: int, text: str) -> None:
@@ -737,8 +738,14 @@ class Autopilot:
         return MAV_LANDED_STATE.IN_AIR
 
     # ------------------------------------------------------------------ per tick
-    def step(self, t_s: float, est: Estimate, ground_contact: bool) -> np.ndarray:
-        """Advance the mode logic to time t_s and return the normalised motor commands."""
+    def step(self, t_s: float, est: Estimate, ground_contact: bool,
+             drive: bool = True) -> np.ndarray:
+        """Advance the mode logic to time t_s and return the normalised motor commands.
+
+        ``drive=False`` (the companion's override has the motors): modes, land detection and
+        setpoints advance as usual, but the attitude/rate loops and the mixer are not run and
+        the last command is returned; the controller is reset so that it starts clean if the
+        motors come back to it."""
         self.t = t_s
         self.est = est
         p = self._p
@@ -812,6 +819,12 @@ class Autopilot:
         pos, vel, acc, yaw, yr = self.traj.sample(t_s)
         sp = Setpoint(pos, vel, acc, yaw, yr)
         self.last_sp = sp
+        if not drive:
+            if not self._idle_controller:
+                self.controller.reset()
+                self._idle_controller = True
+            return self._last_cmd
+        self._idle_controller = False
         self._last_cmd = self.controller.update(self.dt, est, sp)
         return self._last_cmd
 

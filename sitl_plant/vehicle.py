@@ -473,7 +473,13 @@ class Vehicle:
             f = self._pending_faults.pop(0)
             self._apply_fault(f.motor, f.kind, f.effectiveness, "scheduled")
         est = self.estimator.estimate(ph.x)
-        ap_cmd = self.autopilot.step(t_s, est, ph.on_ground)
+        # while a fresh, valid override drives the motors the autopilot keeps its modes and
+        # setpoints but does not run its inner loops and mixer (their output would be dropped)
+        overriding = (self._ovr_engaged and self._ovr_cmd is not None
+                      and self._ovr_time_us >= self._ovr_engage_us - self.tick_dt_us
+                      and (t0 - max(self._ovr_time_us, self._ovr_engage_us)) * 1e-6
+                      <= self.params.get("COM_OVR_LOSS_T") + 1e-9)
+        ap_cmd = self.autopilot.step(t_s, est, ph.on_ground, drive=not overriding)
         # --- arbitration
         if self._ovr_engaged:
             if not self.autopilot.armed:

@@ -78,3 +78,14 @@ def test_allocator_rejects_bad_input(hexa):
         al.allocate([np.nan, 0, 0, 10])
     with pytest.raises(ValueError):
         al.allocate([0, 0, 10])
+
+
+def test_small_least_squares_kernel_matches_numpy():
+    from hexcore.allocation import lstsq_full_rank
+
+    rng = np.random.default_rng(3)
+    for m, n in ((4, 4), (10, 6), (16, 12)):
+        A = rng.normal(size=(m, n)) * np.logspace(0, 3, n)  # badly scaled columns
+        b = rng.normal(size=m)
+        assert np.allclose(lstsq_full_rank(A, b), np.linalg.lstsq(A, b, rcond=None)[0],
+                           rtol=1e-9, atol=1e-12)
