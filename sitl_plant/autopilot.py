@@ -267,7 +267,7 @@ class Autopilot:
             p0, v0 = sp.pos, sp.vel
         else:
             p0, v0 = self.est.pos, self.est.vel
-        return Brake(self.t, p0, v0, self._p("MPC_ACC_HOR"), yaw)
+        return Brake(self.t, p0, v0, self._p("MPC_ACC_HOR"), yaw, jerk=self._p("MPC_JERK_AUTO"))
 
     def _descent(self, kind="land") -> Descent:
         p = self._p

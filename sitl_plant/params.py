@@ -56,6 +56,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("MPC_ACC_HOR", 3.0, 0.5, 15, "m/s^2", "horizontal acceleration of auto trajectories"),
     _f("MPC_ACC_UP_MAX", 4.0, 0.5, 15, "m/s^2", "upward acceleration of auto trajectories"),
     _f("MPC_ACC_DOWN_MAX", 3.0, 0.5, 15, "m/s^2", "downward acceleration of auto trajectories"),
+    _f("MPC_JERK_AUTO", 4.0, 1, 80, "m/s^3", "jerk limit of braking in auto modes"),
     _f("MPC_TILTMAX_AIR", 45.0, 20, 89, "deg", "maximum tilt in the air"),
     _f("MPC_YAWRAUTO_MAX", 45.0, 5, 360, "deg/s", "yaw rate limit of auto modes"),
     _f("RTL_RETURN_ALT", 30.0, 0, 1000, "m", "RTL climbs to at least this height above home"),

@@ -92,33 +92,69 @@ class Hold:
 
 
 class Brake:
-    """Stop from the current velocity at a constant deceleration, then hold where it stops."""
+    """Stop from the current velocity with limited deceleration and jerk, then hold there.
+
+    The deceleration ramps up at ``jerk`` to ``decel``, holds, and ramps back to zero (a
+    triangle when the speed is too low to reach ``decel``), as PX4's jerk-limited auto
+    trajectories do: a step in acceleration would make any controller that follows the
+    setpoint's feed-forward (the nominal one, or the companion after a failure) overshoot.
+    ``jerk=inf`` gives the constant-deceleration stop.
+    """
 
     kind = "hold"
 
-    def __init__(self, t0: float, pos, vel, decel: float, yaw: float = NAN):
+    def __init__(self, t0: float, pos, vel, decel: float, yaw: float = NAN,
+                 jerk: float = math.inf):
         self.t0 = t0
         self.p0 = tuple(float(v) for v in pos)
         v = tuple(float(x) for x in vel)
         sp = math.sqrt(sum(x * x for x in v))
-        self.T = sp / decel if sp > 1e-6 else 0.0
         self.u = tuple(x / sp for x in v) if sp > 1e-6 else _ZERO3
-        self.v0 = sp
-        self.a = decel
-        d = 0.5 * sp * self.T
+        self.v0 = sp if sp > 1e-6 else 0.0
+        J = float(jerk)
+        A = float(decel)
+        if self.v0 == 0.0:
+            ta = tc = 0.0
+        elif math.isinf(J):
+            ta, tc = 0.0, self.v0 / A
+        elif self.v0 < A * A / J:  # triangle: the peak deceleration is never reached
+            A = math.sqrt(self.v0 * J)
+            ta, tc = A / J, 0.0
+        else:
+            ta = A / J
+            tc = self.v0 / A - ta
+        self.J, self.A, self.ta, self.tc = J, A, ta, tc
+        self.T = 2.0 * ta + tc
+        # state at the phase boundaries (distance along u, speed)
+        self.s1 = self.v0 * ta - (J * ta**3 / 6.0 if ta > 0 else 0.0)
+        self.v1 = self.v0 - (0.5 * J * ta * ta if ta > 0 else 0.0)
+        self.s2 = self.s1 + self.v1 * tc - 0.5 * A * tc * tc
+        self.v2 = self.v1 - A * tc
+        d = self.s2 + self.v2 * ta - 0.5 * A * ta * ta + (J * ta**3 / 6.0 if ta > 0 else 0.0)
         self.end = tuple(self.p0[i] + self.u[i] * d for i in range(3))
         self.yaw = float(yaw)
+
+    def _along(self, tau: float):
+        """(distance, speed, deceleration) along the braking direction at tau."""
+        J, A, ta, tc = self.J, self.A, self.ta, self.tc
+        if tau < ta:
+            return self.v0 * tau - J * tau**3 / 6.0, self.v0 - 0.5 * J * tau * tau, J * tau
+        if tau < ta + tc:
+            x = tau - ta
+            return self.s1 + self.v1 * x - 0.5 * A * x * x, self.v1 - A * x, A
+        x = tau - ta - tc
+        jx = J * x if ta > 0 else 0.0
+        return (self.s2 + self.v2 * x - 0.5 * A * x * x + jx * x * x / 6.0,
+                self.v2 - A * x + 0.5 * jx * x, A - jx)
 
     def sample(self, t: float):
         tau = t - self.t0
         if tau >= self.T:
             return self.end, _ZERO3, _ZERO3, self.yaw, 0.0
-        tau = max(tau, 0.0)
-        s = self.v0 * tau - 0.5 * self.a * tau * tau
-        v = self.v0 - self.a * tau
+        s, v, a = self._along(max(tau, 0.0))
         u = self.u
         return (tuple(self.p0[i] + u[i] * s for i in range(3)), tuple(u[i] * v for i in range(3)),
-                tuple(-u[i] * self.a for i in range(3)), self.yaw, 0.0)
+                tuple(-u[i] * a for i in range(3)), self.yaw, 0.0)
 
     def done(self, t: float) -> bool:
         return t - self.t0 >= self.T
