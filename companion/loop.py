@@ -307,14 +307,17 @@ class CompanionLoop:
             if tg.kind == "land" and self.state == "overriding":
                 self.state = "landing"
         else:
-            if tg is not None:
-                self.counters["targets_invalid"] += 1
             pos = self._hold_N_m if self._hold_N_m is not None else self.ekf.pos_N_m.copy()
             vel = np.zeros(3)
             yaw = float("nan")
             if tg is not None and np.all(np.isfinite(tg.vel_N_m_s)):
+                # a velocity setpoint (PX4's land and offboard velocity): integrate it
                 vel = np.asarray(tg.vel_N_m_s, float)
                 self._hold_N_m = pos + vel * self._tick_s
+                if tg.kind == "land" and self.state == "overriding":
+                    self.state = "landing"
+            elif tg is not None and tg.kind != "idle":  # idle: the autopilot has no setpoint
+                self.counters["targets_invalid"] += 1
         return pos, vel, yaw
 
     def _control(self, frame: SensorFrame) -> np.ndarray:
