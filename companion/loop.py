@@ -28,7 +28,7 @@ import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.errors import ConfigError
-from hexcore.messages import CompanionStatus, OverrideCommand, SensorFrame
+from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, SensorFrame
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
 from .control.paper import PaperController
@@ -51,6 +51,7 @@ class CompanionConfig:
     link_loss_s: float = 0.1
     status_period_s: float = 0.5
     min_height_m: float = 0.5  # detection runs above this height over home
+    touchdown_s: float = 0.25  # landing, descent asked for but stopped this long: on the ground
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     ekf: EkfConfig = field(default_factory=EkfConfig)
     enable_override: bool = True  # False: detect and report only (shadow mode)
@@ -99,6 +100,9 @@ class CompanionLoop:
         self._engaged_sent = False
         self._released = False
         self._last_cmd: np.ndarray | None = None
+        self._ground_since: int | None = None  # land detector (see _on_ground)
+        self._grounded = False
+        self._landing_seen = False
         self._tick_s = 0.004
         if self.cfg.precompute_plans:
             self._warm_controller()
@@ -320,8 +324,46 @@ class CompanionLoop:
                 self.counters["targets_invalid"] += 1
         return pos, vel, yaw
 
+    def _on_ground(self, frame: SensorFrame, vel_ref: np.ndarray) -> bool:
+        """A land detector in the style of PX4's: while landing, the ground stops the descent
+        the setpoint asks for. After ``touchdown_s`` of that (or once the autopilot, having
+        detected the landing itself, has no setpoint left) the vehicle is on the ground and
+        stays so until it disarms: without this the controller's height loop kept hover thrust
+        after touchdown and the vehicle hopped before the autopilot disarmed it."""
+        if self._grounded:
+            return True
+        tg = frame.target
+        landing = tg is not None and tg.kind == "land"
+        if landing:
+            self._landing_seen = True
+        elif tg is not None and tg.kind == "idle" and self._landing_seen:
+            # the autopilot detected the landing itself and dropped its setpoint
+            return self._touch_down("autopilot landed")
+        else:
+            self._ground_since = None
+            return False
+        vz = float(self.ekf.vel_N_m_s[2])
+        t = frame.time_us
+        if vel_ref[2] > 0.2 and abs(vz) < 0.15:  # descent asked for, but stopped
+            if self._ground_since is None:
+                self._ground_since = t
+            if (t - self._ground_since) * 1e-6 >= self.cfg.touchdown_s:
+                return self._touch_down("descent stopped")
+        else:
+            self._ground_since = None
+        return False
+
+    def _touch_down(self, why: str) -> bool:
+        self._grounded = True
+        self._say(SEV_INFO, f"touchdown ({why}), motors idle")
+        return True
+
     def _control(self, frame: SensorFrame) -> np.ndarray:
         pos, vel, yaw = self._target(frame)
+        if self._on_ground(frame, vel):
+            # ground idle: running motors at idle, stopped or failed ones stay stopped
+            last = self._last_cmd if self._last_cmd is not None else np.zeros(self.af.n_rotors)
+            return np.where(np.asarray(last) == MOTOR_STOP, MOTOR_STOP, 0.0)
         e = self.ekf
         x = ControlInput(pos_N_m=e.pos_N_m, vel_N_m_s=e.vel_N_m_s, R_NB=e.R_NB,
                          omega_B_rad_s=e.omega_B_rad_s, pos_ref_N_m=pos, vel_ref_N_m_s=vel,
