@@ -90,9 +90,11 @@ def test_compiled_cascade_equals_the_reference_implementation(hexa):
     the integrator and filter states they carry from step to step."""
     from hexcore.frames import quat_from_euler
     from sitl_plant.controller import Estimate, Setpoint
+    from tests.plant.cascade_reference import ReferenceCascade
 
     p = ParamStore()
     a, b = CascadeController(hexa, p), CascadeController(hexa, p)
+    ref = ReferenceCascade(b)
     rng = np.random.default_rng(3)
     nan3 = (math.nan,) * 3
     worst = 0.0
@@ -102,7 +104,7 @@ def test_compiled_cascade_equals_the_reference_implementation(hexa):
         sp = Setpoint(tuple(rng.normal(0, 2, 3)) if i % 3 else nan3, tuple(rng.normal(0, 1, 3)),
                       tuple(rng.normal(0, 0.5, 3)), rng.uniform(-3, 3) if i % 5 else math.nan,
                       rng.normal(0, 0.3) if i % 2 else 0.0)
-        worst = max(worst, float(np.max(np.abs(a.update(0.004, est, sp) - b.update_reference(0.004, est, sp)))))
+        worst = max(worst, float(np.max(np.abs(a.update(0.004, est, sp) - ref.update(0.004, est, sp)))))
     assert worst < 1e-12
     assert a.mixer_fast > 10 and a.mixer_full > 100  # both mixer paths exercised
     # integer-valued estimates must not reach the compiled kernel as integers
