@@ -23,7 +23,6 @@ Last line: ``companion frame latency (best of N by p99): median X ms, p99 Y ms``
 from __future__ import annotations
 
 import argparse
-import json
 import secrets
 import sys
 import tempfile
@@ -31,30 +30,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl_plant.link.trivialclient import free_port, serve, start_plant  # noqa: E402
+from sitl_plant.link.trivialclient import fly  # noqa: E402
 
 
 def run_once(duration_s: float, unsigned: bool, tmp: Path) -> dict:
-    stats = tmp / "stats.json"
-    extra = ["--speed-factor", "1", "--duration", str(duration_s), "--stats-json", str(stats)]
-    key = None
-    if unsigned:
-        extra.append("--no-signing")
-    else:
-        key = secrets.token_bytes(32)
-        (tmp / "k.key").write_text(key.hex())
-        extra += ["--signing-key", str(tmp / "k.key")]
-    port = free_port()
-    plant = start_plant(*extra, companion_port=port)
-    try:
-        answers = serve(port, key)
-        plant.wait(timeout=60)
-    finally:
-        if plant.poll() is None:
-            plant.kill()
-    s = json.loads(stats.read_text())
-    s["client_answers"] = answers
-    return s
+    key = None if unsigned else secrets.token_bytes(32)
+    return fly(["--speed-factor", "1", "--duration", str(duration_s)], key, tmp)
 
 
 def main() -> None:

@@ -19,8 +19,6 @@ on these VMs). Last line:
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import secrets
 import statistics
 import sys
@@ -29,34 +27,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl_plant.link.trivialclient import free_port, serve, start_plant  # noqa: E402
+from sitl_plant.link.trivialclient import fly  # noqa: E402
 
 
 def run_once(duration_s: float, key: bytes | None, tmp: Path, same_core: bool) -> dict:
-    port = free_port()
-    stats = tmp / f"stats-{'signed' if key else 'unsigned'}.json"
-    extra = ["--lockstep", "--speed-factor", "0", "--duration", str(duration_s),
-             "--stats-json", str(stats)]
-    if key is not None:
-        kf = tmp / "link.key"
-        kf.write_text(key.hex() + "\n")
-        extra += ["--signing-key", str(kf)]
-    else:
-        extra += ["--no-signing"]
-    if same_core:
-        os.sched_setaffinity(0, {0})
-    plant = start_plant(*extra, companion_port=port)
-    if same_core:
-        os.sched_setaffinity(plant.pid, {0})
-    try:
-        answers = serve(port, key)
-        plant.wait(timeout=60)
-    finally:
-        if plant.poll() is None:
-            plant.kill()
-    s = json.loads(stats.read_text())
-    s["client_answers"] = answers
-    return s
+    extra = ["--lockstep", "--speed-factor", "0", "--duration", str(duration_s)]
+    return fly(extra, key, tmp, same_core)
 
 
 def main() -> None:

@@ -32,6 +32,38 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def fly(extra: list[str], key: bytes | None, tmp: Path, same_core: bool = False) -> dict:
+    """Run ``hexftc plant`` (with ``extra`` options and a companion link signed with ``key``,
+    or unsigned) against :func:`serve` until it stops; return the plant's ``--stats-json``
+    summary plus ``client_answers``. ``same_core`` pins both processes to CPU 0."""
+    import json
+    import os
+
+    stats = tmp / "stats.json"
+    extra = [*extra, "--stats-json", str(stats)]
+    if key is not None:
+        kf = tmp / "link.key"
+        kf.write_text(key.hex() + "\n")
+        extra += ["--signing-key", str(kf)]
+    else:
+        extra += ["--no-signing"]
+    if same_core:
+        os.sched_setaffinity(0, {0})
+    port = free_port()
+    plant = start_plant(*extra, companion_port=port)
+    if same_core:
+        os.sched_setaffinity(plant.pid, {0})
+    try:
+        answers = serve(port, key)
+        plant.wait(timeout=60)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+    s = json.loads(stats.read_text())
+    s["client_answers"] = answers
+    return s
+
+
 def start_plant(*extra: str, companion_port: int) -> subprocess.Popen:
     cmd = [HEXFTC, "plant", "--api-port", str(free_port()), "--gcs-port", str(free_port()),
            "--companion-bind", "127.0.0.1", "--companion-port", str(companion_port),
