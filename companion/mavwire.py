@@ -10,19 +10,11 @@ passed on as ``UNKNOWN_<id>``.
 
 from __future__ import annotations
 
-import hashlib
-import os
-import struct
 import time
 from collections import Counter
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+from hexcore.mavframe import RawFrame, mavlink, signature_of, split_frames
 
-MAGIC_V2 = 0xFD
-IFLAG_SIGNED = 0x01
-SIG_LEN = 13
-_CRC_EXTRA = {mid: cls.crc_extra for mid, cls in mavlink.mavlink_map.items()}
 EPOCH_2015 = 1420070400.0
 
 
@@ -49,6 +41,10 @@ def load_key(path) -> bytes:
 
 
 class FrameChecker:
+    """Checked frames of the plant's datagrams: :func:`hexcore.mavframe.split_frames` drops
+    what is malformed (the same parser as the plant's), this class adds MAVLink 2 only and
+    signatures."""
+
     def __init__(self, key: bytes | None):
         self.key = key
         self.counters: Counter = Counter()
@@ -57,62 +53,25 @@ class FrameChecker:
     def split(self, data: bytes) -> list[bytes]:
         """Checked frames of one datagram; everything else is counted and dropped."""
         out = []
-        i, n = 0, len(data)
-        c = self.counters
-        while i < n:
-            if data[i] != MAGIC_V2:
-                c["not_mavlink2"] += 1
-                j = data.find(bytes((MAGIC_V2,)), i + 1)
-                if j < 0:
-                    break
-                i = j
+        for f in split_frames(data, self.counters):
+            if not f.v2:
+                self.counters["not_mavlink2"] += 1
                 continue
-            if i + 10 > n:
-                c["truncated"] += 1
-                break
-            plen = data[i + 1]
-            incompat = data[i + 2]
-            if incompat & ~IFLAG_SIGNED:
-                c["unknown_incompat"] += 1
-                i += 1
+            if self.key is not None and not self._signature_ok(f):
                 continue
-            total = 10 + plen + 2 + (SIG_LEN if incompat & IFLAG_SIGNED else 0)
-            if i + total > n:
-                c["truncated"] += 1
-                break
-            frame = data[i:i + total]
-            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-            extra = _CRC_EXTRA.get(msgid)
-            if extra is None:
-                c["unknown_id"] += 1
-                i += total
-                continue
-            crc = mavlink.x25crc(frame[1:10 + plen])
-            crc.accumulate(bytes((extra,)))
-            if crc.crc != struct.unpack_from("<H", frame, 10 + plen)[0]:
-                c["bad_crc"] += 1
-                i += 1
-                continue
-            if self.key is not None and not self._signature_ok(frame, incompat, plen):
-                i += total
-                continue
-            out.append(bytes(frame))
-            i += total
+            out.append(f.buf)
         return out
 
-    def _signature_ok(self, frame: bytes, incompat: int, plen: int) -> bool:
+    def _signature_ok(self, f: RawFrame) -> bool:
         c = self.counters
-        if not incompat & IFLAG_SIGNED:
+        if not f.signed:
             c["unsigned"] += 1
             return False
-        sig = frame[-6:]
-        h = hashlib.sha256(self.key + frame[:-6]).digest()[:6]
-        if h != sig:
+        if signature_of(self.key, memoryview(f.buf)[:-6]) != f.buf[-6:]:
             c["bad_signature"] += 1
             return False
-        link_id = frame[-SIG_LEN]
-        ts = int.from_bytes(frame[-12:-6], "little")
-        key = (link_id, frame[5], frame[6])
+        key = (f.link_id, f.sysid, f.compid)
+        ts = f.sign_timestamp
         last = self._stream_ts.get(key)
         if last is not None and ts <= last:
             c["replayed"] += 1

@@ -12,7 +12,7 @@ sockets until the next deadline. A tick:
    change; parameter lists and mission retries make progress;
 4. the truth log and the tlog are written.
 
-Incoming datagrams are split into checked frames (:mod:`sitl_plant.link.wire`), the companion
+Incoming datagrams are split into checked frames (:mod:`hexcore.mavframe`), the companion
 link's frames are authenticated (:mod:`sitl_plant.link.signing`), then decoded with
 pymavlink and dispatched. Bad input is counted by link and reason, never raised.
 """
@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexcore.frames import euler_from_quat
+from hexcore.mavframe import split_frames
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
 from sitl_plant.link.companion import (
     ID_SACT,
@@ -60,7 +61,6 @@ from sitl_plant.link.telemetry import (
 from sitl_plant.link.tlog import TlogWriter
 from sitl_plant.link.transport import Addr, UdpLink
 from sitl_plant.link.truthlog import TruthLogWriter
-from sitl_plant.link.wire import split_frames
 
 __all__ = ["ServerConfig", "PlantServer", "COMPANION_RATES_HZ"]
 

@@ -5,7 +5,7 @@ that carries motor commands:
 
 * the signature is verified **before** any timestamp state is touched, so a forged frame with
   a far-future timestamp cannot advance a stream's timestamp and lock the genuine sender out;
-* frames are only ever checked after :func:`sitl_plant.link.wire.split_frames` has dropped
+* frames are only ever checked after :func:`hexcore.mavframe.split_frames` has dropped
   unknown message ids, so nothing unverifiable gets through.
 
 Timestamps follow the MAVLink signing spec: 48-bit, units of 10 µs since 2015-01-01 00:00 UTC,
@@ -25,7 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hexcore.errors import ConfigError
-from sitl_plant.link.wire import RawFrame, pack_signed_frame, sign_frame, signature_of
+from hexcore.mavframe import RawFrame, pack_signed_frame, sign_frame, signature_of
 
 __all__ = [
     "load_key",

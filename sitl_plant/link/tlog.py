@@ -17,7 +17,7 @@ import struct
 from pathlib import Path
 
 from hexcore.errors import ConfigError
-from sitl_plant.link.wire import strip_signature
+from hexcore.mavframe import strip_signature
 
 __all__ = ["TlogWriter"]
 

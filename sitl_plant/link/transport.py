@@ -17,10 +17,10 @@ from collections import Counter
 from collections.abc import Callable
 
 from hexcore.errors import ConfigError
+from hexcore.mavframe import pack_frame
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.signing import SigningGuard
 from sitl_plant.link.tlog import TlogWriter
-from sitl_plant.link.wire import pack_frame
 
 __all__ = ["UdpLink", "resolve", "try_resolve"]
 

@@ -18,9 +18,9 @@ import sys
 import time
 from pathlib import Path
 
+from hexcore.mavframe import sign_frame, split_frames
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.signing import signing_time_now
-from sitl_plant.link.wire import sign_frame, split_frames
 
 HEXFTC = str(Path(sys.executable).with_name("hexftc"))
 HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU

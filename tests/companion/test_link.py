@@ -130,3 +130,17 @@ def test_connect_and_cli_errors(capsys):
     assert hexftc_main(["companion"]) == 2  # neither a key nor --no-signing
     err = capsys.readouterr().err
     assert "error:" in err and "Traceback" not in err
+
+
+def test_a_false_start_in_a_corrupted_frame_does_not_hide_the_next_signed_frame():
+    key = secrets.token_bytes(32)
+    enc = make_encoder(1, 1, key)
+    bad = bytearray(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc))
+    # a false MAVLink 2 header with unknown flags in the signature bytes, its claimed length
+    # running over the good frame that follows
+    bad[-10:] = bytes([0xFD, 30, 0x04, 0, 1, 1, 0, 0, 0, 0])
+    bad[-14] ^= 0xFF  # and a broken checksum, so the parser looks for a frame inside it
+    good = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc)
+    fc = FrameChecker(key)
+    assert fc.split(bytes(bad) + bytes(good)) == [bytes(good)]
+    assert fc.counters["bad_crc"] == 1 and fc.counters["bad_flags"] == 1

@@ -9,10 +9,10 @@ from __future__ import annotations
 import socket
 import time
 
+from hexcore.mavframe import sign_frame, split_frames
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.server import PlantServer, ServerConfig
-from sitl_plant.link.wire import sign_frame, split_frames
 from sitl_plant.vehicle import Vehicle
 from tests.conftest import free_udp_port
 

@@ -12,10 +12,10 @@ import time
 
 import pytest
 
+from hexcore.mavframe import sign_frame, split_frames
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.signing import signing_time_now
-from sitl_plant.link.wire import sign_frame, split_frames
 from tests.link.plantproc import HEXFTC, PlantProcess
 
 KEY_HEX = "0f" * 32

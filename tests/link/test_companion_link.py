@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
+from hexcore.mavframe import sign_frame, split_frames
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
-from sitl_plant.link.wire import sign_frame, split_frames
 from tests.link.rig import KEY, Rig, texts
 
 
@@ -255,8 +255,16 @@ def test_malformed_traffic_is_dropped_and_counted_while_flying(rig):
     good = comp.frame(heartbeat())
     # unknown message id, valid structure (CRC cannot be checked without CRC_EXTRA)
     unknown = bytes([0xFD, 4, 0, 0, 1, 1, 191, 0x99, 0x99, 0x09, 1, 2, 3, 4, 0, 0])
-    bad_crc = bytearray(comp.frame(heartbeat()))
-    bad_crc[-14] ^= 0xFF  # a CRC byte (before the 13-byte signature)
+    # The signature bytes are arbitrary and may hold a start marker, which the parser
+    # rightly treats as a possible frame (and counts): pick a corrupted frame without one,
+    # so the counts below are exact. tests/link/test_wire.py covers the false starts.
+    for _ in range(100):
+        bad_crc = bytearray(comp.frame(heartbeat()))
+        bad_crc[-14] ^= 0xFF  # a CRC byte (before the 13-byte signature)
+        if not {0xFD, 0xFE} & set(bad_crc[1:]):
+            break
+    else:
+        pytest.fail("no corrupted frame without a start marker in 100 tries")
     truncated = comp.frame(heartbeat())[:-20]
     comp.send_raw(unknown + bytes(bad_crc) + good + truncated)
     comp.send_raw(b"\x00" * 50)

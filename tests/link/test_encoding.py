@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from hexcore.mavframe import pack_frame, split_frames
 from hexcore.messages import (
     BaroSample,
     GpsFix,
@@ -21,7 +22,6 @@ from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.telemetry import actuator_output_status, position_target_local_ned
 from sitl_plant.link.transport import UdpLink
-from sitl_plant.link.wire import pack_frame, split_frames
 
 
 def ref(msg, seq=7, sysid=1, compid=1) -> bytes:
@@ -116,7 +116,7 @@ def test_links_number_their_frames():
 def test_one_pass_signed_packing_equals_pack_then_sign():
     import hashlib
 
-    from sitl_plant.link.wire import pack_signed_frame, sign_frame
+    from hexcore.mavframe import pack_signed_frame, sign_frame
 
     key = bytes(range(32))
     payload = bytes(range(1, 64)) + bytes(5)

@@ -7,9 +7,9 @@ import time
 
 import pytest
 
+from hexcore.mavframe import split_frames
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.pacing import LockstepGate, Pacer
-from sitl_plant.link.wire import split_frames
 from tests.link.rig import Rig
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hexcore.errors import ConfigError
+from hexcore.mavframe import sign_frame, split_frames
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.signing import (
@@ -15,7 +16,6 @@ from sitl_plant.link.signing import (
     parse_key,
     signing_time_now,
 )
-from sitl_plant.link.wire import sign_frame, split_frames
 
 KEY = bytes.fromhex("00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff")
 WALL = EPOCH_2015_UNIX_S + 300_000_000.0  # a fixed wall clock for the guard (2024-ish)

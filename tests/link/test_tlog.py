@@ -6,10 +6,10 @@ import os
 import subprocess
 import sys
 
+from hexcore.mavframe import sign_frame
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.tlog import TlogWriter
-from sitl_plant.link.wire import sign_frame
 
 KEY = b"\xa5" * 32
 

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections import Counter
 
+import numpy as np
 import pytest
 
+from hexcore.mavframe import sign_frame, split_frames, strip_signature
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
-from sitl_plant.link.wire import sign_frame, split_frames, strip_signature
 
 KEY = bytes(range(32))
 
@@ -97,6 +98,60 @@ def test_unknown_incompat_flag_is_dropped():
     assert cnt["bad_flags"] == 1
 
 
+@pytest.mark.parametrize("incompat, msgid", [(0x04, 0), (0x00, 0x099999)],
+                         ids=["bad_flags", "unknown_id"])
+def test_false_start_inside_a_corrupted_frame_does_not_swallow_the_next_frame(incompat, msgid):
+    # A corrupted frame whose bytes happen to contain a start marker (signature and payload
+    # bytes are arbitrary). The false header cannot be CRC-checked, and its length runs into
+    # the good frame that follows: that frame must still be found.
+    bad = bytearray(sact())
+    i = len(bad) - 2 - 10  # a false 10-byte v2 header at the end of the payload
+    bad[i:i + 10] = bytes([0xFD, 10, incompat, 0, 1, 1, 191, msgid & 0xFF,
+                           (msgid >> 8) & 0xFF, msgid >> 16])
+    good = hb()
+    data = bytes(bad) + good
+    assert i + 10 + 10 + 2 < len(data) and data[i + 22] not in (0xFD, 0xFE)
+    cnt = Counter()
+    frames = split_frames(data, cnt)
+    assert [f.buf for f in frames] == [good]
+    assert cnt["bad_crc"] == 1 and cnt["frames_ok"] == 1
+
+
+def test_unknown_frame_followed_by_a_frame_is_skipped_whole():
+    body = bytes([0xFD, 4, 0, 0, 7, 1, 191, 0xDE, 0xBC, 0x0A]) + b"\xfd\x01\x02\x03"
+    cnt = Counter()
+    frames = split_frames(body + b"\x00\x00" + hb(), cnt)
+    assert [f.msgid for f in frames] == [0]
+    assert cnt["unknown_id"] == 1 and cnt["truncated"] == 0 and cnt["bad_crc"] == 0
+
+
+def test_no_good_frame_is_lost_among_random_junk_and_corrupted_frames():
+    """Fuzz: good frames between junk (rich in start markers) and corrupted signed frames."""
+    rng = np.random.default_rng(7)
+    lost = 0
+    total = 0
+    for trial in range(2000):
+        parts, goods = [], []
+        for _ in range(rng.integers(1, 5)):
+            kind = rng.integers(3)
+            if kind == 0:
+                junk = rng.integers(0, 256, rng.integers(1, 40)).astype(np.uint8)
+                junk[rng.random(junk.size) < 0.2] = 0xFD
+                parts.append(junk.tobytes())
+            elif kind == 1:
+                bad = bytearray(sign_frame(sact(int(rng.integers(1, 2**40))), KEY, 1,
+                                           int(rng.integers(1, 2**40))))
+                bad[int(rng.integers(1, len(bad)))] ^= 1 << int(rng.integers(8))
+                parts.append(bytes(bad))
+            goods.append(sign_frame(hb(), KEY, 1, trial * 10 + len(goods)))
+            parts.append(goods[-1])
+        frames = split_frames(b"".join(parts), Counter())
+        found = {f.buf for f in frames}
+        lost += sum(g not in found for g in goods)
+        total += len(goods)
+    assert total > 4000 and lost == 0
+
+
 def test_mavlink1_frames_are_parsed():
     mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
     mav.WIRE_PROTOCOL_VERSION = "1.0"
@@ -105,7 +160,7 @@ def test_mavlink1_frames_are_parsed():
     v2 = payload.pack(new_codec(255, 190))
     plen = v2[1]
     body = bytes([0xFE, plen, 5, 255, 190, 0]) + v2[10:10 + plen]
-    from sitl_plant.link.wire import crc_of
+    from hexcore.mavframe import crc_of
 
     crc = crc_of(body[1:], M.MAVLink_heartbeat_message.crc_extra)
     frames = split_frames(body + crc.to_bytes(2, "little"))

@@ -7,8 +7,11 @@ frame, a matching checksum and no unknown incompatibility flags. Everything else
 by reason and dropped; nothing unknown is ever passed on (pymavlink's own parser hands
 unknown ids through as ``UNKNOWN_<id>``).
 
-Signature checking is *not* done here; it is :class:`sitl_plant.link.signing.SigningGuard`'s
-job, which verifies the signature before it touches any timestamp state.
+Both sides of the link use it: the plant's MAVLink server and the companion. Signature
+checking is *not* done here; it is the receiver's job (the plant's
+:class:`sitl_plant.link.signing.SigningGuard`, the companion's
+:class:`companion.mavwire.FrameChecker`), which verifies the signature before it touches any
+timestamp state. Pure bytes in, frames out: no sockets.
 
 Layout (MAVLink 2)::
 
@@ -19,11 +22,13 @@ Layout (MAVLink 2)::
 from __future__ import annotations
 
 import hashlib
+import os
 import struct
 from collections import Counter
 from dataclasses import dataclass
 
-from sitl_plant.link.mav import mavlink
+os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks its protocol version at import
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 __all__ = [
     "pack_frame",
@@ -125,6 +130,45 @@ class RawFrame:
         return strip_signature(self.buf) if self.signed else self.buf
 
 
+def _checked_frame_end(data: bytes, i: int) -> int:
+    """End of a complete, CRC-valid frame with known flags starting at ``i``, else -1."""
+    n = len(data)
+    if data[i] == MAGIC_V2:
+        if i + HEADER_V2 > n or data[i + 2] & ~IFLAG_SIGNED:
+            return -1
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        body_end = i + HEADER_V2 + data[i + 1]
+        end = body_end + 2 + (SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0)
+    elif data[i] == MAGIC_V1:
+        if i + HEADER_V1 > n:
+            return -1
+        msgid = data[i + 5]
+        body_end = i + HEADER_V1 + data[i + 1]
+        end = body_end + 2
+    else:
+        return -1
+    extra = _CRC_EXTRA.get(msgid)
+    if extra is None or end > n:
+        return -1
+    crc_rx = data[body_end] | (data[body_end + 1] << 8)
+    return end if crc_of(memoryview(data)[i + 1 : body_end], extra) == crc_rx else -1
+
+
+def _resume_after_unchecked(data: bytes, start: int, end: int) -> int:
+    """Where to go on after a frame at ``start`` whose CRC could not be checked.
+
+    Its claimed length proves nothing: it may be a false start marker inside a corrupted
+    frame. If a checked frame begins inside the claimed span, resume there (the unchecked
+    one was a false start); otherwise skip the span whole.
+    """
+    j = _next_magic(data, start + 1)
+    while 0 <= j < end:
+        if _checked_frame_end(data, j) >= 0:
+            return j
+        j = _next_magic(data, j + 1)
+    return end
+
+
 def split_frames(data: bytes, counters: Counter | None = None) -> list[RawFrame]:
     """Split one datagram into checked frames; count what is dropped in ``counters``.
 
@@ -183,14 +227,16 @@ def split_frames(data: bytes, counters: Counter | None = None) -> list[RawFrame]
                 break
             i = nxt
             continue
+        # A frame we cannot CRC-check (unknown flags or message id) must not swallow a
+        # good frame that its claimed length runs over.
         if incompat & ~IFLAG_SIGNED:
             _count(counters, "bad_flags")
-            i = end
+            i = _resume_after_unchecked(data, i, end)
             continue
         extra = _CRC_EXTRA.get(msgid)
         if extra is None:
             _count(counters, "unknown_id")
-            i = end
+            i = _resume_after_unchecked(data, i, end)
             continue
         crc_rx = data[body_end] | (data[body_end + 1] << 8)
         if crc_of(mv[i + 1 : body_end], extra) != crc_rx:
