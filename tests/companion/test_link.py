@@ -133,8 +133,9 @@ def test_connect_and_cli_errors(capsys):
 
 
 def test_a_false_start_in_a_corrupted_frame_does_not_hide_the_next_signed_frame():
-    key = secrets.token_bytes(32)
+    key = bytes(range(32))
     enc = make_encoder(1, 1, key)
+    enc.signing.timestamp = 10**12  # fixed, so no other byte is a start marker by chance
     bad = bytearray(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc))
     # a false MAVLink 2 header with unknown flags in the signature bytes, its claimed length
     # running over the good frame that follows
