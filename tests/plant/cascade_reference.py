@@ -2,7 +2,8 @@
 tests/plant/test_controller.py compares the compiled kernel (sitl_plant.controller) with.
 
 It shares the controller's parameters, limits and mixer but keeps its own integrator and
-filter states, so both can be stepped side by side on the same inputs.
+filter states, so both can be stepped side by side on the same inputs. Its quaternion
+algebra is hexcore.frames' (the kernel writes its own inline, compiled into one function).
 """
 
 from __future__ import annotations
@@ -11,56 +12,7 @@ import math
 
 import numpy as np
 
-
-def _qmul(p, q):
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw)
-
-
-def _qconj(q):
-    return (q[0], -q[1], -q[2], -q[3])
-
-
-def _qrot_inv(q, v):
-    """R_NB(q)^T v."""
-    w, x, y, z = q
-    r00 = 1 - 2 * (y * y + z * z)
-    r01 = 2 * (x * y - w * z)
-    r02 = 2 * (x * z + w * y)
-    r10 = 2 * (x * y + w * z)
-    r11 = 1 - 2 * (x * x + z * z)
-    r12 = 2 * (y * z - w * x)
-    r20 = 2 * (x * z - w * y)
-    r21 = 2 * (y * z + w * x)
-    r22 = 1 - 2 * (x * x + y * y)
-    return (r00 * v[0] + r10 * v[1] + r20 * v[2],
-            r01 * v[0] + r11 * v[1] + r21 * v[2],
-            r02 * v[0] + r12 * v[1] + r22 * v[2])
-
-
-def _dcm_to_quat(r00, r01, r02, r10, r11, r12, r20, r21, r22):
-    """Unit quaternion (w >= 0) of a rotation matrix given by its entries (Shepperd)."""
-    tr = r00 + r11 + r22
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
-    elif r00 > r11 and r00 > r22:
-        s = math.sqrt(1.0 + r00 - r11 - r22) * 2.0
-        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
-    elif r11 > r22:
-        s = math.sqrt(1.0 + r11 - r00 - r22) * 2.0
-        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
-    else:
-        s = math.sqrt(1.0 + r22 - r00 - r11) * 2.0
-        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if q[0] < 0:
-        n = -n
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+from hexcore.frames import dcm_to_quat, quat_conjugate, quat_multiply, quat_rotate_inverse
 
 
 class ReferenceCascade:
@@ -143,7 +95,7 @@ class ReferenceCascade:
         fn = sqrt(fx * fx + fy * fy + fz * fz)
         zd0, zd1, zd2 = -fx / fn, -fy / fn, -fz / fn  # desired body z (down) in NED
         # ---------------- desired attitude (yaw about the desired thrust axis)
-        q = est.q
+        q = np.asarray(est.q, dtype=float)
         qw, qx, qy, qz = q
         yaw_sp = sp.yaw
         if yaw_sp != yaw_sp:
@@ -159,7 +111,7 @@ class ReferenceCascade:
         x0 = y1 * zd2 - y2 * zd1
         x1 = y2 * zd0 - y0 * zd2
         x2 = y0 * zd1 - y1 * zd0
-        qd = _dcm_to_quat(x0, y0, zd0, x1, y1, zd1, x2, y2, zd2)
+        qd = dcm_to_quat(np.array([[x0, y0, zd0], [x1, y1, zd1], [x2, y2, zd2]]))
         self.ref_q_sp = qd
         # collective thrust: the desired specific force projected on the current thrust axis
         ez0 = 2.0 * (qx * qz + qw * qy)
@@ -171,20 +123,20 @@ class ReferenceCascade:
         yaw_w = p["MC_YAW_WEIGHT"]
         c = ez0 * zd0 + ez1 * zd1 + ez2 * zd2
         if c > -0.999:
-            qr = (1.0 + c, ez1 * zd2 - ez2 * zd1, ez2 * zd0 - ez0 * zd2, ez0 * zd1 - ez1 * zd0)
+            qr = np.array([1.0 + c, ez1 * zd2 - ez2 * zd1, ez2 * zd0 - ez0 * zd2,
+                           ez0 * zd1 - ez1 * zd0])
         else:  # opposite: rotate about the body x axis
-            qr = (0.0, 1.0, 0.0, 0.0)
-        nr = sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
-        qr = (qr[0] / nr, qr[1] / nr, qr[2] / nr, qr[3] / nr)
-        qd_red = _qmul(qr, q)
-        qmix = _qmul(_qconj(qd_red), qd)
+            qr = np.array([0.0, 1.0, 0.0, 0.0])
+        qr = qr / sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
+        qd_red = quat_multiply(qr, q)
+        qmix = quat_multiply(quat_conjugate(qd_red), qd)
         if qmix[0] < 0:
             ang = 2.0 * math.atan2(-qmix[3], -qmix[0])
         else:
             ang = 2.0 * math.atan2(qmix[3], qmix[0])
         ang *= yaw_w
-        qd_final = _qmul(qd_red, (math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)))
-        qe = _qmul(_qconj(q), qd_final)
+        qd_final = quat_multiply(qd_red, np.array([math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)]))
+        qe = quat_multiply(quat_conjugate(q), qd_final)
         sg = 2.0 if qe[0] >= 0 else -2.0
         kyaw = p["MC_YAW_P"] / yaw_w if yaw_w > 1e-4 else 0.0
         r0 = sg * qe[1] * p["MC_ROLL_P"]
@@ -192,7 +144,7 @@ class ReferenceCascade:
         r2 = sg * qe[3] * kyaw
         yr = sp.yaw_rate
         if yr == yr and yr != 0.0:
-            ff = _qrot_inv(q, (0.0, 0.0, yr))
+            ff = quat_rotate_inverse(q, np.array([0.0, 0.0, yr]))
             r0 += ff[0]
             r1 += ff[1]
             r2 += ff[2]
