@@ -302,60 +302,53 @@ def _motor_colors(motors):
     return {mm: cyc[(mm - 1) % len(cyc)] for mm in motors}
 
 
+_LINE_STYLES = ("-", "--", ":")
+
+
+def _plot_three(ax, t, Y, labels):
+    """Three components against time, told apart by line style."""
+    for k in range(3):
+        ax.plot(t, Y[:, k], label=labels[k], lw=1.4, ls=_LINE_STYLES[k])
+
+
+def _finish(ax, title: str, ylabel: str, **legend):
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(**({"fontsize": 7} | legend))
+    ax.grid(alpha=0.3)
+
+
 def _plot_angles(ax, r: Run, deltas: bool, title: str):
     p = r"$\delta$" if deltas else ""
-    for k in range(3):
-        ax.plot(r.t_s, r.x_rot[:, k], label=p + _ANGLE_LABELS[k], lw=1.4, ls=("-", "--", ":")[k])
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("Tait-Bryan angle [rad]")
-    ax.set_title(title, fontsize=9)
+    _plot_three(ax, r.t_s, r.x_rot[:, 0:3], [p + lab for lab in _ANGLE_LABELS])
     peak = float(np.max(np.abs(r.x_rot[:, 0:3])))
     if peak < 1e-9:  # an equilibrium: show it on the paper's scale, not round-off magnified
         ax.set_ylim(-1.0, 1.0)
         ax.text(0.02, 0.05, f"max |angle| = {peak:.1e} rad (round-off)", transform=ax.transAxes,
                 fontsize=7)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _finish(ax, title, "Tait-Bryan angle [rad]")
 
 
 def _plot_rates(ax, r: Run, title: str):
-    for k in range(3):
-        ax.plot(r.t_s, r.x_rot[:, 3 + k], label=r"$\delta$" + _RATE_LABELS[k], lw=1.4,
-                ls=("-", "--", ":")[k])
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("Euler angle rate [rad/s]")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _plot_three(ax, r.t_s, r.x_rot[:, 3:6], [r"$\delta$" + lab for lab in _RATE_LABELS])
+    _finish(ax, title, "Euler angle rate [rad/s]")
 
 
 def _plot_pos(ax, r: Run, title: str, height: bool = False):
     if height:
-        ax.plot(r.t_s, r.pos_N_m[:, 0], label="north", lw=1.4)
-        ax.plot(r.t_s, r.pos_N_m[:, 1], label="east", lw=1.4, ls="--")
-        ax.plot(r.t_s, -r.pos_N_m[:, 2], label="height (up)", lw=1.4, ls=":")
-        ax.set_ylabel("position [m]")
+        y = r.pos_N_m * np.array([1.0, 1.0, -1.0])
+        _plot_three(ax, r.t_s, y, ["north", "east", "height (up)"])
+        _finish(ax, title, "position [m]")
     else:
-        d = r.pos_N_m - r.pos_N_m[0]
-        for k in range(3):
-            ax.plot(r.t_s, d[:, k], label=r"$\delta$" + _NED_LABELS[k], lw=1.4,
-                    ls=("-", "--", ":")[k])
-        ax.set_ylabel("position change, NED [m]")
-    ax.set_xlabel("time [s]")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+        _plot_three(ax, r.t_s, r.pos_N_m - r.pos_N_m[0],
+                    [r"$\delta$" + lab for lab in _NED_LABELS])
+        _finish(ax, title, "position change, NED [m]")
 
 
 def _plot_vel(ax, r: Run, title: str):
-    for k in range(3):
-        ax.plot(r.t_s, r.vel_N_m_s[:, k], label=r"$\delta v$ " + _NED_LABELS[k], lw=1.4,
-                ls=("-", "--", ":")[k])
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("velocity, NED [m/s]")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _plot_three(ax, r.t_s, r.vel_N_m_s, [r"$\delta v$ " + lab for lab in _NED_LABELS])
+    _finish(ax, title, "velocity, NED [m/s]")
 
 
 def _plot_du(ax, r: Run, title: str, limits: Actuator | None = None, actual: bool = False):
@@ -373,11 +366,7 @@ def _plot_du(ax, r: Run, title: str, limits: Actuator | None = None, actual: boo
             ax.axhline(hi, color=col[mm], lw=0.8, ls=":")
         ax.text(0.02, 0.02, "dotted: what motors can give (omega in [0, omega_max]); "
                 + ("dashed: actual" if actual else ""), transform=ax.transAxes, fontsize=6)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(r"$\delta u = \delta(\omega^2)$ [rpm$^2$]")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=6, ncol=2)
-    ax.grid(alpha=0.3)
+    _finish(ax, title, r"$\delta u = \delta(\omega^2)$ [rpm$^2$]", fontsize=6, ncol=2)
 
 
 def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None,
@@ -395,13 +384,10 @@ def _plot_omega(ax, r: Run, title: str, limits: Actuator | None = None,
         ax.axhline(reference_max_rpm, color="k", lw=0.8, ls=":")
         ax.text(0.98, reference_max_rpm, "airframe omega_max (not applied)", fontsize=6,
                 ha="right", va="bottom", transform=ax.get_yaxis_transform())
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("motor speed [rpm]")
-    ax.set_title(title, fontsize=9)
     # ideal runs leave the top right empty once the transient is over; real ones stay below
     # omega_max, where the middle right is clearer
-    ax.legend(fontsize=6, ncol=3, loc="upper right" if limits is None else "center right")
-    ax.grid(alpha=0.3)
+    _finish(ax, title, "motor speed [rpm]", fontsize=6, ncol=3,
+            loc="upper right" if limits is None else "center right")
 
 
 def _save(fig, path: Path, files: list[Path]):
