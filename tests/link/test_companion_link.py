@@ -53,6 +53,14 @@ def engage(rig):
     return ack
 
 
+def fly_engaged(rig):
+    """Hover at 5 m with the companion connected and the override engaged; the hover command."""
+    fly_to(rig)
+    connect_companion(rig)
+    assert engage(rig).result == M.MAV_RESULT_ACCEPTED
+    return hover_cmd(rig.vehicle)
+
+
 @pytest.fixture
 def rig():
     r = Rig()
@@ -144,11 +152,8 @@ def test_override_moves_motors_only_when_engaged_signed_and_valid(rig):
 
 
 def test_rejected_override_frames_are_counted_by_reason(rig):
-    fly_to(rig)
-    connect_companion(rig)
+    c = fly_engaged(rig)
     v = rig.vehicle
-    assert engage(rig).result == M.MAV_RESULT_ACCEPTED
-    c = hover_cmd(v)
     comp = rig.comp
     cnt = rig.counters("companion")
 
@@ -187,11 +192,8 @@ def test_rejected_override_frames_are_counted_by_reason(rig):
 
 
 def test_replayed_and_old_frames_rejected_and_forged_future_does_not_lock_out(rig):
-    fly_to(rig)
-    connect_companion(rig)
+    c = fly_engaged(rig)
     v = rig.vehicle
-    assert engage(rig).result == M.MAV_RESULT_ACCEPTED
-    c = hover_cmd(v)
     comp = rig.comp
     cnt = rig.counters("companion")
     captured = comp.send(override(v.time_us, c))
@@ -218,20 +220,15 @@ def test_replayed_and_old_frames_rejected_and_forged_future_does_not_lock_out(ri
 
 
 def test_override_from_another_link_is_dropped(rig):
-    fly_to(rig)
-    connect_companion(rig)
-    engage(rig)
-    rig.api.send(override(rig.vehicle.time_us, hover_cmd(rig.vehicle)))
+    c = fly_engaged(rig)
+    rig.api.send(override(rig.vehicle.time_us, c))
     rig.pump()
     assert rig.counters("api")["override_wrong_link"] == 1
 
 
 def test_override_loss_reverts_to_the_autopilot_and_says_so(rig):
-    fly_to(rig)
-    connect_companion(rig)
+    c = fly_engaged(rig)
     v = rig.vehicle
-    engage(rig)
-    c = hover_cmd(v)
     for _ in range(10):
         rig.comp.send(override(v.time_us, c))
         rig.pump(0.005, 1)
@@ -282,11 +279,8 @@ def test_malformed_traffic_is_dropped_and_counted_while_flying(rig):
 
 def test_flood_of_ten_times_nominal_traffic(rig):
     """10 overrides per tick (2500/s) plus junk: the vehicle flies, every drop is counted."""
-    fly_to(rig)
-    connect_companion(rig)
+    c = fly_engaged(rig)
     v = rig.vehicle
-    engage(rig)
-    c = hover_cmd(v)
     cnt = rig.counters("companion")
     n_ticks = 250
     for _ in range(n_ticks):
