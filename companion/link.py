@@ -35,21 +35,29 @@ from hexcore.messages import (
     PathTarget,
     SensorFrame,
 )
+from hexcore.px4 import (
+    COMPANION_COMPID,
+    COMPANION_SYSID,
+    MODE,
+    PLANT_COMPID,
+    PLANT_SYSID,
+    px4_mode_from_custom,
+)
 
 from .mavwire import FrameChecker, make_decoder, make_encoder, mavlink
 
 M = mavlink
-PLANT_SYSID, PLANT_COMPID = 1, 1
-SYSID, COMPID = 1, M.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
 
 STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, "link-lost": 4}
 CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
 STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
                   "partial": 5, "lqr-yaw-held": 6}
 
-# PX4 custom modes → PathTarget.kind (main, sub)
-_KINDS = {(4, 2): "takeoff", (4, 3): "hold", (4, 4): "mission", (4, 5): "rtl", (4, 6): "land",
-          (3, 0): "position", (6, 0): "velocity"}
+# PX4 custom modes → PathTarget.kind
+_KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
+          MODE.AUTO_RTL: "rtl", MODE.AUTO_LAND: "land", MODE.POSCTL: "position",
+          MODE.OFFBOARD: "velocity"}
 
 
 def parse_connect(spec: str) -> tuple[str, tuple[str, int]]:
@@ -111,8 +119,7 @@ class FrameDecoder:
             elif t == "HEARTBEAT":
                 if m.get_srcSystem() == PLANT_SYSID and m.get_srcComponent() == PLANT_COMPID:
                     self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-                    cm = int(m.custom_mode)
-                    main, sub = (cm >> 16) & 0xFF, (cm >> 24) & 0xFF
+                    main, sub = px4_mode_from_custom(m.custom_mode)
                     self.kind = _KINDS.get((main, sub), _KINDS.get((main, 0), "hold"))
             elif t == "HOME_POSITION":
                 self.home = Home(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)

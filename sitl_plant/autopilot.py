@@ -23,6 +23,7 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.frames import LocalProjection
 from hexcore.messages import MOTOR_STOP, PathTarget
+from hexcore.px4 import MODE, MODE_NAMES, PX4_MAIN
 
 from .controller import CascadeController, Estimate, Setpoint
 from .params import ParamStore
@@ -63,31 +64,7 @@ class MAV_CMD:  # noqa: N801 - mission commands this autopilot flies
     DO_CHANGE_SPEED = 178
 
 
-class MODE:
-    """PX4 custom modes as (main, sub)."""
-
-    MANUAL = (1, 0)
-    ALTCTL = (2, 0)
-    POSCTL = (3, 0)
-    ORBIT = (3, 1)
-    AUTO_READY = (4, 1)
-    AUTO_TAKEOFF = (4, 2)
-    AUTO_LOITER = (4, 3)
-    AUTO_MISSION = (4, 4)
-    AUTO_RTL = (4, 5)
-    AUTO_LAND = (4, 6)
-    ACRO = (5, 0)
-    OFFBOARD = (6, 0)
-    STABILIZED = (7, 0)
-
-
-MODE_NAMES = {
-    MODE.MANUAL: "MANUAL", MODE.ALTCTL: "ALTCTL", MODE.POSCTL: "POSCTL", MODE.ORBIT: "ORBIT",
-    MODE.AUTO_READY: "AUTO_READY", MODE.AUTO_TAKEOFF: "AUTO_TAKEOFF",
-    MODE.AUTO_LOITER: "AUTO_LOITER", MODE.AUTO_MISSION: "AUTO_MISSION",
-    MODE.AUTO_RTL: "AUTO_RTL", MODE.AUTO_LAND: "AUTO_LAND", MODE.ACRO: "ACRO",
-    MODE.OFFBOARD: "OFFBOARD", MODE.STABILIZED: "STABILIZED",
-}
+_NON_AUTO_MAIN = frozenset(PX4_MAIN.values()) - {PX4_MAIN["AUTO"]}
 _STICK_MODES = (MODE.MANUAL, MODE.ALTCTL, MODE.ACRO, MODE.STABILIZED)
 
 # MAVLink frames accepted in mission items
@@ -699,7 +676,7 @@ class Autopilot:
     # ------------------------------------------------------------------ modes
     def set_mode(self, main: int, sub: int = 0) -> CommandResult:
         mode = (int(main), int(sub))
-        if mode[0] in (3, 6, 1, 2, 5, 7) and mode != MODE.ORBIT:
+        if mode[0] in _NON_AUTO_MAIN and mode != MODE.ORBIT:
             mode = (mode[0], 0)  # sub-mode only meaningful for AUTO (and POSCTL orbit)
         if mode == self.mode and mode not in (MODE.AUTO_MISSION,):
             return _ok("already in that mode")
