@@ -1,6 +1,6 @@
 """``hexftc sim``: headless, in-process runs of the plant with its nominal autopilot.
 
-    hexftc sim --scenario hover|failure|circle --duration S [--fail MOTOR@T] \\
+    hexftc sim --scenario hover|failure|circle --duration S [--fail MOTOR@T[:KIND[:EFF]]] \\
                [--wind MEAN[,DIR]] [--turbulence] [--gust] [--seed N] [--json]
 
 Scenarios (simulation time starts on the ground, disarmed):
@@ -38,10 +38,10 @@ def configure(name: str, parser) -> None:
                         help=f"one of {', '.join(SCENARIOS)} (default hover)")
     parser.add_argument("--duration", type=float, default=30.0, metavar="S",
                         help="simulated seconds from the ground (default 30)")
-    parser.add_argument("--fail", action="append", default=[], metavar="MOTOR@T",
-                        help="complete failure of MOTOR (1-based) at T s; repeatable")
+    parser.add_argument("--fail", action="append", default=[], metavar="MOTOR@T[:KIND[:EFF]]",
+                        help="failure of MOTOR (1-based) at T s, as for hexftc plant; repeatable")
     parser.add_argument("--fail-kind", default="off", choices=("off", "partial", "stuck"),
-                        help="kind of the --fail faults (default off)")
+                        help="kind of the --fail faults that do not name one (default off)")
     parser.add_argument("--effectiveness", type=float, default=0.5,
                         help="thrust factor of a partial failure (default 0.5)")
     parser.add_argument("--wind", default=None, metavar="MEAN[,DIR]",
@@ -62,20 +62,11 @@ def configure(name: str, parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _parse_fail(specs, kind: str, eff: float, scenario: str):
+def _parse_fail(specs, af, kind: str, eff: float, scenario: str):
     from sitl_plant.config import FaultSpec
+    from sitl_plant.link.cli import parse_fail
 
-    out = []
-    for s in specs:
-        motor, sep, at = s.partition("@")
-        if not sep:
-            raise ConfigError(f"--fail {s!r}: expected MOTOR@T, e.g. 1@15")
-        try:
-            m = int(motor)
-            t = float(at)
-        except ValueError:
-            raise ConfigError(f"--fail {s!r}: MOTOR must be an integer and T a number") from None
-        out.append(FaultSpec(motor=m, at_s=t, kind=kind, effectiveness=eff))
+    out = [parse_fail(s, af, kind, eff) for s in specs]
     if scenario == "failure" and not out:
         out.append(FaultSpec(motor=1, at_s=15.0, kind=kind, effectiveness=eff))
     return tuple(out)
@@ -111,9 +102,7 @@ def build(args):
     if not (math.isfinite(args.duration) and 0 < args.duration <= 36000):
         raise ConfigError(f"--duration must be in (0, 36000] s (got {args.duration})")
     af = load_airframe(args.airframe)
-    faults = _parse_fail(args.fail, args.fail_kind, args.effectiveness, args.scenario)
-    for f in faults:
-        af.check_motor_numbers([f.motor], "--fail motor")
+    faults = _parse_fail(args.fail, af, args.fail_kind, args.effectiveness, args.scenario)
     cfg = PlantConfig(wind=_parse_wind(args.wind, args.turbulence, args.gust),
                       disturbance=args.disturbance, faults=faults,
                       sensor_noise=not args.no_noise,

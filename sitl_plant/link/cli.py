@@ -138,22 +138,24 @@ def parse_wind(text: str):
     return WindConfig(**kw)
 
 
-def parse_fail(text: str, n_motors: int):
+def parse_fail(text: str, af, kind: str = "off", effectiveness: float = 0.5):
+    """``MOTOR@T[:KIND[:EFF]]`` for airframe ``af``; KIND and EFF default to the arguments."""
     from sitl_plant.config import FAULT_KINDS, FaultSpec
 
     s = str(text).strip()
     if "@" not in s:
         raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]], e.g. 1@20 (got {text!r})")
     motor_s, rest = s.split("@", 1)
-    motor = int(_num(motor_s, "--fail motor", 1, n_motors, integer=True))
+    motor = int(_num(motor_s, "--fail motor", 1, integer=True))
+    af.check_motor_numbers([motor], "--fail motor")
     parts = rest.split(":")
     if not 1 <= len(parts) <= 3:
         raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]] (got {text!r})")
     at = _num(parts[0], "--fail time", 0)
-    kind = parts[1].strip() if len(parts) > 1 else "off"
+    kind = parts[1].strip() if len(parts) > 1 else kind
     if kind not in FAULT_KINDS:
         raise ConfigError(f"--fail: kind {kind!r} unknown (known: {', '.join(FAULT_KINDS)})")
-    eff = _num(parts[2], "--fail effectiveness", 0, 1) if len(parts) > 2 else 0.5
+    eff = _num(parts[2], "--fail effectiveness", 0, 1) if len(parts) > 2 else effectiveness
     return FaultSpec(motor=motor, at_s=at, kind=kind, effectiveness=eff)
 
 
@@ -189,7 +191,7 @@ def build(args):
     if args.wind is not None:
         kw["wind"] = parse_wind(args.wind)
     if args.fail:
-        kw["faults"] = tuple(parse_fail(f, af.n_rotors) for f in args.fail)
+        kw["faults"] = tuple(parse_fail(f, af) for f in args.fail)
     if args.initial_altitude is not None:
         kw["initial_altitude_m"] = _num(args.initial_altitude, "--initial-altitude", 0, 10000)
     pcfg = PlantConfig(**kw)
