@@ -15,29 +15,18 @@ import sys
 
 import numpy as np
 
-from hexcore.errors import ConfigError
+from hexcore.errors import ConfigError, parse_number
 
 __all__ = ["configure", "run"]
 
 
 # --------------------------------------------------------------------------- parsing helpers
 def _parse_float(text, what: str) -> float | None:
-    if text is None:
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise ConfigError(f"{what}: not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise ConfigError(f"{what}: must be finite (got {text})")
-    return v
+    return None if text is None else parse_number(text, what)
 
 
 def _parse_positive(text, what: str) -> float | None:
-    v = _parse_float(text, what)
-    if v is not None and v <= 0:
-        raise ConfigError(f"{what}: must be > 0 (got {text})")
-    return v
+    return None if text is None else parse_number(text, what, 0.0, lo_open=True)
 
 
 def _parse_motor_list(text, what: str = "--failed") -> list[int]:

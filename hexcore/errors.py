@@ -11,3 +11,33 @@ class AirframeError(HexftcError, ValueError):
 
 class ConfigError(HexftcError, ValueError):
     """A command-line option or configuration value is invalid."""
+
+
+def check_number(what: str, v, lo: float | None = None, hi: float | None = None, *,
+                 lo_open: bool = False) -> float:
+    """``v`` as a float if it is a finite real number in range, else a :class:`ConfigError`
+    naming ``what`` (``lo_open``: ``v`` must be strictly greater than ``lo``)."""
+    import math
+
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{what}: must be a number (got {v!r})")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{what}: must be finite (got {v})")
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise ConfigError(f"{what}: must be {'>' if lo_open else '>='} {lo:g} (got {v:g})")
+    if hi is not None and v > hi:
+        raise ConfigError(f"{what}: must be <= {hi:g} (got {v:g})")
+    return v
+
+
+def parse_number(text, what: str, lo: float | None = None, hi: float | None = None, *,
+                 lo_open: bool = False, integer: bool = False):
+    """A command-line value: the number ``text`` spells, checked as :func:`check_number`."""
+    try:
+        v = int(text) if integer else float(text)
+    except (TypeError, ValueError):
+        kind = "an integer" if integer else "a number"
+        raise ConfigError(f"{what}: {text!r} is not {kind}") from None
+    v = check_number(what, v, lo, hi, lo_open=lo_open)
+    return int(v) if integer else v

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from hexcore.errors import ConfigError
+from hexcore.errors import ConfigError, check_number
 
 __all__ = [
     "WindConfig",
@@ -35,20 +35,6 @@ FAULT_KINDS = ("off", "partial", "stuck")
 SEED003_DT_S = 0.01
 
 
-def _finite(name: str, v, lo: float | None = None, hi: float | None = None,
-            lo_open: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{name}: must be a number (got {v!r})")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ConfigError(f"{name}: must be finite (got {v})")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise ConfigError(f"{name}: must be {'>' if lo_open else '>='} {lo} (got {v})")
-    if hi is not None and v > hi:
-        raise ConfigError(f"{name}: must be <= {hi} (got {v})")
-    return v
-
-
 def seed003_turbulence_sigma(K: float, tau_s: float, dt_s: float = SEED003_DT_S) -> float:
     """Stationary 1-sigma of seed 003's turbulence (eqs. 36-37) as the paper integrates it.
 
@@ -60,8 +46,8 @@ def seed003_turbulence_sigma(K: float, tau_s: float, dt_s: float = SEED003_DT_S)
     whose stationary variance is ``(bΔT)² / (1 - (1 - aΔT)²)``. That is the reading used
     here: K = 100, τ = 10 s give σ ≈ 2.24 m/s, the gusty-but-flyable level of its Fig. 7.
     """
-    K = _finite("turbulence K", K, 0.0)
-    tau_s = _finite("turbulence tau_s", tau_s, 0.0, lo_open=True)
+    K = check_number("turbulence K", K, 0.0)
+    tau_s = check_number("turbulence tau_s", tau_s, 0.0, lo_open=True)
     a = 1.0 / tau_s
     b = K / tau_s
     phi = 1.0 - a * dt_s
@@ -86,13 +72,13 @@ class GustConfig:
     direction_deg: float | None = None  # None -> random horizontal direction
 
     def __post_init__(self):
-        _finite("gust.start_s", self.start_s, 0.0)
+        check_number("gust.start_s", self.start_s, 0.0)
         if self.amplitude_m_s is not None:
-            _finite("gust.amplitude_m_s", self.amplitude_m_s, 0.0, 100.0)
+            check_number("gust.amplitude_m_s", self.amplitude_m_s, 0.0, 100.0)
         if self.duration_s is not None:
-            _finite("gust.duration_s", self.duration_s, 0.0, 3600.0, lo_open=True)
+            check_number("gust.duration_s", self.duration_s, 0.0, 3600.0, lo_open=True)
         if self.direction_deg is not None:
-            _finite("gust.direction_deg", self.direction_deg, -360.0, 360.0)
+            check_number("gust.direction_deg", self.direction_deg, -360.0, 360.0)
 
 
 @dataclass(frozen=True)
@@ -118,13 +104,13 @@ class WindConfig:
     application_point_tau_s: float = 20.0
 
     def __post_init__(self):
-        _finite("wind.mean_speed_m_s", self.mean_speed_m_s, 0.0, 60.0)
-        _finite("wind.from_direction_deg", self.from_direction_deg, -360.0, 360.0)
-        _finite("wind.vertical_m_s", self.vertical_m_s, -20.0, 20.0)
-        _finite("wind.turbulence_sigma_m_s", self.turbulence_sigma_m_s, 0.0, 30.0)
-        _finite("wind.turbulence_tau_s", self.turbulence_tau_s, 0.0, 3600.0, lo_open=True)
-        _finite("wind.application_point_sigma_m", self.application_point_sigma_m, 0.0, 5.0)
-        _finite("wind.application_point_tau_s", self.application_point_tau_s, 0.0, 3600.0,
+        check_number("wind.mean_speed_m_s", self.mean_speed_m_s, 0.0, 60.0)
+        check_number("wind.from_direction_deg", self.from_direction_deg, -360.0, 360.0)
+        check_number("wind.vertical_m_s", self.vertical_m_s, -20.0, 20.0)
+        check_number("wind.turbulence_sigma_m_s", self.turbulence_sigma_m_s, 0.0, 30.0)
+        check_number("wind.turbulence_tau_s", self.turbulence_tau_s, 0.0, 3600.0, lo_open=True)
+        check_number("wind.application_point_sigma_m", self.application_point_sigma_m, 0.0, 5.0)
+        check_number("wind.application_point_tau_s", self.application_point_tau_s, 0.0, 3600.0,
                 lo_open=True)
         if self.gust is not None and not isinstance(self.gust, GustConfig):
             raise ConfigError("wind.gust: must be a GustConfig or None")
@@ -173,10 +159,10 @@ class FaultSpec:
     def __post_init__(self):
         if isinstance(self.motor, bool) or not isinstance(self.motor, int) or self.motor < 1:
             raise ConfigError(f"fault motor: must be a motor number >= 1 (got {self.motor!r})")
-        _finite("fault at_s", self.at_s, 0.0)
+        check_number("fault at_s", self.at_s, 0.0)
         if self.kind not in FAULT_KINDS:
             raise ConfigError(f"fault kind: {self.kind!r} unknown (known: {', '.join(FAULT_KINDS)})")
-        _finite("fault effectiveness", self.effectiveness, 0.0, 1.0)
+        check_number("fault effectiveness", self.effectiveness, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -201,9 +187,9 @@ class EstimateNoise:
 
     def __post_init__(self):
         for k in ("pos_horizontal_m", "pos_vertical_m", "vel_m_s", "tilt_rad", "yaw_rad"):
-            _finite(f"estimate.{k}", getattr(self, k), 0.0, 10.0)
+            check_number(f"estimate.{k}", getattr(self, k), 0.0, 10.0)
         for k in ("pos_tau_s", "vel_tau_s", "att_tau_s"):
-            _finite(f"estimate.{k}", getattr(self, k), 0.0, 3600.0, lo_open=True)
+            check_number(f"estimate.{k}", getattr(self, k), 0.0, 3600.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -238,8 +224,8 @@ class PlantConfig:
     initial_yaw_deg: float = 0.0
 
     def __post_init__(self):
-        _finite("physics_rate_hz", self.physics_rate_hz, 10.0, 100000.0)
-        _finite("control_rate_hz", self.control_rate_hz, 1.0, 10000.0)
+        check_number("physics_rate_hz", self.physics_rate_hz, 10.0, 100000.0)
+        check_number("control_rate_hz", self.control_rate_hz, 1.0, 10000.0)
         ratio = self.physics_rate_hz / self.control_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError(
@@ -248,34 +234,34 @@ class PlantConfig:
         dt_us = 1e6 / self.physics_rate_hz
         if abs(dt_us - round(dt_us)) > 1e-6:
             raise ConfigError(f"physics_rate_hz: step must be a whole number of µs (got {dt_us} µs)")
-        if not -90 <= _finite("home_lat_deg", self.home_lat_deg) <= 90:
+        if not -90 <= check_number("home_lat_deg", self.home_lat_deg) <= 90:
             raise ConfigError(f"home_lat_deg: must be in [-90, 90] (got {self.home_lat_deg})")
-        if not -180 <= _finite("home_lon_deg", self.home_lon_deg) <= 180:
+        if not -180 <= check_number("home_lon_deg", self.home_lon_deg) <= 180:
             raise ConfigError(f"home_lon_deg: must be in [-180, 180] (got {self.home_lon_deg})")
-        _finite("home_alt_m", self.home_alt_m, -500.0, 9000.0)
+        check_number("home_alt_m", self.home_alt_m, -500.0, 9000.0)
         if not isinstance(self.wind, WindConfig):
             raise ConfigError("wind: must be a WindConfig")
         if self.disturbance not in DISTURBANCE_PROFILES:
             raise ConfigError(f"disturbance: {self.disturbance!r} unknown "
                               f"(known: {', '.join(DISTURBANCE_PROFILES)})")
-        _finite("disturbance_scale", self.disturbance_scale, 0.0, 100.0)
+        check_number("disturbance_scale", self.disturbance_scale, 0.0, 100.0)
         for f in self.faults:
             if not isinstance(f, FaultSpec):
                 raise ConfigError(f"faults: expected FaultSpec items (got {f!r})")
         for span in self.gps_outages_s:
             if len(span) != 2:
                 raise ConfigError(f"gps_outages_s: expected (start, end) pairs (got {span!r})")
-            a = _finite("gps outage start", span[0], 0.0)
-            b = _finite("gps outage end", span[1], 0.0)
+            a = check_number("gps outage start", span[0], 0.0)
+            b = check_number("gps outage end", span[1], 0.0)
             if b <= a:
                 raise ConfigError(f"gps outage: end {b} must be after start {a}")
-        _finite("crash_speed_m_s", self.crash_speed_m_s, 0.0, 100.0, lo_open=True)
-        _finite("crash_tilt_deg", self.crash_tilt_deg, 10.0, 180.0)
-        _finite("touchdown_tilt_max_deg", self.touchdown_tilt_max_deg, 1.0, 180.0)
+        check_number("crash_speed_m_s", self.crash_speed_m_s, 0.0, 100.0, lo_open=True)
+        check_number("crash_tilt_deg", self.crash_tilt_deg, 10.0, 180.0)
+        check_number("touchdown_tilt_max_deg", self.touchdown_tilt_max_deg, 1.0, 180.0)
         if not isinstance(self.estimate, EstimateNoise):
             raise ConfigError("estimate: must be an EstimateNoise")
-        _finite("initial_altitude_m", self.initial_altitude_m, 0.0, 10000.0)
-        _finite("initial_yaw_deg", self.initial_yaw_deg, -360.0, 360.0)
+        check_number("initial_altitude_m", self.initial_altitude_m, 0.0, 10000.0)
+        check_number("initial_yaw_deg", self.initial_yaw_deg, -360.0, 360.0)
 
     @property
     def physics_dt_us(self) -> int:

@@ -13,11 +13,10 @@ one-line :class:`hexcore.errors.ConfigError` and exit status 2.
 from __future__ import annotations
 
 import json
-import math
 import signal
 import sys
 
-from hexcore.errors import ConfigError
+from hexcore.errors import ConfigError, parse_number
 
 __all__ = ["configure", "run", "parse_wind", "parse_fail", "parse_home"]
 
@@ -84,33 +83,17 @@ def configure(name: str, parser) -> None:
 
 
 # --------------------------------------------------------------------------- parsing
-def _num(text, what: str, lo: float | None = None, hi: float | None = None,
-         integer: bool = False) -> float:
-    try:
-        v = int(text) if integer else float(text)
-    except (TypeError, ValueError):
-        kind = "an integer" if integer else "a number"
-        raise ConfigError(f"{what}: {text!r} is not {kind}") from None
-    if not math.isfinite(v):
-        raise ConfigError(f"{what}: must be finite (got {text})")
-    if lo is not None and v < lo:
-        raise ConfigError(f"{what}: must be >= {lo:g} (got {text})")
-    if hi is not None and v > hi:
-        raise ConfigError(f"{what}: must be <= {hi:g} (got {text})")
-    return v
-
-
 def _port(text, what: str) -> int:
-    return int(_num(text, what, 0, 65535, integer=True))
+    return int(parse_number(text, what, 0, 65535, integer=True))
 
 
 def parse_home(text: str):
     parts = [p.strip() for p in str(text).split(",")]
     if len(parts) != 3:
         raise ConfigError(f"--home: expected LAT,LON,ALT (got {text!r})")
-    lat = _num(parts[0], "--home latitude", -90, 90)
-    lon = _num(parts[1], "--home longitude", -180, 180)
-    alt = _num(parts[2], "--home altitude", -500, 9000)
+    lat = parse_number(parts[0], "--home latitude", -90, 90)
+    lon = parse_number(parts[1], "--home longitude", -180, 180)
+    alt = parse_number(parts[2], "--home altitude", -500, 9000)
     return lat, lon, alt
 
 
@@ -122,19 +105,19 @@ def parse_wind(text: str):
         parts = [p.strip() for p in s.split(":", 1)[1].split(",")]
         if not 1 <= len(parts) <= 2:
             raise ConfigError(f"--wind: expected seed003:SPEED[,FROM_DEG] (got {text!r})")
-        speed = _num(parts[0], "--wind speed", 0, 60)
-        frm = _num(parts[1], "--wind direction", -360, 360) if len(parts) > 1 else 0.0
+        speed = parse_number(parts[0], "--wind speed", 0, 60)
+        frm = parse_number(parts[1], "--wind direction", -360, 360) if len(parts) > 1 else 0.0
         return WindConfig.seed003(speed, frm)
     parts = [p.strip() for p in s.split(",")]
     if not 1 <= len(parts) <= 4:
         raise ConfigError(f"--wind: expected SPEED[,FROM_DEG[,TURB_SIGMA[,TAU_S]]] (got {text!r})")
-    kw = {"mean_speed_m_s": _num(parts[0], "--wind speed", 0, 60)}
+    kw = {"mean_speed_m_s": parse_number(parts[0], "--wind speed", 0, 60)}
     if len(parts) > 1:
-        kw["from_direction_deg"] = _num(parts[1], "--wind direction", -360, 360)
+        kw["from_direction_deg"] = parse_number(parts[1], "--wind direction", -360, 360)
     if len(parts) > 2:
-        kw["turbulence_sigma_m_s"] = _num(parts[2], "--wind turbulence sigma", 0, 30)
+        kw["turbulence_sigma_m_s"] = parse_number(parts[2], "--wind turbulence sigma", 0, 30)
     if len(parts) > 3:
-        kw["turbulence_tau_s"] = _num(parts[3], "--wind turbulence tau", 1e-3, 3600)
+        kw["turbulence_tau_s"] = parse_number(parts[3], "--wind turbulence tau", 1e-3, 3600)
     return WindConfig(**kw)
 
 
@@ -146,16 +129,16 @@ def parse_fail(text: str, af, kind: str = "off", effectiveness: float = 0.5):
     if "@" not in s:
         raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]], e.g. 1@20 (got {text!r})")
     motor_s, rest = s.split("@", 1)
-    motor = int(_num(motor_s, "--fail motor", 1, integer=True))
+    motor = int(parse_number(motor_s, "--fail motor", 1, integer=True))
     af.check_motor_numbers([motor], "--fail motor")
     parts = rest.split(":")
     if not 1 <= len(parts) <= 3:
         raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]] (got {text!r})")
-    at = _num(parts[0], "--fail time", 0)
+    at = parse_number(parts[0], "--fail time", 0)
     kind = parts[1].strip() if len(parts) > 1 else kind
     if kind not in FAULT_KINDS:
         raise ConfigError(f"--fail: kind {kind!r} unknown (known: {', '.join(FAULT_KINDS)})")
-    eff = _num(parts[2], "--fail effectiveness", 0, 1) if len(parts) > 2 else effectiveness
+    eff = parse_number(parts[2], "--fail effectiveness", 0, 1) if len(parts) > 2 else effectiveness
     return FaultSpec(motor=motor, at_s=at, kind=kind, effectiveness=eff)
 
 
@@ -166,7 +149,7 @@ def _apply_params(store, items: list[str]) -> None:
         name, val = (x.strip() for x in item.split("=", 1))
         if name not in store:
             raise ConfigError(f"--param: unknown parameter {name!r}")
-        v = _num(val, f"--param {name}")
+        v = parse_number(val, f"--param {name}")
         try:
             store.set(name, int(v) if store.type_of(name) == "INT32" and v == int(v) else v)
         except ValueError as e:
@@ -184,7 +167,7 @@ def build(args):
     from sitl_plant.vehicle import Vehicle
 
     af = load_airframe(args.airframe)
-    seed = int(_num(args.seed, "--seed", 0, 2**63 - 1, integer=True))
+    seed = int(parse_number(args.seed, "--seed", 0, 2**63 - 1, integer=True))
     kw = {}
     if args.home is not None:
         kw["home_lat_deg"], kw["home_lon_deg"], kw["home_alt_m"] = parse_home(args.home)
@@ -193,12 +176,12 @@ def build(args):
     if args.fail:
         kw["faults"] = tuple(parse_fail(f, af) for f in args.fail)
     if args.initial_altitude is not None:
-        kw["initial_altitude_m"] = _num(args.initial_altitude, "--initial-altitude", 0, 10000)
+        kw["initial_altitude_m"] = parse_number(args.initial_altitude, "--initial-altitude", 0, 10000)
     pcfg = PlantConfig(**kw)
-    speed = _num(args.speed_factor, "--speed-factor", 0, 1000)
-    lockstep_timeout = _num(args.lockstep_timeout, "--lockstep-timeout", 0.001, 60)
-    duration = _num(args.duration, "--duration", 0) if args.duration is not None else None
-    link_id = int(_num(args.companion_link_id, "--companion-link-id", 0, 255, integer=True))
+    speed = parse_number(args.speed_factor, "--speed-factor", 0, 1000)
+    lockstep_timeout = parse_number(args.lockstep_timeout, "--lockstep-timeout", 0.001, 60)
+    duration = parse_number(args.duration, "--duration", 0) if args.duration is not None else None
+    link_id = int(parse_number(args.companion_link_id, "--companion-link-id", 0, 255, integer=True))
     key = load_key(args.signing_key) if args.signing_key is not None else None
     # no key and no --no-signing: no companion link at all (never accept unsigned overrides
     # by default); the ready line says how to turn it on
@@ -222,7 +205,7 @@ def build(args):
     vehicle = Vehicle(af, pcfg, seed=seed)
     _apply_params(vehicle.params, args.param)
     if args.companion_timeout is not None:
-        t = _num(args.companion_timeout, "--companion-timeout", 0)
+        t = parse_number(args.companion_timeout, "--companion-timeout", 0)
         _apply_params(vehicle.params, [f"COM_OVR_LOSS_T={t}"])
     return vehicle, af, cfg
 
