@@ -130,40 +130,60 @@ class RawFrame:
         return strip_signature(self.buf) if self.signed else self.buf
 
 
-def _checked_frame_end(data: bytes, i: int) -> int:
-    """End of a complete, CRC-valid frame with known flags starting at ``i``, else -1."""
+def _frame_at(data: bytes, i: int) -> tuple[str | None, int]:
+    """Check the frame whose start marker is at ``i``.
+
+    Returns ``(None, end)`` for a sound frame, else ``(reason, end)`` with the counter key of
+    what is wrong and the end the header claims (-1 when the header itself is cut short).
+    """
     n = len(data)
     if data[i] == MAGIC_V2:
-        if i + HEADER_V2 > n or data[i + 2] & ~IFLAG_SIGNED:
-            return -1
+        if i + HEADER_V2 > n:
+            return "truncated", -1
+        incompat = data[i + 2]
         msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
         body_end = i + HEADER_V2 + data[i + 1]
-        end = body_end + 2 + (SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0)
-    elif data[i] == MAGIC_V1:
+        end = body_end + 2 + (SIGNATURE_LEN if incompat & IFLAG_SIGNED else 0)
+    else:
         if i + HEADER_V1 > n:
-            return -1
+            return "truncated", -1
+        incompat = 0
         msgid = data[i + 5]
         body_end = i + HEADER_V1 + data[i + 1]
         end = body_end + 2
-    else:
-        return -1
+    if end > n:
+        return "truncated", end
+    if incompat & ~IFLAG_SIGNED:
+        return "bad_flags", end
     extra = _CRC_EXTRA.get(msgid)
-    if extra is None or end > n:
-        return -1
+    if extra is None:
+        return "unknown_id", end
     crc_rx = data[body_end] | (data[body_end + 1] << 8)
-    return end if crc_of(memoryview(data)[i + 1 : body_end], extra) == crc_rx else -1
+    if crc_of(memoryview(data)[i + 1 : body_end], extra) != crc_rx:
+        return "bad_crc", end
+    return None, end
+
+
+def _raw_frame(data: bytes, i: int, end: int) -> RawFrame:
+    """The checked frame ``data[i:end]`` with its header fields."""
+    if data[i] == MAGIC_V2:
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        return RawFrame(bytes(data[i:end]), msgid, data[i + 5], data[i + 6], data[i + 4], True,
+                        bool(data[i + 2] & IFLAG_SIGNED))
+    return RawFrame(bytes(data[i:end]), data[i + 5], data[i + 3], data[i + 4], data[i + 2],
+                    False, False)
 
 
 def _resume_after_unchecked(data: bytes, start: int, end: int) -> int:
     """Where to go on after a frame at ``start`` whose CRC could not be checked.
 
     Its claimed length proves nothing: it may be a false start marker inside a corrupted
-    frame. If a checked frame begins inside the claimed span, resume there (the unchecked
+    frame. If a sound frame begins inside the claimed span, resume there (the unchecked
     one was a false start); otherwise skip the span whole.
     """
     j = _next_magic(data, start + 1)
     while 0 <= j < end:
-        if _checked_frame_end(data, j) >= 0:
+        if _frame_at(data, j)[0] is None:
             return j
         j = _next_magic(data, j + 1)
     return end
@@ -179,77 +199,33 @@ def split_frames(data: bytes, counters: Counter | None = None) -> list[RawFrame]
     out: list[RawFrame] = []
     n = len(data)
     i = 0
-    mv = memoryview(data)
     while i < n:
         magic = data[i]
         if magic != MAGIC_V2 and magic != MAGIC_V1:
-            j = i + 1
-            while j < n and data[j] != MAGIC_V2 and data[j] != MAGIC_V1:
-                j += 1
-            if counters is not None:
-                counters["garbage"] += 1
+            j = _next_magic(data, i + 1)
+            _count(counters, "garbage")
+            if j < 0:
+                break
             i = j
             continue
-        if magic == MAGIC_V2:
-            if i + HEADER_V2 > n:
-                _count(counters, "truncated")
-                break
-            plen = data[i + 1]
-            incompat = data[i + 2]
-            seq = data[i + 4]
-            sysid = data[i + 5]
-            compid = data[i + 6]
-            msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
-            signed = bool(incompat & IFLAG_SIGNED)
-            end = i + HEADER_V2 + plen + 2 + (SIGNATURE_LEN if signed else 0)
-            body_end = i + HEADER_V2 + plen
-            v2 = True
+        problem, end = _frame_at(data, i)
+        if problem is None:
+            out.append(_raw_frame(data, i, end))
+            _count(counters, "frames_ok")
+            i = end
+            continue
+        _count(counters, problem)
+        if end < 0:  # the header itself is cut short: nothing more in this datagram
+            break
+        if problem in ("bad_flags", "unknown_id"):
+            # a frame we cannot CRC-check must not swallow a good frame its length runs over
+            i = _resume_after_unchecked(data, i, end)
         else:
-            if i + HEADER_V1 > n:
-                _count(counters, "truncated")
+            # a bad checksum, or a frame cut short that may be a false start inside garbage:
+            # look for the next marker from the next byte
+            i = _next_magic(data, i + 1)
+            if i < 0:
                 break
-            plen = data[i + 1]
-            incompat = 0
-            seq = data[i + 2]
-            sysid = data[i + 3]
-            compid = data[i + 4]
-            msgid = data[i + 5]
-            signed = False
-            body_end = i + HEADER_V1 + plen
-            end = body_end + 2
-            v2 = False
-        if end > n:
-            # Either a frame cut short, or a false start marker inside garbage: look for a
-            # later marker before giving up on the rest of the datagram.
-            nxt = _next_magic(data, i + 1)
-            _count(counters, "truncated")
-            if nxt < 0:
-                break
-            i = nxt
-            continue
-        # A frame we cannot CRC-check (unknown flags or message id) must not swallow a
-        # good frame that its claimed length runs over.
-        if incompat & ~IFLAG_SIGNED:
-            _count(counters, "bad_flags")
-            i = _resume_after_unchecked(data, i, end)
-            continue
-        extra = _CRC_EXTRA.get(msgid)
-        if extra is None:
-            _count(counters, "unknown_id")
-            i = _resume_after_unchecked(data, i, end)
-            continue
-        crc_rx = data[body_end] | (data[body_end + 1] << 8)
-        if crc_of(mv[i + 1 : body_end], extra) != crc_rx:
-            _count(counters, "bad_crc")
-            nxt = _next_magic(data, i + 1)
-            if nxt < 0:
-                break
-            i = nxt
-            continue
-        out.append(RawFrame(bytes(mv[i:end]), msgid, sysid, compid, seq, v2, signed))
-        if counters is not None:
-            counters["frames_ok"] += 1
-        i = end
     return out
 
 
