@@ -57,7 +57,7 @@ STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper":
 # PX4 custom modes → PathTarget.kind
 _KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
           MODE.AUTO_RTL: "rtl", MODE.AUTO_LAND: "land", MODE.POSCTL: "position",
-          MODE.OFFBOARD: "velocity"}
+          MODE.OFFBOARD: "velocity", MODE.AUTO_FOLLOW_TARGET: "position"}
 
 
 def parse_connect(spec: str) -> tuple[str, tuple[str, int]]:

@@ -26,6 +26,7 @@ from hexcore.messages import MOTOR_STOP, PathTarget
 from hexcore.px4 import MODE, MODE_NAMES, PX4_MAIN
 
 from .controller import ATTITUDE, CASCADE, RATES, CascadeController, Estimate, Setpoint
+from .follow_target import FollowConfig, FollowTarget, TargetEstimate
 from .geofence import Geofence
 from .params import ParamStore
 from .trajectory import Brake, Descent, Hold, Orbit, Segment, YawRamp
@@ -210,6 +211,9 @@ class Autopilot:
         self._ob_sp = None
         self._ob_time = -math.inf
         self._ob_yaw_hold = NAN
+        # follow target: the target estimate runs whatever the mode (as PX4's estimator)
+        self.follow_target_est = TargetEstimate()
+        self._follow_lost_said = False
         # RTL / takeoff phases
         self._rtl_phase = None
         self._rtl_dest = (0.0, 0.0, 0.0)
@@ -685,6 +689,39 @@ class Autopilot:
         # 0/1/2 (position/altitude/manual) need sticks; without RC PX4 falls back to Hold
         self.hold()
 
+    # ------------------------------------------------------------------ follow target
+    def follow_target_update(self, pos_N_m, vel_N_m_s=None) -> None:
+        """One FOLLOW_TARGET (local NED position, velocity if the sender knows it)."""
+        self.follow_target_est.update(self.t, pos_N_m, vel_N_m_s, self._p("FLW_TGT_RS"))
+
+    def start_follow_target(self) -> CommandResult:
+        """AUTO_FOLLOW_TARGET: fly FLW_TGT_DST from the target at FLW_TGT_FA, FLW_TGT_HT up."""
+        if not self.armed or self.landed:
+            return self._denied("follow target needs the vehicle in the air: take off first",
+                                MAV_RESULT.TEMPORARILY_REJECTED)
+        est = self.est
+        vel = tuple(est.vel) if est is not None else (0.0, 0.0, 0.0)
+        yaw = self.last_sp.yaw if (self.last_sp is not None and self.last_sp.yaw == self.last_sp.yaw) \
+            else self._est_yaw()
+        self.landing = False
+        self._set_mode(MODE.AUTO_FOLLOW_TARGET)
+        self.traj = FollowTarget(self.t, self._cur_pos(), vel, yaw, self.home_ned,
+                                 self.follow_target_est, lambda: FollowConfig.from_params(self._p))
+        self._follow_lost_said = False
+        if self.follow_target_est.lost(self.t):
+            self._follow_lost_said = True
+            self._say(SEV_INFO, "Follow target: waiting for the target's position, holding")
+        return _ok()
+
+    def _follow_step(self) -> None:
+        lost = self.follow_target_est.lost(self.t)
+        if lost and not self._follow_lost_said:
+            self._say(SEV_WARNING, "Follow target lost: holding the last follow point")
+            self._event("follow_target_lost")
+        elif not lost and self._follow_lost_said:
+            self._say(SEV_INFO, "Follow target acquired")
+        self._follow_lost_said = lost
+
     def _offboard_fresh(self) -> bool:
         return self._ob_sp is not None and self.t - self._ob_time <= self._p("COM_OF_LOSS_T")
 
@@ -1056,6 +1093,8 @@ class Autopilot:
             return self.land()
         if mode == MODE.OFFBOARD:
             return self._start_offboard()
+        if mode == MODE.AUTO_FOLLOW_TARGET:
+            return self.start_follow_target()
         if mode == MODE.ORBIT:
             return self._denied("orbit needs MAV_CMD_DO_ORBIT (centre, radius, speed)")
         if mode in _STICK_MODES:
@@ -1160,6 +1199,8 @@ class Autopilot:
         elif mode == MODE.AUTO_RTL:
             if self.traj is not None:
                 self._rtl_step()
+        elif mode == MODE.AUTO_FOLLOW_TARGET:
+            self._follow_step()
         elif mode == MODE.OFFBOARD:
             if not self._offboard_fresh():
                 self._offboard_lost()

@@ -124,6 +124,18 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
        "(0: no cone, always RTL_RETURN_ALT)"),
     _i("RTL_TYPE", 0, 0, 0, "", "return type: only 0 (home or closest rally point, direct "
        "path) is flown"),
+    # follow target (flight_mode_manager follow_target_params; sitl_plant.follow_target)
+    _f("FLW_TGT_HT", 8.0, 8.0, 1000, "m", "follow-target height above home (FLW_TGT_ALT_M 0/1) "
+       "or above the target (2)"),
+    _f("FLW_TGT_DST", 8.0, 1.0, 1000, "m", "horizontal distance to the followed target"),
+    _f("FLW_TGT_FA", 180.0, -180, 180, "deg", "follow angle from the target's course, "
+       "clockwise: 0 in front, 90 right, 180 behind"),
+    _f("FLW_TGT_RS", 0.1, 0, 1, "", "responsiveness of the target estimate: 0 follows every "
+       "measurement, 1 very smooth"),
+    _i("FLW_TGT_ALT_M", 0, 0, 2, "", "follow altitude: 0 above home, 1 above terrain (flat: "
+       "as 0), 2 above the target"),
+    _f("FLW_TGT_MAX_VEL", 5.0, 0, 20, "m/s", "max tangential speed when the follow angle "
+       "changes"),
     # geofence (navigator geofence_params)
     _i("GF_ACTION", 2, 0, 5, "", "geofence breach action: 0 none, 1 warning, 2 hold, "
        "3 return, 4 terminate (motors off), 5 land"),

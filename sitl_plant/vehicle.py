@@ -385,6 +385,10 @@ class Vehicle:
         return self.autopilot.set_offboard_setpoint(pos_N_m, vel_N_m_s, yaw_rad, yaw_rate_rad_s,
                                                     acc_N_m_s2)
 
+    def follow_target_update(self, pos_N_m, vel_N_m_s=None) -> None:
+        """FOLLOW_TARGET (already validated and in local NED) for the follow-target mode."""
+        self.autopilot.follow_target_update(pos_N_m, vel_N_m_s)
+
     def set_offboard_attitude(self, q_NB, thrust: float,
                               yaw_rate_rad_s: float = float("nan")) -> bool:
         return self.autopilot.set_offboard_attitude(q_NB, thrust, yaw_rate_rad_s)

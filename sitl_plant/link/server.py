@@ -489,6 +489,10 @@ class PlantServer:
             if self._for_us(msg, link):
                 self._attitude_target(msg, link)
             return
+        if t == "FOLLOW_TARGET":
+            if not is_companion(link, self.companion):
+                self._follow_target(msg, link)
+            return
         if t == "FILE_TRANSFER_PROTOCOL":
             if msg.target_system in (0, PLANT_SYSID) and msg.target_component in (0, PLANT_COMPID):
                 self._ftp_nak(msg, link)
@@ -751,6 +755,42 @@ class PlantServer:
             self._bad_setpoint(link, f"attitude: {why}")
         else:
             link.counters["setpoints"] += 1
+
+    def _follow_target(self, msg, link) -> None:
+        """FOLLOW_TARGET (MAVSDK follow_me, QGC) -> the follow-target mode's target estimate.
+
+        The position is used (est_capabilities bit 0 is not required: MAVSDK and QGC always
+        send one); the velocity only with bit 1 and finite components. Refused and counted:
+        latitude/longitude out of range or not finite altitude, a target more than 100 km
+        from the local origin, speeds beyond 100 m/s.
+        """
+        lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, float(msg.alt)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)
+                and abs(alt) < 1e5):
+            self._bad_follow(link, "latitude/longitude/altitude out of range")
+            return
+        ned = self.telemetry.proj.to_ned(lat, lon, alt)
+        if not np.all(np.isfinite(ned)) or math.hypot(ned[0], ned[1]) > 1e5:
+            self._bad_follow(link, "target more than 100 km away")
+            return
+        vel = None
+        if msg.est_capabilities & 0x2:
+            v = [float(x) for x in msg.vel]
+            if all(math.isfinite(x) for x in v):
+                if max(abs(x) for x in v) > 100.0:
+                    self._bad_follow(link, "target speed beyond 100 m/s")
+                    return
+                vel = v
+        self.vehicle.follow_target_update(tuple(float(x) for x in ned), vel)
+        link.counters["follow_target"] += 1
+
+    def _bad_follow(self, link, why: str) -> None:
+        link.counters["bad_follow_target"] += 1
+        key = (link.name, "follow " + why)
+        t = int(self.vehicle.time_us)
+        if t - self._warned.get(key, -10**12) >= 5_000_000:
+            self._warned[key] = t
+            self._statustext_to(M.MAV_SEVERITY_WARNING, f"FOLLOW_TARGET rejected: {why}", link)
 
     def _bad_setpoint(self, link, why: str) -> None:
         """Count a refused setpoint; say why at most every 5 s (simulation) per link."""

@@ -30,5 +30,6 @@ def test_custom_mode_encoding_round_trips_every_mode():
 
 
 def test_every_mode_has_its_own_name():
-    assert len(MODE_NAMES) == 13 and len(set(MODE_NAMES.values())) == 13
+    assert len(MODE_NAMES) == 14 and len(set(MODE_NAMES.values())) == 14
+    assert MODE_NAMES[(4, 8)] == "AUTO_FOLLOW_TARGET"
     assert MODE_NAMES[MODE.ORBIT] == "ORBIT" and MODE_NAMES[(4, 6)] == "AUTO_LAND"
