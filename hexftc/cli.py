@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("hexftc.run", "the main job: plant + companion + circle mission + report"),
     "campaign": ("hexftc.campaign.cli", "seeded Monte-Carlo campaign (local pool or Dask) with "
                  "seed 003's metrics, a table and report.html"),
+    "stress": ("hexftc.stress", "real-time MAVSDK flights with motor failures under a CPU hog "
+               "and SIGSTOP stalls, scored from the truth log (issue 10)"),
 }
 
 

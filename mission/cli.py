@@ -12,6 +12,8 @@ import importlib
 
 SCRIPTS: dict[str, tuple[str, str]] = {
     "circle": ("mission.circle", "seed 004's circle path following, with an optional motor failure"),
+    "stressflight": ("mission.stressflight", "one hexftc stress flight: take off, hover or "
+                     "orbit, motor failure, land, wait for the disarm"),
 }
 
 

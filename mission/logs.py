@@ -66,6 +66,7 @@ def read_truth(directory: str | Path) -> tuple[Track, int]:
         idx_om = [col[f"omega{i + 1}_rpm"] for i in range(n)]
         idx_cmd = [col[f"cmd{i + 1}"] for i in range(n) if f"cmd{i + 1}" in col]
         i_ovr = col.get("override")
+        idx_q = [col[c] for c in ("q_w", "q_x", "q_y", "q_z")] if "q_w" in col else []
         rows, skipped, last_t = [], 0, -math.inf
         for r in reader:
             try:
@@ -73,6 +74,7 @@ def read_truth(directory: str | Path) -> tuple[Track, int]:
                 om = [float(r[i]) for i in idx_om]
                 cm = [float(r[i]) for i in idx_cmd]
                 ov = float(r[i_ovr]) if i_ovr is not None else 0.0
+                qq = [float(r[i]) for i in idx_q]
             except (ValueError, IndexError):
                 skipped += 1
                 continue
@@ -80,15 +82,17 @@ def read_truth(directory: str | Path) -> tuple[Track, int]:
                 skipped += 1
                 continue
             last_t = vals[0]
-            rows.append(vals + om + cm + [ov])
+            rows.append(vals + om + cm + qq + [ov])
     if not rows:
         raise LogError(f"{path}: no data rows")
     a = np.array(rows, dtype=float)
     k = 10
     om = a[:, k:k + n] if n else None
-    cm = a[:, k + n:k + n + len(idx_cmd)] if idx_cmd else None
+    nc = len(idx_cmd)
+    cm = a[:, k + n:k + n + nc] if idx_cmd else None
+    q = a[:, k + n + nc:k + n + nc + 4] if idx_q else None
     return Track(a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7:10], omega_rpm=om, cmd=cm,
-                 override=a[:, -1]), skipped
+                 override=a[:, -1], q_NB=q), skipped
 
 
 def read_events(directory: str | Path) -> tuple[list[Event], int]:

@@ -48,6 +48,7 @@ class Track:
     omega_rpm: np.ndarray | None = None  # (N, n) rotor speeds (truth only)
     cmd: np.ndarray | None = None  # (N, n) normalised motor commands (truth only)
     override: np.ndarray | None = None  # (N,) 1 while the companion drives the motors
+    q_NB: np.ndarray | None = None  # (N, 4) attitude quaternion (w, x, y, z) (truth only)
 
     def __post_init__(self):
         self.t_s = np.asarray(self.t_s, dtype=float)
