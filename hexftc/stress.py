@@ -244,6 +244,8 @@ def flight_metrics(track, events, plan: FlightPlan, stalls: list[Stall] = (),
     m["engagements_plant"] = len(engaged)
     m["engage_after_fault_ms"] = ((engaged[0] - t_f) * 1e3 if engaged and t_f is not None
                                   and engaged[0] >= t_f else None)
+    # the override taken before any motor failed (a false detection), or without one
+    m["engaged_before_fault"] = bool(engaged and (t_f is None or engaged[0] < t_f))
     t_end = t_dis if t_dis is not None else math.inf
     losses = [e for e in ev if e.kind in ("override_timeout", "override_released")
               and e.data.get("reason") != "disarmed" and engaged and engaged[0] <= e.t_s <= t_end]
@@ -347,7 +349,7 @@ class SimClock:
     every tick and keeps the newest ``time_boot_ms``. Not thread-safe: one thread polls it.
     """
 
-    def __init__(self):
+    def __init__(self, ask: bool = True):
         from sitl_plant.link.mav import mavlink as M
 
         self.M = M
@@ -362,6 +364,7 @@ class SimClock:
         self.asked = 0
         self._last_ask = -math.inf
         self.interval_acked = False
+        self.ask = ask  # False: listen only (the default 20 Hz ATTITUDE), load the plant less
 
     def drain(self) -> None:
         M = self.M
@@ -387,7 +390,8 @@ class SimClock:
                       and msg.result == M.MAV_RESULT_ACCEPTED):
                     self.interval_acked = True
         now = time.monotonic()
-        if self.peer is not None and not self.interval_acked and now - self._last_ask > 1.0:
+        if (self.ask and self.peer is not None and not self.interval_acked
+                and now - self._last_ask > 1.0):
             self._last_ask = now
             self.asked += 1
             msg = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
@@ -533,6 +537,7 @@ class FlightRecord:
     companion: dict | None = None
     plant: dict = field(default_factory=dict)
     failed: list = field(default_factory=list)
+    loadavg: list | None = None  # os.getloadavg() at the start and the end of the flight
 
     @property
     def passed(self) -> bool:
@@ -544,7 +549,7 @@ class FlightRecord:
                 "mission_outcome": self.mission_outcome, "error": self.error,
                 "stalls": [asdict(s) for s in self.stalls], "metrics": self.metrics,
                 "companion_counters": self.companion, "plant": self.plant,
-                "passed": self.passed, "failed": self.failed}
+                "loadavg": self.loadavg, "passed": self.passed, "failed": self.failed}
 
 
 class _Quiet:
@@ -586,10 +591,12 @@ def fly(plan: FlightPlan, d: Path, *, airframe: str, lockstep: bool, timeout_s: 
     tag = f"#{plan.index}"
     procs: dict = {}
     hog = injector = None
-    clock = SimClock()
+    # the per-tick ATTITUDE stream costs the plant a message per tick: only where it is used
+    clock = SimClock(ask=plan.stall_target is not None)
     key = _write_key(d)
     api, comp = free_udp_port(), free_udp_port()
     t0 = time.monotonic()
+    load0 = os.getloadavg()  # what else the machine was doing (1, 5, 15 min)
     try:
         plant_cmd = [py, "-m", "hexftc.cli", "plant", "--airframe", airframe,
                      "--api-port", str(api), "--api-local-port", "0",
@@ -663,6 +670,7 @@ def fly(plan: FlightPlan, d: Path, *, airframe: str, lockstep: bool, timeout_s: 
         key.unlink(missing_ok=True)
         rec.wall_s = time.monotonic() - t0
     rec.plant["gcs_attitude_interval_acked"] = clock.interval_acked
+    rec.loadavg = [load0, os.getloadavg()]
     return rec
 
 
@@ -682,6 +690,8 @@ def score(rec: FlightRecord) -> FlightRecord:
         st = json.loads((d / "plant_stats.json").read_text())
         rec.plant.update({"achieved_speed": st.get("achieved_speed"),
                           "pacer_slips": st.get("pacer_slips"),
+                          "companion_latency_median_ms": st.get("latency_median_ms"),
+                          "companion_latency_p99_ms": st.get("latency_p99_ms"),
                           "companion_link_rejected": (st.get("rejected") or {}).get("companion"),
                           "vehicle": st.get("vehicle")})
     for s in rec.stalls:
@@ -878,7 +888,8 @@ def run(name: str, args: argparse.Namespace) -> int:
                       verbose=args.verbose)
             score(rec)
             records.append(rec)
-            print(flight_line(rec) + f" ({rec.wall_s:.0f} s wall)", flush=True)
+            print(flight_line(rec) + f" ({rec.wall_s:.0f} s wall, load average "
+                  f"{rec.loadavg[0][0]:.1f})", flush=True)
             _write(out, args, plan, records, time.monotonic() - t0)
     except KeyboardInterrupt:
         print(f"stress: interrupted after {len(records)} flights; partial results in {out}",
@@ -906,7 +917,8 @@ def rescore(out: Path, args) -> int:
         for f in doc["flights"]:
             rec = FlightRecord(FlightPlan(**f["plan"]), Path(f["directory"]),
                                wall_s=f.get("wall_s", 0.0), exit_codes=f.get("exit_codes", {}),
-                               stalls=[Stall(**st) for st in f.get("stalls", [])])
+                               stalls=[Stall(**st) for st in f.get("stalls", [])],
+                               loadavg=f.get("loadavg"))
             if not rec.directory.is_dir():  # the run directory was moved: its flight folder
                 rec.directory = out / rec.directory.name
             records.append(score(rec))

@@ -45,7 +45,8 @@ def _open(path: Path):
 
 
 def read_truth(directory: str | Path) -> tuple[Track, int]:
-    """``truth.csv`` → (Track with rotor speeds, commands and override flag, rows skipped)."""
+    """``truth.csv`` → (Track with rotor speeds, commands, override flag and quaternion, rows
+    skipped)."""
     path = Path(directory) / "truth.csv"
     with _open(path) as f:
         reader = csv.reader(f)
