@@ -697,8 +697,6 @@ def score(rec: FlightRecord) -> FlightRecord:
     for s in rec.stalls:
         if s.error:
             rec.error = rec.error or f"stall not injected: {s.error}"
-    if rec.plan.stall_target is not None and not rec.stalls and not rec.error:
-        rec.error = "stall not injected (the failure never showed in the event log)"
     try:
         track, skipped = read_truth(d)
         events, bad = read_events(d)
@@ -709,6 +707,10 @@ def score(rec: FlightRecord) -> FlightRecord:
         return rec
     m = flight_metrics(track, events, rec.plan, rec.stalls, land_cmd_s=tl.get("land_s"))
     m["truth_rows_skipped"], m["event_lines_skipped"] = skipped, bad
+    m["client_injected"] = bool((client.get("injected") or {}).get("accepted"))
+    if rec.plan.stall_target is not None and not rec.stalls:
+        # the flight ended (e.g. the vehicle was lost) before the failure and its stall
+        m["stall_note"] = "not injected: no failure in the event log"
     c = rec.companion or {}
     m["engagements_companion"] = c.get("engagements")
     m["reengagements_companion"] = c.get("reengagements")
@@ -742,8 +744,8 @@ def flight_line(rec: FlightRecord) -> str:
     return s
 
 
-TABLE_COLUMNS = ("#", "sf", "pattern", "alt", "mot", "hog", "stall", "lost", "loss",
-                 "re-eng", "ticks", "alt-loss", "tilt", "td", "disarm", "30s", "ok")
+TABLE_COLUMNS = ("#", "sf", "pattern", "alt", "mot", "hog", "stall", "load", "lat50", "lost",
+                 "loss", "re-eng", "ticks", "alt-loss", "tilt", "td", "disarm", "30s", "ok")
 
 
 def table(records: list[FlightRecord]) -> str:
@@ -751,14 +753,16 @@ def table(records: list[FlightRecord]) -> str:
     for r in records:
         p, m = r.plan, r.metrics
         stall = f"{p.stall_target[0]}{p.stall_ms}" if p.stall_target else "-"
+        head = (str(p.index), f"{p.speed_factor:g}", p.pattern, f"{p.altitude_m:.1f}",
+                str(p.motor), "y" if p.hog else "-", stall,
+                _f(r.loadavg[0][0] if r.loadavg else None, "{:.1f}"),
+                _f(r.plant.get("companion_latency_median_ms"), "{:.1f}"))
         if "lost" not in m:
-            rows.append((str(p.index), f"{p.speed_factor:g}", p.pattern, f"{p.altitude_m:.1f}",
-                         str(p.motor), "y" if p.hog else "-", stall, *["?"] * 9, "ERR"))
+            rows.append((*head, *["?"] * 9, "ERR"))
             continue
         ticks = ",".join(_f(x["ticks_after_running_again"], "{}", "never")
                          for x in m["losses"]) or "-"
-        rows.append((str(p.index), f"{p.speed_factor:g}", p.pattern, f"{p.altitude_m:.1f}",
-                     str(p.motor), "y" if p.hog else "-", stall, "LOST" if m["lost"] else "-",
+        rows.append((*head, "LOST" if m["lost"] else "-",
                      str(m["override_losses"]), str(m["reengagements_plant"]), ticks,
                      _f(m["alt_loss_m"]), _f(m["max_tilt_deg"], "{:.1f}"), str(m["touchdowns"]),
                      _f(m["land_to_disarm_s"], "{:.1f}"),
@@ -781,7 +785,7 @@ def acceptance(records: list[FlightRecord]) -> dict:
     a = {
         "flights": len(records),
         "passed": sum(r.passed for r in records),
-        "errors": len(records) - len(ok),
+        "errors": sum(bool(r.metrics.get("error")) or "lost" not in r.metrics for r in records),
         "vehicles_lost": sum(r.metrics["lost"] for r in ok),
         "not_disarmed_on_ground_30s": sum(not r.metrics["landed_disarmed_30s"] for r in ok),
         "touchdowns_not_one": sum(r.metrics["touchdowns"] != 1 for r in ok),

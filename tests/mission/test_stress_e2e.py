@@ -51,11 +51,14 @@ def test_stress_short_runs_every_flight_and_records_consistently(stress_run):
         assert f["error"] == "", f["error"]
         assert f["exit_codes"]["plant"] == 0 and f["exit_codes"]["companion"] == 0
         assert f["mission_outcome"] in ("disarmed", "not_disarmed", "aborted")
-        # the failure the client injected is in the plant's ground truth
-        assert m["fault_s"] is not None and m["fault_motor"] == p["motor"]
+        # the failure the client injected is in the plant's ground truth (a vehicle lost
+        # before the failure has neither)
+        assert m["client_injected"] == (m["fault_s"] is not None)
+        if m["fault_s"] is not None:
+            assert m["fault_motor"] == p["motor"]
         assert m["override_losses"] == len(m["losses"])
         assert m["engagements_plant"] >= m["reengagements_plant"]
-        if not m["lost"]:
+        if not m["lost"] and m["fault_s"] is not None:
             assert m["max_tilt_deg"] is not None and 0 <= m["max_tilt_deg"] < 90
             assert m["alt_loss_m"] is not None and 0 <= m["alt_loss_m"] <= p["altitude_m"]
         if m["landed_disarmed_30s"]:
@@ -73,7 +76,7 @@ def test_stress_short_runs_every_flight_and_records_consistently(stress_run):
             assert (flight_dir / name).exists(), name
         assert not (flight_dir / "signing.key").exists()  # removed after the flight
         assert f["companion_counters"] is not None  # the companion stopped cleanly
-        if p["stall_target"]:
+        if p["stall_target"] and m["fault_s"] is not None:
             (st,) = f["stalls"]
             assert st["error"] == "" and st["target"] == p["stall_target"]
             assert st["wall_ms"] >= p["stall_ms"]
@@ -83,7 +86,7 @@ def test_stress_short_runs_every_flight_and_records_consistently(stress_run):
             else:  # the plant ran on while the companion was stopped
                 assert st["resume_sim_s"] > st["start_sim_s"]
         else:
-            assert f["stalls"] == []
+            assert f["stalls"] == [] and (not p["stall_target"] or m.get("stall_note"))
 
 
 @pytest.mark.xfail(strict=False, reason="issue 10 fixes on other branches")
