@@ -303,7 +303,7 @@ def judge(plan: FlightPlan, m: dict) -> list[str]:
     if m.get("error"):
         return ["error"]
     bad = []
-    if m.get("fault_s") is None:
+    if m.get("fault_s") is None:  # nothing after a failure to judge: lost? landed?
         bad.append("no failure")
     if m["lost"]:
         bad.append("lost")
@@ -317,6 +317,8 @@ def judge(plan: FlightPlan, m: dict) -> list[str]:
     if stalled and plan.stall_ms <= LIMITS["stall_max_ms"] and not all(
             x["within_limit"] for x in m["losses"]):
         bad.append("loss not re-engaged in 2 ticks")
+    if m.get("fault_s") is None:
+        return bad
     lim = LIMITS["alt_loss_stall_m"] if stalled else LIMITS["alt_loss_m"]
     if not (m["alt_loss_m"] <= lim):
         bad.append(f"altitude loss > {lim:g} m")
@@ -922,7 +924,7 @@ def rescore(out: Path, args) -> int:
             rec = FlightRecord(FlightPlan(**f["plan"]), Path(f["directory"]),
                                wall_s=f.get("wall_s", 0.0), exit_codes=f.get("exit_codes", {}),
                                stalls=[Stall(**st) for st in f.get("stalls", [])],
-                               loadavg=f.get("loadavg"))
+                               loadavg=f.get("loadavg"), plant=dict(f.get("plant") or {}))
             if not rec.directory.is_dir():  # the run directory was moved: its flight folder
                 rec.directory = out / rec.directory.name
             records.append(score(rec))

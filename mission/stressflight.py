@@ -147,6 +147,15 @@ class StressFlight:
         self.r.timeline_s[phase] = t
         return t
 
+    async def _fly_for(self, duration_s: float) -> None:
+        """Hover/orbit ``duration_s`` of simulation time; stop early if the plant disarmed
+        (it does on a crash): there is nothing left to fly."""
+        end = self._t() + duration_s
+        while self._t() < end:
+            if self.watch.armed is False:
+                raise MissionAborted("disarmed in flight (the plant disarms on a crash)")
+            await self.watch.wait_sample()
+
     async def _until(self, cond, sim_timeout_s: float, what: str) -> bool:
         t_end = self._t() + sim_timeout_s
         while not cond():
@@ -187,9 +196,9 @@ class StressFlight:
             if o.pattern == "orbit":
                 await self._orbit(action, home)
             self.say(f"{o.pattern}: motor {o.fail_motor} fails in {o.fail_after_s:.1f} s")
-            await self.watch.sleep_sim(o.fail_after_s)
+            await self._fly_for(o.fail_after_s)
             await self._inject(system)
-            await self.watch.sleep_sim(o.post_failure_s)
+            await self._fly_for(o.post_failure_s)
             if o.pattern == "orbit" and o.hold_before_land_s > 0:
                 await action.hold()
                 self.mark("hold_s")

@@ -253,7 +253,7 @@ def test_no_failure_is_a_failed_flight():
     m = flight_metrics(synthetic_track(), ev, PLAN, [STALL])
     assert m["fault_s"] is None and math.isnan(m["alt_loss_m"])
     assert m["engaged_before_fault"] is True  # engaged with no failure: a false detection
-    assert "no failure" in judge(PLAN, m)
+    assert judge(PLAN, m) == ["no failure"]  # nothing after a failure to judge
 
 
 # --------------------------------------------------------------------------- the rest
