@@ -743,6 +743,8 @@ def flight_line(rec: FlightRecord) -> str:
          f"touchdowns {m['touchdowns']}, land→disarm {_f(m['land_to_disarm_s'], '{:.1f}')} s")
     if rec.failed:
         s += " — " + ", ".join(rec.failed)
+    if m.get("error"):
+        s += f" ({m['error']})"
     return s
 
 
