@@ -1,4 +1,4 @@
-"""Plant configuration: wind, disturbances, scheduled faults, sensor outages, physics options.
+"""Plant configuration: wind, disturbances, scheduled motor and sensor faults, physics options.
 
 Everything here is plain validated data. Bad values raise :class:`hexcore.errors.ConfigError`
 with the field name, so a CLI or campaign script can show a one-line message.
@@ -15,11 +15,15 @@ from dataclasses import dataclass, field
 
 from hexcore.airframe import CONTROL_RATE_HZ, PHYSICS_RATE_HZ, WIND_MAX_M_S
 from hexcore.errors import ConfigError, check_number
+from hexcore.sensorfaults import SENSOR_FAULT_KINDS, SENSOR_UNITS
 
 __all__ = [
     "WindConfig",
     "GustConfig",
     "FaultSpec",
+    "SensorFaultSpec",
+    "SENSOR_UNITS",
+    "SENSOR_FAULT_KINDS",
     "EstimateNoise",
     "PlantConfig",
     "DISTURBANCE_PROFILES",
@@ -167,6 +171,42 @@ class FaultSpec:
 
 
 @dataclass(frozen=True)
+class SensorFaultSpec:
+    """A sensor fault scheduled at a simulation time (ground truth, logged when it happens).
+
+    ``unit`` is one of :data:`hexcore.sensorfaults.SENSOR_UNITS`, ``kind`` one of that unit's
+    :data:`~hexcore.sensorfaults.SENSOR_FAULT_KINDS` or ``"ok"`` (repair). ``magnitude`` is
+    the GPS glitch's jump (m) or the IMU noise's 1-sigma (m/s² for accel, rad/s for gyro);
+    ``drift_m_s`` makes a glitch's offset grow by that much per second; ``bearing_deg`` is
+    the glitch's direction (clockwise from north).
+    """
+
+    unit: str
+    at_s: float
+    kind: str = "off"
+    magnitude: float = 0.0
+    drift_m_s: float = 0.0
+    bearing_deg: float = 0.0
+
+    def __post_init__(self):
+        if self.unit not in SENSOR_UNITS:
+            raise ConfigError(f"sensor fault unit: {self.unit!r} unknown "
+                              f"(known: {', '.join(SENSOR_UNITS)})")
+        check_number("sensor fault at_s", self.at_s, 0.0)
+        kinds = (*SENSOR_FAULT_KINDS[self.unit], "ok")
+        if self.kind not in kinds:
+            raise ConfigError(f"{self.unit} fault kind: {self.kind!r} unknown "
+                              f"(known: {', '.join(kinds)})")
+        check_number(f"{self.unit} fault magnitude", self.magnitude, 0.0, 1e4)
+        check_number(f"{self.unit} fault drift_m_s", self.drift_m_s, 0.0, 100.0)
+        check_number(f"{self.unit} fault bearing_deg", self.bearing_deg, -360.0, 360.0)
+        if self.kind == "noise" and self.magnitude <= 0:
+            raise ConfigError(f"{self.unit} noise fault: give its 1-sigma (> 0)")
+        if self.kind == "glitch" and self.magnitude == 0 and self.drift_m_s == 0:
+            raise ConfigError("gps glitch: give a jump in metres and/or a drift rate (> 0)")
+
+
+@dataclass(frozen=True)
 class EstimateNoise:
     """Errors of the onboard autopilot's state estimate (truth + these), sensor-grade.
 
@@ -215,6 +255,7 @@ class PlantConfig:
     gyroscopic: bool = True  # rotor gyroscopic and spin-up reaction torques
     ideal_actuators: bool = False  # seed 000 reproduction only (see class doc)
     faults: tuple[FaultSpec, ...] = ()
+    sensor_faults: tuple[SensorFaultSpec, ...] = ()  # GPS/baro/mag/IMU faults at given times
     gps_outages_s: tuple[tuple[float, float], ...] = ()  # (start, end) of fix loss
     rpm_telemetry: bool | None = None  # None -> the airframe's sensors.rpm.enabled
     crash_speed_m_s: float = 2.0  # touchdown faster than this is a crash
@@ -249,6 +290,9 @@ class PlantConfig:
         for f in self.faults:
             if not isinstance(f, FaultSpec):
                 raise ConfigError(f"faults: expected FaultSpec items (got {f!r})")
+        for f in self.sensor_faults:
+            if not isinstance(f, SensorFaultSpec):
+                raise ConfigError(f"sensor_faults: expected SensorFaultSpec items (got {f!r})")
         for span in self.gps_outages_s:
             if len(span) != 2:
                 raise ConfigError(f"gps_outages_s: expected (start, end) pairs (got {span!r})")

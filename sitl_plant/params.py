@@ -109,6 +109,17 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _i("SYS_FAILURE_EN", 0, 0, 1, "", "allow MAV_CMD_INJECT_FAILURE"),
     _f("SIM_FAIL_EFF", 0.5, 0, 1, "1", "effectiveness of a 'slow' (partial) injected motor failure",
        px4=False),
+    # sensor failure injection (MAV_CMD_INJECT_FAILURE; hexftc's, PX4 SITL has fixed values)
+    _f("SIM_GPS_GLT_M", 50.0, 0, 10000, "m", "jump of an injected GPS glitch (FAILURE_TYPE_WRONG)",
+       px4=False),
+    _f("SIM_GPS_DRIFT", 0.0, 0, 100, "m/s", "growth of an injected GPS glitch's offset",
+       px4=False),
+    _f("SIM_GPS_GLT_DIR", 0.0, -360, 360, "deg", "bearing of an injected GPS glitch (cw from "
+       "north)", px4=False),
+    _f("SIM_ACC_NOISE", 0.5, 0, 100, "m/s^2", "1-sigma of injected accelerometer noise "
+       "(FAILURE_TYPE_GARBAGE)", px4=False),
+    _f("SIM_GYR_NOISE", 0.05, 0, 10, "rad/s", "1-sigma of injected gyro noise "
+       "(FAILURE_TYPE_GARBAGE)", px4=False),
     # --- PX4 parameters that MAVSDK, QGroundControl and MAVProxy read at connect, with PX4's
     # defaults and ranges (PX4 v1.14/1.15 parameter definitions)
     # return mode (navigator rtl_params): how sitl_plant.autopilot flies RTL

@@ -1,4 +1,5 @@
-"""Sensor models above the IMU: magnetometer, barometer, GPS (latency, fix loss), rpm.
+"""Sensor models above the IMU: magnetometer, barometer, GPS (latency, fix loss), rpm, and
+the sensor faults injected into them.
 
 The IMU (gyro and accelerometer at up to the physics rate, white noise plus bias random
 walk) is part of the physics kernel because it needs every step's averages; this module turns
@@ -6,20 +7,32 @@ its samples into :class:`hexcore.messages.ImuSample` and produces the slower sen
 per-step truth records the kernel writes. Parameters are the airframe's ``[sensors.*]``
 sections (datasheet classes cited in the airframe file). Randomness comes from the caller's
 ``numpy.random.Generator``; nothing here reads a clock.
+
+Sensor faults (:meth:`SensorSuite.set_fault`; units and kinds in :mod:`hexcore.sensorfaults`)
+act on what the sensors deliver, never on the truth, the way PX4 SITL's simulator module
+blocks or freezes a sensor's data: ``off`` delivers nothing (GPS: no HIL_GPS at all),
+``nofix`` GPS messages without a fix, ``stuck`` repeats the last good value with new time
+stamps, a GPS ``glitch`` offsets every fix measured after it by N metres along a bearing
+(growing at ``drift_m_s``), IMU ``noise`` adds white noise of the given 1-sigma to every
+sample. Fault noise comes from its own generator, so injecting a fault never shifts the
+other sensors' noise sequences.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.frames import LocalProjection, earth_field_N_gauss
 from hexcore.messages import BaroSample, GpsFix, ImuSample, MagSample, RpmSample
+from hexcore.sensorfaults import SENSOR_FAULT_KINDS, SENSOR_UNITS
 
-__all__ = ["NoiseBlock", "SensorSuite", "isa_pressure_hpa", "isa_temperature_degc"]
+__all__ = ["NoiseBlock", "SensorSuite", "ActiveFault", "isa_pressure_hpa",
+           "isa_temperature_degc"]
 
 # International Standard Atmosphere (troposphere)
 _P0_HPA = 1013.25
@@ -78,6 +91,17 @@ class NoiseBlock:
         return self.take(1)[0]
 
 
+@dataclass(frozen=True)
+class ActiveFault:
+    """A sensor fault in effect since ``since_us`` (see the module docstring)."""
+
+    kind: str
+    since_us: int
+    magnitude: float = 0.0  # glitch jump (m) or noise 1-sigma (m/s², rad/s)
+    drift_m_s: float = 0.0
+    bearing_deg: float = 0.0
+
+
 class SensorSuite:
     """Magnetometer, barometer, GPS and rpm telemetry of one vehicle.
 
@@ -87,7 +111,7 @@ class SensorSuite:
 
     def __init__(self, af: Airframe, rng: np.random.Generator, projection: LocalProjection,
                  physics_dt_us: int, noise: bool = True, gps_outages_s=(),
-                 rpm_enabled: bool | None = None):
+                 rpm_enabled: bool | None = None, fault_rng: np.random.Generator | None = None):
         s = af.sensors
         self.af = af
         self.rng = rng
@@ -126,6 +150,14 @@ class SensorSuite:
         self._gps_queue: deque[GpsFix] = deque()
         self._rpm_queue: deque[RpmSample] = deque()
         self.gps_fix_lost = False
+        # sensor faults (set_fault) and the last good values a stuck sensor repeats
+        self.faults: dict[str, ActiveFault] = {}
+        self._fault_rng = fault_rng if fault_rng is not None else np.random.default_rng(0)
+        self._last_fix: GpsFix | None = None
+        self._last_mag: MagSample | None = None
+        self._last_baro: BaroSample | None = None
+        self._last_gyro: np.ndarray | None = None
+        self._last_accel: np.ndarray | None = None
 
     def _period(self, rate_hz: float) -> int:
         """Sensor period rounded to whole physics steps (at least one)."""
@@ -136,9 +168,63 @@ class SensorSuite:
     def imu_samples(self, imu_arr: np.ndarray) -> list[ImuSample]:
         """ImuSample objects for the kernel's sample rows (one copy, then views into it)."""
         a = imu_arr.copy()
+        if self.faults:
+            self._imu_faults(a)
+        elif a.shape[0]:
+            self._last_gyro = a[-1, 1:4].copy()
+            self._last_accel = a[-1, 4:7].copy()
         dt_us = self.dt_us
         steps = a[:, 0].tolist()
         return [ImuSample(int(steps[i]) * dt_us, a[i, 1:4], a[i, 4:7]) for i in range(a.shape[0])]
+
+    # ----------------------------------------------------------------- faults
+    def set_fault(self, unit: str, kind: str, t_us: int, magnitude: float = 0.0,
+                  drift_m_s: float = 0.0, bearing_deg: float = 0.0) -> None:
+        """Put ``unit`` into fault ``kind`` from ``t_us`` on (``"ok"`` repairs it).
+
+        Arguments are checked by the caller (``SensorFaultSpec``, the MAVLink layer); a
+        unit/kind pair this suite does not model is a ValueError (a bug, not input)."""
+        if unit not in SENSOR_UNITS or kind not in (*SENSOR_FAULT_KINDS[unit], "ok"):
+            raise ValueError(f"sensor fault {unit}:{kind} not modelled")
+        if kind == "ok":
+            self.faults.pop(unit, None)
+        else:
+            self.faults[unit] = ActiveFault(kind, int(t_us), float(magnitude), float(drift_m_s),
+                                            float(bearing_deg))
+
+    def fault_kind(self, unit: str) -> str:
+        f = self.faults.get(unit)
+        return f.kind if f is not None else "ok"
+
+    def gps_offset_N_m(self, t_us: int) -> tuple[float, float]:
+        """The GPS glitch's horizontal offset (north, east, m) for a fix measured at ``t_us``."""
+        f = self.faults.get("gps")
+        if f is None or f.kind != "glitch" or t_us < f.since_us:
+            return 0.0, 0.0
+        d = f.magnitude + f.drift_m_s * (t_us - f.since_us) * 1e-6
+        b = math.radians(f.bearing_deg)
+        return d * math.cos(b), d * math.sin(b)
+
+    def _imu_faults(self, a: np.ndarray) -> None:
+        """Apply accel/gyro faults to the kernel's sample rows in place."""
+        n = a.shape[0]
+        if n == 0:
+            return
+        for unit, cols in (("gyro", slice(1, 4)), ("accel", slice(4, 7))):
+            f = self.faults.get(unit)
+            last = self._last_gyro if unit == "gyro" else self._last_accel
+            if f is None:
+                pass
+            elif f.kind == "stuck":
+                if last is not None:
+                    a[:, cols] = last
+            else:  # noise
+                a[:, cols] += f.magnitude * self._fault_rng.standard_normal((n, 3))
+            if f is None or f.kind != "stuck":
+                if unit == "gyro":
+                    self._last_gyro = a[-1, cols].copy()
+                else:
+                    self._last_accel = a[-1, cols].copy()
 
     def sample(self, t0_us: int, records: np.ndarray):
         """Sensors due in the tick (t0_us, t0_us + n·dt]. ``records[k]`` = state after step k.
@@ -153,15 +239,31 @@ class SensorSuite:
         tm = (t0_us // self.mag_period_us + 1) * self.mag_period_us
         if tm <= t_end:
             x = records[(tm - t0_us) // dt - 1]
-            mag = self._mag(tm, x)
+            mag = self._held("mag", tm, self._mag(tm, x))
         tb = (t0_us // self.baro_period_us + 1) * self.baro_period_us
         if tb <= t_end:
             x = records[(tb - t0_us) // dt - 1]
-            baro = self._baro(tb, x)
+            baro = self._held("baro", tb, self._baro(tb, x))
         tg = (t0_us // self.gps_period_us + 1) * self.gps_period_us
         if tg <= t_end:
             x = records[(tg - t0_us) // dt - 1]
-            self._gps_queue.append(self._gps(tg, x))
+            fix = self._gps(tg, x)  # always computed so faults do not shift the noise
+            f = self.faults.get("gps")
+            if f is None or f.kind == "glitch":
+                if fix.fix_type >= 3:
+                    self._last_fix = fix
+                self._gps_queue.append(fix)
+            elif f.kind == "nofix":
+                self.gps_fix_lost = True
+                self._gps_queue.append(_no_fix(tg))
+            elif f.kind == "stuck":
+                if self._last_fix is not None:
+                    g = self._last_fix
+                    self._gps_queue.append(GpsFix(tg, g.fix_type, g.lat_deg, g.lon_deg, g.alt_m,
+                                                  g.vel_N_m_s.copy(), g.eph_m, g.epv_m,
+                                                  g.sacc_m_s, g.satellites))
+            else:  # off: the receiver sends nothing
+                self.gps_fix_lost = True
         gps = None
         while self._gps_queue and self._gps_queue[0].time_us + self.gps_latency_us <= t_end:
             gps = self._gps_queue.popleft()  # newest arrived fix wins (at most one per tick)
@@ -175,6 +277,25 @@ class SensorSuite:
             while self._rpm_queue and self._rpm_queue[0].time_us + self.rpm_latency_us <= t_end:
                 rpm = self._rpm_queue.popleft()
         return mag, baro, gps, rpm
+
+    def _held(self, unit: str, t_us: int, sample):
+        """A mag/baro sample as its fault lets it through: None (off), the last good one
+        re-stamped (stuck), or itself (remembered as the last good one)."""
+        f = self.faults.get(unit)
+        if f is None:
+            if unit == "mag":
+                self._last_mag = sample
+            else:
+                self._last_baro = sample
+            return sample
+        if f.kind == "off":
+            return None
+        last = self._last_mag if unit == "mag" else self._last_baro
+        if last is None:
+            return None
+        if unit == "mag":
+            return MagSample(t_us, last.field_B_gauss.copy())
+        return BaroSample(t_us, last.pressure_alt_m, last.pressure_hpa, last.temperature_degc)
 
     def _mag(self, t_us: int, x) -> MagSample:
         w, qx, qy, qz = x[6:10].tolist()
@@ -203,9 +324,12 @@ class SensorSuite:
         wn = n[3:9]
         if self._in_outage(t_us):
             self.gps_fix_lost = True
-            return GpsFix(t_us, 1, 0.0, 0.0, 0.0, np.zeros(3), 99.99, 99.99, 99.99, 3)
+            return _no_fix(t_us)
         self.gps_fix_lost = False
         pos = x[0:3] + self.gps_drift
+        if "gps" in self.faults:
+            on, oe = self.gps_offset_N_m(t_us)
+            pos = pos + np.array([on, oe, 0.0])
         pos = pos + np.array([self.gps_sigma_h * wn[0], self.gps_sigma_h * wn[1],
                               self.gps_sigma_v * wn[2]])
         vel = x[3:6] + self.gps_sigma_vel * wn[3:6]
@@ -214,3 +338,8 @@ class SensorSuite:
         eph = math.hypot(s.horizontal_noise_m, s.drift_sigma_m)
         epv = math.hypot(s.vertical_noise_m, s.drift_sigma_m)
         return GpsFix(t_us, 3, lat, lon, alt, vel, eph, epv, s.velocity_noise_m_s, 14)
+
+
+def _no_fix(t_us: int) -> GpsFix:
+    """What a receiver without a fix sends: fix type 1, no position, accuracies 99.99 m."""
+    return GpsFix(t_us, 1, 0.0, 0.0, 0.0, np.zeros(3), 99.99, 99.99, 99.99, 3)

@@ -1,6 +1,6 @@
 """``hexftc sim``: headless, in-process runs of the plant with its nominal autopilot.
 
-    hexftc sim --scenario hover|failure|circle --duration S [--fail MOTOR@T[:KIND[:EFF]]] \\
+    hexftc sim --scenario hover|failure|circle --duration S [--fail WHAT@T[:KIND[:ARGS]]] \\
                [--wind MEAN[,DIR]] [--turbulence] [--gust] [--seed N] [--json]
 
 Scenarios (simulation time starts on the ground, disarmed):
@@ -38,8 +38,10 @@ def configure(name: str, parser) -> None:
                         help=f"one of {', '.join(SCENARIOS)} (default hover)")
     parser.add_argument("--duration", type=float, default=30.0, metavar="S",
                         help="simulated seconds from the ground (default 30)")
-    parser.add_argument("--fail", action="append", default=[], metavar="MOTOR@T[:KIND[:EFF]]",
-                        help="failure of MOTOR (1-based) at T s, as for hexftc plant; repeatable")
+    parser.add_argument("--fail", action="append", default=[], metavar="WHAT@T[:KIND[:ARGS]]",
+                        help="motor or sensor failure at T s, as for hexftc plant (repeatable): "
+                             "1@15, 2@15:partial:0.4, gps@20+30:off, gps@20:glitch:50, "
+                             "baro@20:stuck")
     parser.add_argument("--fail-kind", default="off", choices=("off", "partial", "stuck"),
                         help="kind of the --fail faults that do not name one (default off)")
     parser.add_argument("--effectiveness", type=float, default=0.5,
@@ -63,13 +65,14 @@ def configure(name: str, parser) -> None:
 
 
 def _parse_fail(specs, af, kind: str, eff: float, scenario: str):
+    """(motor faults, sensor faults) of the --fail values (the one parser of hexftc plant)."""
     from sitl_plant.config import FaultSpec
-    from sitl_plant.link.cli import parse_fail
+    from sitl_plant.link.cli import parse_faults
 
-    out = [parse_fail(s, af, kind, eff) for s in specs]
-    if scenario == "failure" and not out:
-        out.append(FaultSpec(motor=1, at_s=15.0, kind=kind, effectiveness=eff))
-    return tuple(out)
+    motors, sensors = parse_faults(specs, af, kind, eff)
+    if scenario == "failure" and not motors:
+        motors = (FaultSpec(motor=1, at_s=15.0, kind=kind, effectiveness=eff),)
+    return motors, sensors
 
 
 def _parse_wind(spec, turbulence: bool, gust: bool):
@@ -102,9 +105,10 @@ def build(args):
     if not (math.isfinite(args.duration) and 0 < args.duration <= 36000):
         raise ConfigError(f"--duration must be in (0, 36000] s (got {args.duration})")
     af = load_airframe(args.airframe)
-    faults = _parse_fail(args.fail, af, args.fail_kind, args.effectiveness, args.scenario)
+    faults, sensor_faults = _parse_fail(args.fail, af, args.fail_kind, args.effectiveness,
+                                        args.scenario)
     cfg = PlantConfig(wind=_parse_wind(args.wind, args.turbulence, args.gust),
-                      disturbance=args.disturbance, faults=faults,
+                      disturbance=args.disturbance, faults=faults, sensor_faults=sensor_faults,
                       sensor_noise=not args.no_noise,
                       estimate=EstimateNoise(enabled=not args.no_noise))
     v = Vehicle(af, cfg, seed=args.seed)
@@ -208,6 +212,10 @@ def simulate(args) -> dict:
                  "turbulence_sigma_m_s": round(v.config.wind.turbulence_sigma_m_s, 4),
                  "gust": v.config.wind.gust is not None},
         "faults": [{"motor": f.motor, "at_s": f.at_s, "kind": f.kind} for f in faults],
+        # sensor faults change what the sensors deliver (truth log, a companion); the
+        # nominal autopilot flies on its own estimate model (docs/plant.md)
+        "sensor_faults": [{"unit": e.data["unit"], "at_s": round(e.t_s, 6), "kind": e.data["kind"]}
+                          for e in v.events if e.kind == "sensor_fault"],
         "mixer": args.mixer,
         "final_position_error_m": round(errs[-1], 4) if errs else None,
         "position_error_rms_m": _round(_rms(errs)),

@@ -7,7 +7,7 @@ docs/ARCHITECTURE.md, "The plant's Python API", and docs/plant.md).
 
 Each tick (``tick_dt_s`` = 4 ms by default):
 
-1. scheduled faults due by the tick's start are applied (and logged);
+1. scheduled motor and sensor faults due by the tick's start are applied (and logged);
 2. the autopilot runs its mode logic and controller on its estimate (truth + sensor-grade
    errors) at the tick's start;
 3. arbitration picks the motor commands: stopped when disarmed, else the companion's last
@@ -45,7 +45,7 @@ from .autopilot import (
     CommandResult,
     MissionItem,
 )
-from .config import FAULT_KINDS, FaultSpec, PlantConfig
+from .config import FAULT_KINDS, SENSOR_FAULT_KINDS, SENSOR_UNITS, FaultSpec, PlantConfig, SensorFaultSpec
 from .estimate import EstimateModel
 from .params import ParamStore
 from .physics import (
@@ -88,6 +88,8 @@ class TruthState:
     on_ground: bool
     crashed: bool
     failed_motors: tuple[int, ...]  # 1-based, any fault kind
+    sensor_faults: tuple[tuple[str, str], ...] = ()  # (unit, kind) of each faulty sensor
+    gps_offset_N_m: tuple[float, float] = (0.0, 0.0)  # a GPS glitch's offset now (N, E)
 
     @property
     def euler_rad(self) -> np.ndarray:
@@ -138,6 +140,8 @@ class Vehicle:
         self.seed = int(seed)
         ss = np.random.SeedSequence(int(seed))
         r_imu, r_sens, r_wind, r_est, r_misc = (np.random.default_rng(s) for s in ss.spawn(5))
+        # a sixth, later stream for sensor-fault noise: the first five are unchanged by it
+        r_fault = np.random.default_rng(ss.spawn(1)[0])
         self.n = af.n_rotors
         self.substeps = cfg.substeps
         self.physics_dt_us = cfg.physics_dt_us
@@ -159,7 +163,7 @@ class Vehicle:
         self._home = Home(cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m)
         self.sensors = SensorSuite(af, r_sens, self.projection, self.physics_dt_us,
                                    noise=cfg.sensor_noise, gps_outages_s=cfg.gps_outages_s,
-                                   rpm_enabled=cfg.rpm_telemetry)
+                                   rpm_enabled=cfg.rpm_telemetry, fault_rng=r_fault)
         turbulent = cfg.wind.turbulence_sigma_m_s > 0 or cfg.wind.application_point_sigma_m > 0
         self._noise = NoiseBlock([(r_imu if cfg.sensor_noise else None, NOISE_IMU),
                                   (r_wind if turbulent else None, NOISE_COLS - NOISE_IMU)],
@@ -188,6 +192,7 @@ class Vehicle:
         # faults
         self._pending_faults = sorted(cfg.faults, key=lambda f: f.at_s)
         self._faults: dict[int, tuple[str, float]] = {}
+        self._pending_sensor_faults = sorted(cfg.sensor_faults, key=lambda f: f.at_s)
         # kernel event counters already seen
         self._seen_td = 0
         self._seen_lo = 0
@@ -330,10 +335,13 @@ class Vehicle:
     @property
     def truth(self) -> TruthState:
         x = self.physics.x
+        sf = self.sensors.faults
         return TruthState(self.time_us, x[0:3].copy(), x[3:6].copy(), x[6:10].copy(),
                           x[10:13].copy(), x[13:].copy(), self.physics.wind_N_m_s.copy(),
                           self._cmd.copy(), self._cmd_source == "override", self.physics.on_ground,
-                          self.crashed, self.failed_motors)
+                          self.crashed, self.failed_motors,
+                          tuple((u, f.kind) for u, f in sf.items()),
+                          self.sensors.gps_offset_N_m(self.time_us) if sf else (0.0, 0.0))
 
     # ------------------------------------------------------------------ commands
     def _wrap(self, res: CommandResult) -> CommandResult:
@@ -509,6 +517,64 @@ class Vehicle:
         self._pending_faults.append(f)
         self._pending_faults.sort(key=lambda f: f.at_s)
 
+    @property
+    def sensor_faults(self) -> dict[str, str]:
+        """Faulty sensors now: unit -> kind (ground truth)."""
+        return {u: f.kind for u, f in self.sensors.faults.items()}
+
+    def inject_sensor_failure(self, unit: str, kind: str = "off", magnitude: float | None = None,
+                              drift_m_s: float | None = None, bearing_deg: float | None = None,
+                              check_enabled: bool = False) -> CommandResult:
+        """Fail a sensor now (ground truth, logged); ``kind="ok"`` repairs it.
+
+        Units and kinds: :data:`hexcore.sensorfaults.SENSOR_FAULT_KINDS`. ``None`` arguments
+        take the parameters: a glitch's jump SIM_GPS_GLT_M, drift SIM_GPS_DRIFT, bearing
+        SIM_GPS_GLT_DIR; noise SIM_ACC_NOISE / SIM_GYR_NOISE. The MAVLink layer passes
+        ``check_enabled=True`` so MAV_CMD_INJECT_FAILURE obeys SYS_FAILURE_EN.
+        """
+        if check_enabled and int(self.params.get("SYS_FAILURE_EN")) != 1:
+            return CommandResult(MAV_RESULT.DENIED, "failure injection disabled (SYS_FAILURE_EN = 0)")
+        if unit not in SENSOR_UNITS:
+            return CommandResult(MAV_RESULT.UNSUPPORTED, f"sensor {unit!r} not simulated")
+        if kind not in (*SENSOR_FAULT_KINDS[unit], "ok"):
+            return CommandResult(MAV_RESULT.UNSUPPORTED, f"{unit} fault {kind!r} not simulated "
+                                 f"({', '.join(SENSOR_FAULT_KINDS[unit])}, ok)")
+        p = self.params.get
+        if magnitude is None:
+            magnitude = {"glitch": p("SIM_GPS_GLT_M"), "noise": p("SIM_ACC_NOISE") if unit == "accel"
+                         else p("SIM_GYR_NOISE")}.get(kind, 0.0)
+        if drift_m_s is None:
+            drift_m_s = p("SIM_GPS_DRIFT") if kind == "glitch" else 0.0
+        if bearing_deg is None:
+            bearing_deg = p("SIM_GPS_GLT_DIR") if kind == "glitch" else 0.0
+        try:
+            spec = SensorFaultSpec(unit, self.time_s, kind, float(magnitude), float(drift_m_s),
+                                   float(bearing_deg))
+        except (ConfigError, TypeError, ValueError) as e:
+            return CommandResult(MAV_RESULT.DENIED, str(e))
+        self._apply_sensor_fault(spec, "command")
+        return CommandResult(MAV_RESULT.ACCEPTED)
+
+    def schedule_sensor_failure(self, unit: str, at_s: float, kind: str = "off",
+                                magnitude: float = 0.0, drift_m_s: float = 0.0,
+                                bearing_deg: float = 0.0) -> None:
+        """Fail a sensor at a simulation time (raises ConfigError on bad arguments)."""
+        self._pending_sensor_faults.append(
+            SensorFaultSpec(unit, at_s, kind, magnitude, drift_m_s, bearing_deg))
+        self._pending_sensor_faults.sort(key=lambda f: f.at_s)
+
+    def _apply_sensor_fault(self, f: SensorFaultSpec, source: str) -> None:
+        self.sensors.set_fault(f.unit, f.kind, self.time_us, f.magnitude, f.drift_m_s,
+                               f.bearing_deg)
+        data = {"unit": f.unit, "kind": f.kind, "source": source}
+        if f.kind == "glitch":
+            data.update(jump_m=f.magnitude, drift_m_s=f.drift_m_s, bearing_deg=f.bearing_deg)
+        elif f.kind == "noise":
+            data["sigma"] = f.magnitude
+        if f.kind != "ok":
+            self._counters["faults_injected"] += 1
+        self._events.append(PlantEvent(self.time_us, "sensor_fault", data))
+
     def _apply_fault(self, motor: int, kind: str, eff: float, source: str) -> None:
         self.physics.set_fault(motor, kind, eff)
         if kind == "ok":
@@ -536,6 +602,8 @@ class Vehicle:
         while self._pending_faults and self._pending_faults[0].at_s <= t_s + 1e-9:
             f = self._pending_faults.pop(0)
             self._apply_fault(f.motor, f.kind, f.effectiveness, "scheduled")
+        while self._pending_sensor_faults and self._pending_sensor_faults[0].at_s <= t_s + 1e-9:
+            self._apply_sensor_fault(self._pending_sensor_faults.pop(0), "scheduled")
         est = self.estimator.estimate(ph.x)
         # while a fresh, valid override drives the motors the autopilot keeps its modes and
         # setpoints but does not run its inner loops and mixer (their output would be dropped)

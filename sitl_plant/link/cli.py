@@ -18,7 +18,8 @@ import sys
 from hexcore.errors import ConfigError, check_output_file, parse_number
 from hexcore.jsonout import dumps
 
-__all__ = ["configure", "run", "parse_wind", "parse_fail", "parse_home", "local_port"]
+__all__ = ["configure", "run", "parse_wind", "parse_fail", "parse_fault", "parse_faults",
+           "parse_home", "local_port", "FAIL_SYNTAX"]
 
 
 def configure(name: str, parser) -> None:
@@ -34,9 +35,10 @@ def configure(name: str, parser) -> None:
     g.add_argument("--wind", default=None, metavar="SPEC",
                    help="wind: SPEED[,FROM_DEG[,TURB_SIGMA[,TAU_S]]] (m/s, meteorological "
                         "direction), or seed003:SPEED[,FROM_DEG] for seed 003's full model")
-    g.add_argument("--fail", action="append", default=[], metavar="MOTOR@T[:KIND[:EFF]]",
-                   help="schedule a motor failure at simulation time T s; KIND off|partial|"
-                        "stuck (default off), EFF the partial effectiveness (repeatable)")
+    g.add_argument("--fail", action="append", default=[], metavar="WHAT@T[:KIND[:ARGS]]",
+                   help="schedule a motor or sensor failure at simulation time T s "
+                        "(repeatable): " + FAIL_SYNTAX + "; e.g. 1@20, 2@15:partial:0.4, "
+                        "gps@20+30:off, gps@20:glitch:50")
     g.add_argument("--initial-altitude", default=None, metavar="M",
                    help="start in the air at M metres above home, level, hovering and armed")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -147,25 +149,108 @@ def parse_wind(text: str):
     return WindConfig(**kw)
 
 
-def parse_fail(text: str, af, kind: str = "off", effectiveness: float = 0.5):
-    """``MOTOR@T[:KIND[:EFF]]`` for airframe ``af``; KIND and EFF default to the arguments."""
-    from sitl_plant.config import FAULT_KINDS, FaultSpec
+#: The --fail syntax, for help texts and error messages.
+FAIL_SYNTAX = ("MOTOR@T[:KIND[:EFF]] (KIND off|partial|stuck) or SENSOR@T[+DUR][:KIND[:ARGS]] "
+               "(gps: off|nofix|stuck|glitch:JUMP_M[:DRIFT_M_S[:BEARING_DEG]]; baro, mag: "
+               "off|stuck; accel, gyro: stuck|noise:SIGMA; ok repairs)")
+
+
+def parse_fault(text: str, af, kind: str = "off", effectiveness: float = 0.5) -> list:
+    """One ``--fail`` value for airframe ``af``: a list of FaultSpec / SensorFaultSpec.
+
+    ``MOTOR@T[:KIND[:EFF]]``: a motor fault (KIND and EFF default to the arguments).
+    ``SENSOR@T[+DUR][:KIND[:ARGS]]``: a sensor fault (units and kinds in
+    :mod:`hexcore.sensorfaults`; KIND defaults to off where the sensor has it); ``+DUR``
+    repairs it DUR seconds later (``gps@20+30:off``: 30 s without GPS from t = 20 s).
+    ``glitch:JUMP[:DRIFT[:BEARING]]`` is a GPS jump of JUMP m along BEARING° (default 0,
+    north) growing at DRIFT m/s; ``noise:SIGMA`` adds SIGMA (m/s², rad/s) of IMU noise.
+    """
+    from sitl_plant.config import (
+        FAULT_KINDS,
+        SENSOR_FAULT_KINDS,
+        SENSOR_UNITS,
+        FaultSpec,
+        SensorFaultSpec,
+    )
 
     s = str(text).strip()
     if "@" not in s:
-        raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]], e.g. 1@20 (got {text!r})")
-    motor_s, rest = s.split("@", 1)
-    motor = int(parse_number(motor_s, "--fail motor", 1, integer=True))
+        raise ConfigError(f"--fail: expected {FAIL_SYNTAX}, e.g. 1@20 or gps@20:off (got {text!r})")
+    who, rest = (x.strip() for x in s.split("@", 1))
+    parts = [p.strip() for p in rest.split(":")]
+    if who.lower() in SENSOR_UNITS:
+        unit = who.lower()
+        when = parts[0]
+        dur = None
+        if "+" in when:
+            when, dur_s = when.split("+", 1)
+            dur = parse_number(dur_s, f"--fail {unit} duration", 0, lo_open=True)
+        at = parse_number(when, f"--fail {unit} time", 0)
+        kinds = SENSOR_FAULT_KINDS[unit]
+        if len(parts) > 1:
+            k = parts[1].lower()
+        elif "off" in kinds:
+            k = "off"
+        else:
+            raise ConfigError(f"--fail {text!r}: give the {unit} fault's kind "
+                              f"({', '.join(kinds)})")
+        if k not in (*kinds, "ok"):
+            raise ConfigError(f"--fail {text!r}: {unit} fault {k!r} unknown "
+                              f"(known: {', '.join(kinds)}, ok)")
+        args = parts[2:]
+        nmax = {"glitch": 3, "noise": 1}.get(k, 0)
+        if len(args) > nmax or (k in ("glitch", "noise") and not args):
+            need = {"glitch": "glitch:JUMP_M[:DRIFT_M_S[:BEARING_DEG]]", "noise": "noise:SIGMA"}
+            raise ConfigError(f"--fail {text!r}: expected {unit}@T[+DUR]:"
+                              f"{need.get(k, k)}")
+        kw = {}
+        if k == "glitch":
+            kw["magnitude"] = parse_number(args[0], "--fail gps glitch jump (m)", 0, 1e4)
+            if len(args) > 1:
+                kw["drift_m_s"] = parse_number(args[1], "--fail gps glitch drift (m/s)", 0, 100)
+            if len(args) > 2:
+                kw["bearing_deg"] = parse_number(args[2], "--fail gps glitch bearing (deg)",
+                                                 -360, 360)
+        elif k == "noise":
+            hi = 100.0 if unit == "accel" else 10.0
+            kw["magnitude"] = parse_number(args[0], f"--fail {unit} noise sigma", 0, hi,
+                                           lo_open=True)
+        out = [SensorFaultSpec(unit, at, k, **kw)]
+        if dur is not None:
+            if k == "ok":
+                raise ConfigError(f"--fail {text!r}: a repair (ok) has no duration")
+            out.append(SensorFaultSpec(unit, at + dur, "ok"))
+        return out
+    motor = int(parse_number(who, "--fail motor (or a sensor: " + ", ".join(SENSOR_UNITS) + ")",
+                             1, integer=True))
     af.check_motor_numbers([motor], "--fail motor")
-    parts = rest.split(":")
     if not 1 <= len(parts) <= 3:
         raise ConfigError(f"--fail: expected MOTOR@T[:KIND[:EFF]] (got {text!r})")
     at = parse_number(parts[0], "--fail time", 0)
-    kind = parts[1].strip() if len(parts) > 1 else kind
+    kind = parts[1] if len(parts) > 1 else kind
     if kind not in FAULT_KINDS:
         raise ConfigError(f"--fail: kind {kind!r} unknown (known: {', '.join(FAULT_KINDS)})")
     eff = parse_number(parts[2], "--fail effectiveness", 0, 1) if len(parts) > 2 else effectiveness
-    return FaultSpec(motor=motor, at_s=at, kind=kind, effectiveness=eff)
+    return [FaultSpec(motor=motor, at_s=at, kind=kind, effectiveness=eff)]
+
+
+def parse_faults(texts, af, kind: str = "off", effectiveness: float = 0.5):
+    """Every ``--fail`` value: (motor FaultSpecs, SensorFaultSpecs), each tuple in order."""
+    from sitl_plant.config import FaultSpec
+
+    specs = [f for t in texts for f in parse_fault(t, af, kind, effectiveness)]
+    return (tuple(f for f in specs if isinstance(f, FaultSpec)),
+            tuple(f for f in specs if not isinstance(f, FaultSpec)))
+
+
+def parse_fail(text: str, af, kind: str = "off", effectiveness: float = 0.5):
+    """``MOTOR@T[:KIND[:EFF]]`` for airframe ``af`` (a motor fault only; see parse_fault)."""
+    from sitl_plant.config import FaultSpec
+
+    specs = parse_fault(text, af, kind, effectiveness)
+    if len(specs) != 1 or not isinstance(specs[0], FaultSpec):
+        raise ConfigError(f"--fail {text!r}: a motor fault was expected here")
+    return specs[0]
 
 
 def _apply_params(store, items: list[str]) -> None:
@@ -200,7 +285,7 @@ def build(args):
     if args.wind is not None:
         kw["wind"] = parse_wind(args.wind)
     if args.fail:
-        kw["faults"] = tuple(parse_fail(f, af) for f in args.fail)
+        kw["faults"], kw["sensor_faults"] = parse_faults(args.fail, af)
     if args.initial_altitude is not None:
         kw["initial_altitude_m"] = parse_number(args.initial_altitude, "--initial-altitude", 0, 10000)
     pcfg = PlantConfig(**kw)

@@ -57,6 +57,39 @@ _FAILURE_KINDS = {
 }
 
 
+#: MAVLink FAILURE_UNIT -> the plant's sensor name, and per sensor the FAILURE_TYPEs it
+#: simulates (PX4 SITL's simulator module: OFF blocks the data, STUCK repeats the last value,
+#: WRONG offsets GPS; here WRONG is a glitch of SIM_GPS_GLT_M metres, GARBAGE IMU noise).
+_SENSOR_UNITS = {
+    M.FAILURE_UNIT_SENSOR_GPS: "gps",
+    M.FAILURE_UNIT_SENSOR_BARO: "baro",
+    M.FAILURE_UNIT_SENSOR_MAG: "mag",
+    M.FAILURE_UNIT_SENSOR_ACCEL: "accel",
+    M.FAILURE_UNIT_SENSOR_GYRO: "gyro",
+}
+_OK_OFF_STUCK = {M.FAILURE_TYPE_OK: "ok", M.FAILURE_TYPE_OFF: "off", M.FAILURE_TYPE_STUCK: "stuck"}
+_SENSOR_FAILURES = {
+    "gps": {**_OK_OFF_STUCK, M.FAILURE_TYPE_WRONG: "glitch"},
+    "baro": dict(_OK_OFF_STUCK),
+    "mag": dict(_OK_OFF_STUCK),
+    # no OFF for the IMU: the companion link's frames are its samples (docs/mavlink.md)
+    "accel": {M.FAILURE_TYPE_OK: "ok", M.FAILURE_TYPE_STUCK: "stuck",
+              M.FAILURE_TYPE_GARBAGE: "noise"},
+    "gyro": {M.FAILURE_TYPE_OK: "ok", M.FAILURE_TYPE_STUCK: "stuck",
+             M.FAILURE_TYPE_GARBAGE: "noise"},
+}
+
+
+def _failure_type_name(t: int) -> str:
+    e = M.enums["FAILURE_TYPE"].get(int(t))
+    return e.name.removeprefix("FAILURE_TYPE_") if e is not None else str(t)
+
+
+def _failure_unit_name(u: int) -> str:
+    e = M.enums["FAILURE_UNIT"].get(int(u))
+    return e.name.removeprefix("FAILURE_UNIT_") if e is not None else str(u)
+
+
 def result_name(result: int) -> str:
     e = M.enums["MAV_RESULT"].get(int(result))
     return e.name if e is not None else str(result)
@@ -341,21 +374,40 @@ class CommandDispatcher:
         return self._res(self.v.set_fence_enabled(mode == 1))
 
     def _inject_failure(self, a: CommandArgs, link):
+        """MAV_CMD_INJECT_FAILURE as PX4 SITL answers it: param1 FAILURE_UNIT, param2
+        FAILURE_TYPE, param3 instance (0 = all, as PX4; NaN = unset = all). Motors: instance =
+        motor number. Sensors (one of each): see _SENSOR_FAILURES for what is simulated."""
         if int(self.v.params.get("SYS_FAILURE_EN")) != 1:
             return DENIED, "failure injection disabled (set SYS_FAILURE_EN to 1)"
-        unit = int(a.p1) if math.isfinite(a.p1) else -1
-        ftype = int(a.p2) if math.isfinite(a.p2) else -1
-        inst = int(a.p3) if math.isfinite(a.p3) else -1
-        if unit != M.FAILURE_UNIT_SYSTEM_MOTOR:
-            return UNSUPPORTED, f"failure unit {unit} not simulated (motors only, unit 101)"
-        kind = _FAILURE_KINDS.get(ftype)
+        unit = _int_in(a.p1, 0, 0xFF, "param1 (failure unit)")
+        ftype = _int_in(a.p2, 0, 0xFF, "param2 (failure type)")
+        inst = _int_in(a.p3, 0, 0xFF, "param3 (instance)", default=0)
+        tname = _failure_type_name(ftype)
+        if unit == M.FAILURE_UNIT_SYSTEM_MOTOR:
+            kind = _FAILURE_KINDS.get(ftype)
+            if kind is None:
+                return UNSUPPORTED, f"failure type {tname} not simulated for motors (OK/OFF/STUCK/SLOW)"
+            n = self.s.airframe.n_rotors
+            if not 1 <= inst <= n:
+                return DENIED, f"failure instance {inst}: motor numbers are 1..{n}"
+            # "partial" takes its effectiveness from param SIM_FAIL_EFF inside the vehicle
+            res = self._res(self.v.inject_motor_failure(inst, kind=kind, check_enabled=True))
+            word = "repaired" if kind == "ok" else kind
+            return res if res[0] != ACCEPTED else (ACCEPTED, f"Failure injected: motor {inst} {word}")
+        sensor = _SENSOR_UNITS.get(unit)
+        if sensor is None:
+            return UNSUPPORTED, (f"failure unit {_failure_unit_name(unit)} not simulated "
+                                 f"(motors, GPS, baro, mag, accel, gyro)")
+        kinds = _SENSOR_FAILURES[sensor]
+        kind = kinds.get(ftype)
         if kind is None:
-            return UNSUPPORTED, f"failure type {ftype} not simulated for motors (OK/OFF/STUCK/SLOW)"
-        n = self.s.airframe.n_rotors
-        if not 1 <= inst <= n:
-            return DENIED, f"failure instance {inst}: motor numbers are 1..{n}"
-        # "partial" takes its effectiveness from param SIM_FAIL_EFF inside the vehicle
-        return self._res(self.v.inject_motor_failure(inst, kind=kind, check_enabled=True))
+            have = "/".join(_failure_type_name(t) for t in kinds)
+            return UNSUPPORTED, f"failure type {tname} not simulated for {sensor} ({have})"
+        if inst not in (0, 1):
+            return DENIED, f"failure instance {inst}: the vehicle has one {sensor} (0 = all, 1)"
+        res = self._res(self.v.inject_sensor_failure(sensor, kind, check_enabled=True))
+        word = "repaired" if kind == "ok" else kind
+        return res if res[0] != ACCEPTED else (ACCEPTED, f"Failure injected: {sensor} {word}")
 
     def _set_actuator(self, a: CommandArgs, link):
         fn = getattr(self.v, "set_actuators", None)

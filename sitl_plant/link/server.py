@@ -560,10 +560,9 @@ class PlantServer:
                 # would only be noise on the GCS)
                 text = reason or f"command {args.command}: {result_name(result)}"
                 self._statustext_to(M.MAV_SEVERITY_WARNING, text, link)
-        elif args.command == M.MAV_CMD_INJECT_FAILURE:
-            kind = {0: "repaired", 1: "off", 2: "stuck", 5: "partial"}.get(int(args.p2), "?")
-            self._statustext_to(M.MAV_SEVERITY_CRITICAL,
-                                f"Failure injected: motor {int(args.p3)} {kind}", link)
+        elif args.command == M.MAV_CMD_INJECT_FAILURE and reason:
+            # the dispatcher's reason says what was injected ("Failure injected: gps off")
+            self._statustext_to(M.MAV_SEVERITY_CRITICAL, reason, link)
 
     def set_message_interval(self, link, msgid: int, interval_us: float):
         sched = self.streams.get(link.name)

@@ -167,6 +167,16 @@ class TelemetryBuilder:
         if frame is not None and frame.gps is not None:
             self.last_gps = frame.gps
 
+    #: a receiver silent for this long (an injected GPS failure) is reported as no fix
+    GPS_STALE_US = 1_000_000
+
+    def _gps(self):
+        """The last GPS fix, or None once the receiver has been silent for GPS_STALE_US."""
+        g = self.last_gps
+        if g is None or int(self.v.time_us) - int(g.time_us) > self.GPS_STALE_US:
+            return None
+        return g
+
     @property
     def proj(self) -> LocalProjection:
         """The projection of the local frame: centred on its origin (which DO_SET_HOME does
@@ -225,7 +235,7 @@ class TelemetryBuilder:
         )
 
     def sys_status(self):
-        gps = self.last_gps
+        gps = self._gps()
         present = _SENSORS
         health = _SENSORS
         if gps is None or gps.fix_type < 3:
@@ -302,7 +312,7 @@ class TelemetryBuilder:
         )
 
     def gps_raw_int(self):
-        g = self.last_gps
+        g = self._gps()
         if g is None:
             return M.MAVLink_gps_raw_int_message(
                 self.time_us, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 0)

@@ -1,5 +1,8 @@
 """Truth log for scoring: ``truth.csv`` (100 Hz) and ``events.jsonl`` (docs/ARCHITECTURE.md).
 
+Sensor faults are columns too (:data:`hexcore.sensorfaults.TRUTH_COLUMNS`: a code per unit,
+the GPS glitch's offset), so a reader sees when each sensor was faulty without the events.
+
 Ground truth goes to files for scoring only; it is never sent on any MAVLink link.
 """
 
@@ -13,6 +16,7 @@ import numpy as np
 
 from hexcore.errors import ConfigError
 from hexcore.frames import euler_from_quat
+from hexcore.sensorfaults import FAULT_CODES, SENSOR_UNITS, TRUTH_COLUMNS
 
 __all__ = ["TruthLogWriter"]
 
@@ -35,6 +39,7 @@ class TruthLogWriter:
         cols += [f"omega{i + 1}_rpm" for i in range(self.n)]
         cols += [f"cmd{i + 1}" for i in range(self.n)]
         cols += ["override", "wind_n_m_s", "wind_e_m_s", "wind_d_m_s"]
+        cols += list(TRUTH_COLUMNS)  # sensor fault codes per unit, GPS glitch offset
         self._csv.write(",".join(cols) + "\n")
 
     def due(self, time_us: int) -> bool:
@@ -55,9 +60,12 @@ class TruthLogWriter:
                             and frame.motors.source == "override"))
         wind = getattr(truth, "wind_N_m_s", None)
         wind = np.zeros(3) if wind is None else np.asarray(wind, dtype=float)
+        sf = dict(getattr(truth, "sensor_faults", ()) or ())
+        codes = [FAULT_CODES[sf.get(u, "ok")] for u in SENSOR_UNITS]
+        off = getattr(truth, "gps_offset_N_m", (0.0, 0.0))
         vals = [t * 1e-6, *truth.pos_N_m, *truth.vel_N_m_s, *q, *rpy, *truth.omega_B_rad_s,
                 *np.asarray(truth.omega_rpm, dtype=float)[: self.n], *cmd[: self.n], override,
-                *wind]
+                *wind, *codes, float(off[0]), float(off[1])]
         self._csv.write(",".join(_fmt(v) for v in vals) + "\n")
 
     def event(self, ev) -> None:
