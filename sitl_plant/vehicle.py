@@ -45,7 +45,14 @@ from .autopilot import (
     CommandResult,
     MissionItem,
 )
-from .config import FAULT_KINDS, SENSOR_FAULT_KINDS, SENSOR_UNITS, FaultSpec, PlantConfig, SensorFaultSpec
+from .config import (
+    FAULT_KINDS,
+    SENSOR_FAULT_KINDS,
+    SENSOR_UNITS,
+    FaultSpec,
+    PlantConfig,
+    SensorFaultSpec,
+)
 from .estimate import EstimateModel
 from .params import ParamStore
 from .physics import (
