@@ -26,12 +26,29 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                              "eq. 4.6 gain with real limits)")
     parser.add_argument("--on-failure", default="continue", choices=("continue", "hold", "land"),
                         help="what the mission does after a failure (default continue)")
+    parser.add_argument("--land-on-gps-loss", default=None, metavar="SECONDS|off",
+                        help="while the companion flies the vehicle, ask the autopilot to land "
+                             "after SECONDS without a fused GPS position (default 5; off = "
+                             "keep dead reckoning)")
     parser.add_argument("--shadow", action="store_true",
                         help="detect and report only, never override the motors")
     parser.add_argument("--ready-file", default=None, metavar="PATH",
                         help="also write the converged line to PATH (container health checks)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="exit after S seconds of wall time (default: run until stopped)")
+
+
+def parse_land_on_gps_loss(text):
+    """``--land-on-gps-loss``: None -> the default, ``off`` -> never, else seconds."""
+    from hexcore.errors import parse_number
+
+    from .navhealth import NavHealthConfig
+
+    if text is None:
+        return NavHealthConfig()
+    if str(text).strip().lower() in ("off", "never", "none"):
+        return NavHealthConfig(land_after_s=None)
+    return NavHealthConfig(land_after_s=parse_number(text, "--land-on-gps-loss", 0, 3600))
 
 
 def run(name: str, args: argparse.Namespace) -> int:
@@ -51,7 +68,8 @@ def run(name: str, args: argparse.Namespace) -> int:
     key = load_key(args.signing_key) if args.signing_key else None
     af = load_airframe(args.airframe)
     cfg = CompanionConfig(strategy=args.strategy, on_failure=args.on_failure,
-                          enable_override=not args.shadow)
+                          enable_override=not args.shadow,
+                          nav=parse_land_on_gps_loss(args.land_on_gps_loss))
     loop = CompanionLoop(af, cfg)
     def _ready(line: str) -> None:
         if args.ready_file:
@@ -76,9 +94,11 @@ def run(name: str, args: argparse.Namespace) -> int:
         link.stop = True
 
     signal.signal(signal.SIGTERM, _stop)
+    land = cfg.nav.land_after_s
     print(f"hexftc companion: {af.name}, {args.connect}, "
           f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
-          f"on failure {args.on_failure}", flush=True)
+          f"on failure {args.on_failure}, "
+          f"land on GPS loss {'off' if land is None else f'after {land:g} s'}", flush=True)
     try:
         link.run(args.duration)
     finally:

@@ -53,6 +53,8 @@ STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, 
 CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
 STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
                   "partial": 5, "lqr-yaw-held": 6}
+#: FTC_NAV: navigation health (companion.navhealth.NAV_STATES)
+NAV_CODES = {"ok": 0, "gps-lost": 1, "gps-rejected": 2, "degraded": 3}
 
 # PX4 custom modes → PathTarget.kind
 _KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
@@ -327,5 +329,6 @@ def status_messages(st, time_us: int) -> list:
         M.MAVLink_named_value_int_message(ms, b"FTC_DET_US", det_i),
         M.MAVLink_named_value_int_message(ms, b"FTC_CLASS", CLASS_CODES.get(st.failure_class, -1)),
         M.MAVLink_named_value_int_message(ms, b"FTC_STRAT", STRATEGY_CODES.get(st.strategy, -1)),
+        M.MAVLink_named_value_int_message(ms, b"FTC_NAV", NAV_CODES.get(st.nav, -1)),
         M.MAVLink_named_value_float_message(ms, b"FTC_SAT", float(st.saturation)),
     ]

@@ -35,6 +35,7 @@ from .control.paper import PaperController
 from .control.strategies import warm_up
 from .estimation import EkfConfig, ErrorStateEkf
 from .fdi import Detection, DetectorConfig, FailureDetector
+from .navhealth import NavHealth, NavHealthConfig
 
 ON_FAILURE_CHOICES = ("continue", "hold", "land")
 
@@ -56,6 +57,7 @@ class CompanionConfig:
     ekf: EkfConfig = field(default_factory=EkfConfig)
     enable_override: bool = True  # False: detect and report only (shadow mode)
     precompute_plans: bool = True  # analyse every 1- and 2-motor set at start-up (~1 s, once)
+    nav: NavHealthConfig = field(default_factory=NavHealthConfig)  # GPS loss, land-on-loss
 
     def __post_init__(self):
         if self.strategy not in STRATEGY_CHOICES:
@@ -79,6 +81,7 @@ class CompanionLoop:
         self.cfg = config or CompanionConfig()
         self.ekf = ErrorStateEkf(airframe, self.cfg.ekf)
         self.detector = FailureDetector(airframe, self.cfg.detector)
+        self.nav = NavHealth(self.cfg.nav)
         self._factory = controller_factory
         if self.cfg.precompute_plans:
             warm_up(airframe)
@@ -118,7 +121,7 @@ class CompanionLoop:
             time_us=max(self._last_time_us, 0), state=self.state, failed_motors=self.failed,
             detection_time_us=self.detection_time_us,
             failure_class=s.failure_class if s else "", strategy=s.name if s else "",
-            saturation=float(self.saturation), text=s.note if s else "")
+            saturation=float(self.saturation), text=s.note if s else "", nav=self.nav.state)
 
     def pop_statustexts(self) -> list[tuple[int, str]]:
         out, self._texts = self._texts, []
@@ -182,6 +185,7 @@ class CompanionLoop:
             self._say(SEV_INFO, "companion: EKF converged")
             if self.state == "converging":
                 self.state = "monitoring"
+        self._navigation(t)
         # ---- detection
         if self.ekf.initialised and frame.motors is not None:
             height = -self.ekf.pos_N_m[2]
@@ -201,6 +205,16 @@ class CompanionLoop:
             else:
                 cmd = self._control(frame)
         return self._answer(t, cmd)
+
+    def _navigation(self, t: int) -> None:
+        """Navigation health (companion.navhealth): report it, and after
+        ``nav.land_after_s`` without GPS ask the autopilot to land while we fly the vehicle."""
+        for sev, text in self.nav.update(t, self.ekf):
+            self._say(sev, text)
+        if self.nav.land_due(t) and self.overriding and self.state == "overriding":
+            self._say(SEV_CRITICAL, f"nav: no GPS for {self.nav.without_gps_s(t):.0f} s, landing")
+            self._actions.append("land")
+            self.state = "landing"
 
     def _tick_dts(self) -> np.ndarray:
         t = getattr(self.ekf, "last_imu_time_us", None)

@@ -141,3 +141,4 @@ class CompanionStatus:
     strategy: str = ""
     saturation: float = 0.0  # fraction of motors at a limit, 0..1
     text: str = ""
+    nav: str = "ok"  # navigation health: ok | gps-lost | gps-rejected | degraded

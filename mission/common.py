@@ -44,6 +44,7 @@ FTC_STATES = {0: "converging", 1: "monitoring", 2: "overriding", 3: "landing", 4
 FTC_CLASSES = {0: "", 1: "full", 2: "yaw-relaxed", 3: "boundary", 4: "uncontrollable"}
 FTC_STRATEGIES = {0: "", 1: "yaw-relaxed", 2: "yaw-held", 3: "descent", 4: "paper", 5: "partial",
                   6: "lqr-yaw-held"}
+FTC_NAV = {0: "ok", 1: "gps-lost", 2: "gps-rejected", 3: "degraded"}
 
 
 class PlantUnreachable(HexftcError):
@@ -147,6 +148,7 @@ class CompanionReport:
     failure_class: int | None = None
     strategy: int | None = None
     saturation: float | None = None
+    nav: int | None = None
     seen: bool = False
 
     @property
@@ -165,6 +167,10 @@ class CompanionReport:
     @property
     def strategy_name(self) -> str:
         return "" if self.strategy is None else FTC_STRATEGIES.get(self.strategy, str(self.strategy))
+
+    @property
+    def nav_name(self) -> str:
+        return "unknown" if self.nav is None else FTC_NAV.get(self.nav, str(self.nav))
 
 
 @dataclass
@@ -341,6 +347,8 @@ class VehicleWatch:
                 c.failure_class = value
             elif name == "FTC_STRAT":
                 c.strategy = value
+            elif name == "FTC_NAV":
+                c.nav = value
 
     async def _watch_named_float(self):
         async for msg in self._direct.subscribe_message("NAMED_VALUE_FLOAT"):

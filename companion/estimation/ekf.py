@@ -86,6 +86,12 @@ class EstimatorStatus:
     counters: dict = field(default_factory=dict)
     last_gps_us: int = -1
     gps_ok: bool = False
+    # what navigation health (companion.navhealth) reads, in the frame time of arrival:
+    last_gps_rx_us: int = -1  # last GPS message with a 3D fix
+    last_gps_pos_fused_us: int = -1  # last GPS position fused (or reset to)
+    gps_pos_gated_run: int = 0  # consecutive GPS positions rejected by the NIS gate
+    gps_pos_innov_m: float = 0.0  # horizontal size of the last GPS position innovation
+    gps_reset_jump_m: float = 0.0  # horizontal jump of the last reset to GPS
 
 
 def dcm_from_triad(f_B, m_B, m_N) -> np.ndarray:
@@ -434,6 +440,8 @@ class ErrorStateEkf:
             c["gps_rejected"] += 1  # older than the history buffer
             return
         p_then, v_then, lag_s = hist
+        st = self.status
+        st.last_gps_rx_us = now_us
         pos = self._proj.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_m)
         Hp = np.zeros((3, N_ERR))
         Hp[:, IP:IP + 3] = np.eye(3)
@@ -447,9 +455,19 @@ class ErrorStateEkf:
         reject_long = (self._gps_reject_since_us >= 0 and
                        now_us - self._gps_reject_since_us > self.cfg.gps_reset_s * 1e6)
         if reject_long:
+            st.gps_reset_jump_m = float(np.hypot(*(pos - p_then)[:2]))
             self._reset_to_gps(pos, np.asarray(gps.vel_N_m_s, float), p_then, v_then, Rp)
+            st.last_gps_pos_fused_us = now_us
+            st.gps_pos_gated_run = 0
             return
-        ok = self._gated_update("gps", pos - p_then - self.gps_drift, Hp, Rp)
+        y = pos - p_then - self.gps_drift
+        st.gps_pos_innov_m = float(np.hypot(y[0], y[1]))
+        ok = self._gated_update("gps", y, Hp, Rp)
+        if ok:
+            st.last_gps_pos_fused_us = now_us
+            st.gps_pos_gated_run = 0
+        else:
+            st.gps_pos_gated_run += 1
         Hv = np.zeros((3, N_ERR))
         Hv[:, IV:IV + 3] = np.eye(3)
         vel = np.asarray(gps.vel_N_m_s, float)
