@@ -9,9 +9,11 @@ navigation (``state``, sent as ``NAMED_VALUE_INT FTC_NAV`` with ``companion.link
 ``gps-lost``      no GPS position fused for ``gps_loss_s`` and none arriving (receiver off,
                   no fix): the EKF dead-reckons on the IMU and barometer;
 ``gps-rejected``  GPS fixes arrive but their positions fail the gate ``reject_run`` times in
-                  a row (a glitch): the EKF rejects them and dead-reckons. After the EKF's
-                  ``gps_reset_s`` of rejections it resets to GPS (as PX4's EKF2 does) and
-                  health says how far the estimate jumped;
+                  a row (a glitch): the EKF rejects them. It keeps fusing GPS velocity if
+                  that passes its gate (a pure position jump), so the position stays
+                  anchored; if position and velocity are both rejected for the EKF's
+                  ``gps_reset_s`` it resets to GPS (as PX4's EKF2 does) and health says how
+                  far the estimate jumped;
 ``degraded``      GPS is fused again but the horizontal 1-sigma is still above
                   ``degraded_sigma_m`` (the dead-reckoning error is being worked off).
 
