@@ -351,7 +351,7 @@ def test_failure_injection_and_repair(plant):
         alt_partial = float(-drone.track.pos[2])
         await f.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 2)
         with pytest.raises(FailureError) as e:
-            await f.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+            await f.inject(FailureUnit.SENSOR_AIRSPEED, FailureType.OFF, 0)
         refused = e.value.result.name
         await drone.track.sleep_sim(1.0)
         texts = list(drone.track.texts)
@@ -360,5 +360,35 @@ def test_failure_injection_and_repair(plant):
 
     out = run(plant, body)
     assert out["alt_partial"] > 4.5  # a 50 % motor is flown through
-    assert out["refused"] in ("UNSUPPORTED", "DENIED")
+    assert out["refused"] == "UNSUPPORTED"  # no airspeed sensor on a multicopter
     assert any("Failure injected: motor 2 partial" in t for t in out["texts"])
+
+
+def test_failure_injection_example_gps_off(plant):
+    """MAVSDK's failure_injection example flow, for GPS: inject(SENSOR_GPS, OFF, 0) is
+    ACCEPTED and effective (GPS_RAW_INT says no fix, as PX4 SITL's blocked receiver)."""
+    from mavsdk.asyncio.plugins.failure import FailureType, FailureUnit
+    from mavsdk.asyncio.plugins.telemetry import FixType
+
+    async def gps_fix(drone):
+        async for g in drone.telemetry.subscribe_gps_info():
+            return g.fix_type
+
+    async def body(drone):
+        await drone.param.set_param_int("SYS_FAILURE_EN", 1)
+        await takeoff(drone, 5.0)
+        before = await gps_fix(drone)
+        print("-- Injecting GPS failure")
+        await drone.failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+        await drone.track.sleep_sim(3.0)
+        during = await gps_fix(drone)
+        texts = list(drone.track.texts)
+        await drone.failure.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
+        await drone.track.sleep_sim(2.0)
+        after = await gps_fix(drone)
+        await land(drone)
+        return before, during, after, texts
+
+    before, during, after, texts = run(plant, body)
+    assert before == FixType.FIX_3D and during == FixType.NO_FIX and after == FixType.FIX_3D
+    assert any("Failure injected: gps off" in t for t in texts)
