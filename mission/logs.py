@@ -91,6 +91,43 @@ def read_truth(directory: str | Path) -> tuple[Track, int]:
                  override=a[:, -1]), skipped
 
 
+def read_sensor_faults(directory: str | Path) -> dict[str, list[tuple[float, float, str]]]:
+    """``truth.csv``'s sensor-fault columns (``hexcore.sensorfaults.TRUTH_COLUMNS``) as
+    intervals: ``{unit: [(t_start_s, t_end_s, kind), ...]}`` (``t_end_s`` is the last row
+    of the fault; a fault still active at the end of the log ends there). Logs written
+    before the columns existed give ``{}``."""
+    from hexcore.sensorfaults import SENSOR_UNITS, kind_from_code, truth_column
+
+    path = Path(directory) / "truth.csv"
+    with _open(path) as f:
+        reader = csv.reader(f)
+        header = next(reader, None) or []
+        col = {name: i for i, name in enumerate(header)}
+        units = [u for u in SENSOR_UNITS if truth_column(u) in col]
+        out: dict[str, list[tuple[float, float, str]]] = {u: [] for u in units}
+        open_: dict[str, list] = {}
+        for r in reader:
+            try:
+                t = float(r[col["t_s"]])
+                codes = [int(float(r[col[truth_column(u)]])) for u in units]
+            except (ValueError, IndexError, KeyError):
+                continue
+            for u, c in zip(units, codes, strict=True):
+                cur = open_.get(u)
+                if cur is not None and (c == 0 or cur[2] != kind_from_code(c)):
+                    out[u].append(tuple(cur))
+                    open_.pop(u)
+                    cur = None
+                if c != 0:
+                    if cur is None:
+                        open_[u] = [t, t, kind_from_code(c)]
+                    else:
+                        cur[1] = t
+        for u, cur in open_.items():
+            out[u].append(tuple(cur))
+    return {u: v for u, v in out.items() if v}
+
+
 def read_events(directory: str | Path) -> tuple[list[Event], int]:
     """``events.jsonl`` → (events sorted by time, lines skipped).
 

@@ -177,6 +177,13 @@ def test_truth_log_columns_carry_the_faults(hexa, tmp_path):
     assert float(by_t[0.6]["gps_offset_e_m"]) == pytest.approx(30.0)
     assert by_t[0.6]["fault_baro"] == "0" and by_t[0.8]["fault_baro"] == str(FAULT_CODES["stuck"])
     read_truth(tmp_path)  # the reader still takes the file
+    from mission.logs import read_sensor_faults
+
+    iv = read_sensor_faults(tmp_path)
+    assert set(iv) == {"gps", "baro"}
+    ((a, b, k),) = iv["gps"]
+    assert k == "glitch" and a == pytest.approx(0.5, abs=0.015) and b == pytest.approx(1.0, abs=0.015)
+    assert iv["baro"][0][2] == "stuck" and iv["baro"][0][0] == pytest.approx(0.7, abs=0.015)
 
 
 # ----------------------------------------------------------------------------- the parser
