@@ -84,8 +84,8 @@ _REJECT_KEYS = ("garbage", "truncated", "unknown_id", "bad_crc", "bad_flags", "u
                 "bad_signature", "replayed", "old_timestamp", "wrong_source", "wrong_target",
                 "wrong_group", "bad_values", "own_id", "bad_setpoint", "not_for_us",
                 "override_wrong_link", "decode_error", "handler_error")
-_EVENT_ECHO = {"fault", "crash", "touchdown", "takeoff", "override_engaged", "override_released",
-               "override_timeout"}
+_EVENT_ECHO = {"fault", "sensor_fault", "crash", "touchdown", "takeoff", "override_engaged",
+               "override_released", "override_timeout"}
 
 
 @dataclass
