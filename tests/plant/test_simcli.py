@@ -42,9 +42,25 @@ def test_failure_without_desaturation_crashes_and_reports_it(capsys):
     (["--wind", "-3"], "mean_speed"),
     (["--duration", "0"], "--duration"),
     (["--airframe", "no-such-frame"], "no such airframe"),
+    (["--fail", "gps@3:glitch"], "glitch:JUMP_M"),
+    (["--fail", "gyro@3:noise:inf"], "finite"),
 ])
 def test_user_errors_are_one_line_and_exit_2(capsys, argv, msg):
     rc = main(["sim", *argv])
     out, err = capsys.readouterr()
     assert rc == 2
     assert msg in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_sensor_faults_in_the_summary_and_the_truth_log(capsys, tmp_path):
+    from mission.logs import read_sensor_faults
+
+    r = _sim(capsys, "--duration", "4", "--fail", "gps@1+2:off", "--fail", "baro@2:stuck",
+             "--truth-log", str(tmp_path))
+    assert r["faults"] == []
+    assert r["sensor_faults"] == [{"unit": "gps", "at_s": 1.0, "kind": "off"},
+                                  {"unit": "baro", "at_s": 2.0, "kind": "stuck"},
+                                  {"unit": "gps", "at_s": 3.0, "kind": "ok"}]
+    iv = read_sensor_faults(tmp_path)
+    assert [k for _, _, k in iv["gps"]] == ["off"] and iv["gps"][0][1] == pytest.approx(3.0, abs=0.015)
+    assert iv["baro"][0][2] == "stuck" and iv["baro"][0][1] == pytest.approx(4.0)
