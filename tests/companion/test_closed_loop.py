@@ -203,7 +203,13 @@ def test_nan_sensor_fields_and_duplicates_in_flight():
 
 
 def test_gps_dropout_while_overriding():
-    h = _overriding_harness(plant={"gps_outages_s": ((7.0, 12.0),)})
+    # dead reckoning through a 5 s dropout; landing on GPS loss (default after 5 s, which
+    # this dropout reaches) is off here and tested in test_navhealth.py
+    from companion.loop import CompanionConfig
+    from companion.navhealth import NavHealthConfig
+
+    h = _overriding_harness(plant={"gps_outages_s": ((7.0, 12.0),)},
+                            companion=CompanionConfig(nav=NavHealthConfig(land_after_s=None)))
     t0 = h.vehicle.time_s
     assert t0 < 7.0
     h.run(12.0 - t0 - 0.5)
