@@ -84,8 +84,8 @@ _REJECT_KEYS = ("garbage", "truncated", "unknown_id", "bad_crc", "bad_flags", "u
                 "bad_signature", "replayed", "old_timestamp", "wrong_source", "wrong_target",
                 "wrong_group", "bad_values", "own_id", "bad_setpoint", "not_for_us",
                 "override_wrong_link", "decode_error", "handler_error")
-_EVENT_ECHO = {"fault", "crash", "touchdown", "takeoff", "override_engaged", "override_released",
-               "override_timeout"}
+_EVENT_ECHO = {"fault", "sensor_fault", "crash", "touchdown", "takeoff", "override_engaged",
+               "override_released", "override_timeout"}
 
 
 @dataclass
@@ -564,10 +564,9 @@ class PlantServer:
                 # would only be noise on the GCS)
                 text = reason or f"command {args.command}: {result_name(result)}"
                 self._statustext_to(M.MAV_SEVERITY_WARNING, text, link)
-        elif args.command == M.MAV_CMD_INJECT_FAILURE:
-            kind = {0: "repaired", 1: "off", 2: "stuck", 5: "partial"}.get(int(args.p2), "?")
-            self._statustext_to(M.MAV_SEVERITY_CRITICAL,
-                                f"Failure injected: motor {int(args.p3)} {kind}", link)
+        elif args.command == M.MAV_CMD_INJECT_FAILURE and reason:
+            # the dispatcher's reason says what was injected ("Failure injected: gps off")
+            self._statustext_to(M.MAV_SEVERITY_CRITICAL, reason, link)
 
     def set_message_interval(self, link, msgid: int, interval_us: float):
         sched = self.streams.get(link.name)
