@@ -68,7 +68,9 @@ class Motor:
     omega_min_rpm: float  # idle speed of a running motor (an ESC can also stop it: 0 rpm)
     omega_max_rpm: float
     time_constant_s: float  # first-order lag of the speed to its command
-    rotor_inertia_kg_m2: float  # spinning parts (propeller + bell), for gyroscopic terms
+    rotor_inertia_kg_m2: float  # spinning parts (propeller + bell): J_r of the motor ODE, gyroscopic terms
+    #: the ESC's torque limit (N m); None: derived (:meth:`Airframe.motor_torque_max_Nm`)
+    torque_max_Nm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,19 @@ class Airframe:
         return np.array([r.yaw_sign for r in self.rotors])
 
     @property
+    def motor_torque_max_Nm(self) -> float:
+        """The motors' torque limit τ_max (N m): ``motor.torque_max_Nm``, or when the file has
+        none the least torque with which today's first-order lag is never limited from above:
+        the drag torque at top speed plus the torque of the lag's largest acceleration,
+        ``max kM · ω_max² + J_r · ω_max[rad/s] / τ`` (docs/plant.md, "Motors")."""
+        mo = self.motor
+        if mo.torque_max_Nm is not None:
+            return float(mo.torque_max_Nm)
+        w = mo.omega_max_rpm
+        return float(np.max(self.km_Nm_per_rpm2) * w * w
+                     + mo.rotor_inertia_kg_m2 * w * (2.0 * math.pi / 60.0) / mo.time_constant_s)
+
+    @property
     def max_thrust_N(self) -> float:
         return float(np.sum(self.kf_N_per_rpm2) * self.motor.omega_max_rpm**2)
 
@@ -241,6 +256,7 @@ _SECTION_FIELDS: dict[str, list[tuple[str, Any, Any]]] = {
         ("omega_max_rpm", "float", _POS),
         ("time_constant_s", "float", _POS),
         ("rotor_inertia_kg_m2", "float", _NONNEG),
+        ("torque_max_Nm", "float*", _POS),  # optional: absent = derived from the other keys
     ],
     "aero": [
         ("air_density_kg_m3", "float", _POS),
@@ -333,13 +349,18 @@ def _read_section(ctx: _Ctx, prefix: str, table: Any, schema_name: str | None = 
             if isinstance(kind, str) and kind.endswith("?"):
                 out[key] = 0.0
                 continue
+            if isinstance(kind, str) and kind.endswith("*"):
+                out[key] = None  # optional with a derived default
+                continue
             ctx.fail(f"{prefix}.{key}", "missing")
         out[key] = _typed(ctx, f"{prefix}.{key}", kind, table[key])
     return out
 
 
 def _typed(ctx: _Ctx, full: str, kind: Any, v: Any) -> Any:
-    base = kind.rstrip("?") if isinstance(kind, str) else kind
+    if v is None and isinstance(kind, str) and kind.endswith("*"):
+        return None
+    base = kind.rstrip("?*") if isinstance(kind, str) else kind
     if base == "float":
         return _as_float(ctx, full, v)
     if base == "bool":
@@ -361,7 +382,7 @@ def _check_section(ctx: _Ctx, prefix: str, values: dict, schema_name: str | None
     for key, kind, check in _SECTION_FIELDS[schema_name or prefix]:
         full = f"{prefix}.{key}"
         v = _typed(ctx, full, kind, values[key])
-        if check is None:
+        if check is None or v is None:
             continue
         pred, desc = check
         for x in (v if isinstance(v, tuple) else (v,)):
@@ -487,7 +508,9 @@ def check_airframe(af: Airframe, physics_rate_hz: float | None = PHYSICS_RATE_HZ
       the motor lag ``τ``; translational rotor drag ``m / (n k_rd ω_max)``; rotational
       damping ``I_min / (c_yaw + k_rd ω_max Σ|r_i|²)``; body drag at the largest airspeed,
       ``m / (ρ C_D A (v_t + v_wind))`` with ``v_t`` the terminal speed diving at full thrust
-      and ``v_wind = WIND_MAX_M_S``; and the gyroscopic coupling ``I_min / Σ J_r ω_max``.
+      and ``v_wind = WIND_MAX_M_S``; the gyroscopic coupling ``I_min / Σ J_r ω_max``; and a
+      torqueless rotor's spin-down by its own drag, ``J_r / (2 kM ω_max)`` (ω in rad/s), which
+      also rejects ``J_r = 0`` (the motor ODE ``J_r ω̇ = τ_m − kM ω²`` needs a rotor inertia).
     * **Physics.** Mass and inertia positive and finite, the inertia matrix positive definite
       with principal moments that satisfy the triangle inequality; every principal radius of
       gyration ``√(I/m)`` within ``GYRATION_BAND`` arm lengths ``L`` (the largest rotor
@@ -496,7 +519,9 @@ def check_airframe(af: Airframe, physics_rate_hz: float | None = PHYSICS_RATE_HZ
       all rotors at ``ω_max`` lift more than the weight (it can hover) and at idle less (it can
       descend); a rotor's torque-to-thrust ratio ``kM/kF`` (a length) shorter than ``L`` (a
       blade's drag is smaller than its lift and acts inside the propeller radius); the rotors'
-      spin inertia ``n J_r`` at most the body's ``I_zz`` (it is part of it).
+      spin inertia ``n J_r`` at most the body's ``I_zz`` (it is part of it); a given motor
+      torque limit ``motor.torque_max_Nm`` positive and above the drag torque ``kM ω_max²`` of
+      every rotor (else ``ω_max`` is out of reach).
     * **Sensors.** Noise and random walks finite, ``>= 0`` and within the measurement range
       of the sensor class (:data:`SENSOR_RANGES`: per sample, after an hour for random
       walks); the IMU rate divides the
@@ -568,6 +593,14 @@ def check_airframe(af: Airframe, physics_rate_hz: float | None = PHYSICS_RATE_HZ
             ctx.fail(f"rotor[{r.number}].km_Nm_per_rpm2",
                      f"kM/kF = {r.km_Nm_per_rpm2 / r.kf_N_per_rpm2:.3g} m exceeds the arm length "
                      f"{L:.3g} m: a propeller's torque-to-thrust ratio is shorter than its radius")
+    if mo.torque_max_Nm is not None:
+        km_max = float(np.max(af.km_Nm_per_rpm2))
+        drag_max = km_max * mo.omega_max_rpm * mo.omega_max_rpm
+        if mo.torque_max_Nm <= drag_max:
+            ctx.fail("motor.torque_max_Nm",
+                     f"{mo.torque_max_Nm:.4g} N m does not exceed the rotor drag torque "
+                     f"kM omega_max^2 = {drag_max:.4g} N m at {mo.omega_max_rpm:g} rpm: the "
+                     f"motor could never reach omega_max_rpm")
     j_sum = n * mo.rotor_inertia_kg_m2
     if j_sum > I_B[2, 2]:
         ctx.fail("motor.rotor_inertia_kg_m2",
@@ -663,6 +696,16 @@ def _check_integrable(ctx: _Ctx, af: Airframe, rate_hz: float, f_dive_N: float, 
                      f"body drag 1/2 rho C_D A = {c:.3g} kg/m has time scale {1 / lam:.3g} s at "
                      f"{v_t + WIND_MAX_M_S:.3g} m/s airspeed (terminal dive {v_t:.3g} m/s + "
                      f"{WIND_MAX_M_S:g} m/s wind, body.mass_kg {m:g} kg); it must be {at}")
+    # motor ODE J_r ω̇ = τ_m − kM ω²: with no torque (a stopped or failed motor) the rotor
+    # slows by its drag alone, linearised rate 2 kM ω / J_r (ω in rad/s), largest at ω_max
+    km_max = float(np.max(af.km_Nm_per_rpm2))
+    j_r = mo.rotor_inertia_kg_m2
+    lam = (2.0 * km_max * w_max / (j_r * RPM_TO_RAD_S)) if j_r > 0 else math.inf
+    if lam > lam_max:
+        ctx.fail("motor.rotor_inertia_kg_m2",
+                 f"{j_r:.3g} kg m^2 is too small: a torqueless rotor slows by its drag "
+                 f"(kM {km_max:.3g} N m/rpm^2) with time scale {1 / lam:.3g} s at "
+                 f"{w_max:g} rpm; it must be {at}")
     h = n * mo.rotor_inertia_kg_m2 * w_max * RPM_TO_RAD_S
     if h / i_min > lam_max:
         ctx.fail("motor.rotor_inertia_kg_m2",

@@ -12,10 +12,17 @@ Equations (see docs/plant.md for their sources)::
     v̇ = g e_D + R_NB F_B / m + F_ext,N / m
     q̇ = ½ q ⊗ (0, ω)
     ω̇ = I⁻¹ (M_B + M_ext,B − ω × I ω)
-    ω̇_i = (ω_cmd,i − ω_i) / τ                     (motor lag; 0 when stuck)
+    J_r ω̇_i = τ_m,i − τ_a,i                         (motor ODE; ω̇_i = 0 when stuck)
+    τ_a,i = e_i kM_i ω_i|ω_i|                         (rotor drag torque)
+    τ_m,i = sat_[0, τ_max](J_r (ω_cmd,i − ω_i)/τ + τ_a,i)   (ESC speed loop)
+
+so that, unsaturated, ``ω̇_i = (ω_cmd,i − ω_i)/τ`` exactly (today's first-order lag); the motor
+torque never goes negative (no regenerative braking: a rotor slows by its drag alone, as in
+seed 003 Fig. 3), nor above the airframe's ``motor_torque_max_Nm``. The shaft energy
+``∫ Σ τ_m,i ω_i dt`` is integrated with the state (an extra RK4 quadrature).
 
 with, per rotor i at r_i, thrust T_i = e_i kF_i ω_i|ω_i| along −z_B, reaction torque
-``yaw_sign_i e_i kM_i ω_i|ω_i|`` about z_B, rotor drag ``−k_rd |ω_i| (v_hub,x, v_hub,y, 0)`` with
+``yaw_sign_i e_i kM_i ω_i|ω_i|`` about z_B (the drag torque τ_a,i the motor holds against), rotor drag ``−k_rd |ω_i| (v_hub,x, v_hub,y, 0)`` with
 the hub's air-relative velocity ``v_hub = R_NBᵀ(v − w) + ω × r_i``, moments ``r_i × f_i``,
 gyroscopic moment ``−ω × h_i`` with ``h_i = J_r ω_i (−yaw_sign_i) e_z`` (rad/s) and the
 spin-up reaction ``yaw_sign_i J_r ω̇_i``; body drag ``−½ ρ C_D,j A_j v_rel,j |v_rel,j|`` per body
@@ -77,6 +84,8 @@ P_CRASH_TILT = 49  # rad
 P_TD_TILT = 50  # rad: touchdown tilted more than this tips over
 P_GROUND_D = 51  # ground level, NED down (m)
 P_WMAX = 52  # motor top speed (rpm): commands are saturated to [0, ω_max]
+P_JMOT = 53  # rotor inertia J_r of the motor ODE (kg m², always the airframe's)
+P_TAUMAX = 54  # motor torque limit τ_max (N m)
 P_SIZE = 56
 
 # rotor table R[i, ...]
@@ -113,14 +122,18 @@ A_SF = 34  # 3: true specific force (body) averaged over the last step
 A_TD_PENDING = 37  # 1 while a touchdown record waits to be read (later ones only count)
 A_DIVERGED = 38  # after each call: 0, or why the state is one no physics reaches (below)
 #: The plant stops when the state after a tick is one that only a diverged integration gives:
-#: not finite (1); a rotor outside [0, ω_max] by more than 1 % of ω_max (2), which the lag's
-#: exact solution never leaves; a body rate above 1/(STEPS_PER_TIME_SCALE·dt) (3), which RK4
+#: not finite (1); a rotor outside [0, ω_max] by more than 1 % of ω_max (2), which the motor
+#: ODE's exact solution never leaves; a body rate above 1/(STEPS_PER_TIME_SCALE·dt) (3), which RK4
 #: no longer resolves (250 rad/s at 1 kHz; no multirotor's torque gets near it).
 DIVERGED_WHY = {1: "{what} not finite", 2: "rotor speeds {what} rpm outside [0, {wmax:g}] rpm",
                 3: "body rate {what} rad/s is more than RK4 at this step resolves "
                    "({lim:.0f} rad/s)"}
 _K2 = float(STEPS_PER_TIME_SCALE * STEPS_PER_TIME_SCALE)  # |ω| dt <= 1/k  <=>  |ω|² dt² k² <= 1
-A_SIZE = 40
+A_ENERGY = 40  # Σ ∫ τ_m ω dt since the start (J): motor shaft energy
+A_PSHAFT = 41  # Σ τ_m ω at the end of the last call (W)
+A_TAUM = 42  # MAX_ROTORS: τ_m per rotor at the end of the last call (N m)
+MAX_ROTORS = 12  # the airframe loader's limit
+A_SIZE = A_TAUM + MAX_ROTORS
 #: Net upward acceleration needed to leave the ground (m/s²): a stand-in for the landing
 #: gear's preload that stops a vehicle at hover thrust from hopping by micrometres.
 LIFTOFF_ACCEL_M_S2 = 0.2
@@ -134,8 +147,47 @@ NOISE_COLS = 18  # ... then 6 for the wind: turbulence, application point
 
 # ----------------------------------------------------------------------------- kernels
 @njit
+def _motor(w, ww, eff, km, laginv, target, ideal, jc, taumax):
+    """(τ_m in N m, ω̇ in rpm/s) of one rotor at speed ``w`` rpm (``ww = w|w|``).
+
+    The ESC's speed loop asks for the torque that makes the speed a first-order lag,
+    ``τ = J_r (ω_cmd − ω)/τ_lag + τ_a`` with the rotor's drag torque ``τ_a = e kM ω|ω|``; the
+    motor gives it within ``[0, τ_max]`` and the rotor obeys ``J_r ω̇ = τ_m − τ_a``. Unclipped
+    the speed derivative is the lag's, computed as such (bit for bit today's lag).
+    ``jc`` is ``J_r`` in N m per rpm/s; ``laginv`` 0 is a stuck rotor (τ_m = τ_a, ω̇ = 0).
+    """
+    taua = eff * km * ww
+    if ideal:
+        return taua, 0.0
+    wdot = laginv * (target - w)  # the speed loop's demand (rpm/s)
+    tm = jc * wdot + taua  # the torque it takes (N m)
+    if tm < 0.0:  # no regenerative braking: the rotor slows by its drag alone
+        return 0.0, -taua / jc
+    if tm > taumax:
+        return taumax, (taumax - taua) / jc
+    return tm, wdot
+
+
+@njit
+def motor_torques(x, P, R, tau_out):
+    """τ_m per rotor (N m) at state ``x`` with the current targets into ``tau_out``;
+    returns the shaft power Σ τ_m ω (W)."""
+    ideal = P[P_IDEAL] > 0.5
+    jc = P[P_JMOT] * RPM_TO_RAD_S
+    p = 0.0
+    for i in range(R.shape[0]):
+        w = x[13 + i]
+        tm, _ = _motor(w, w * abs(w), R[i, R_EFF], R[i, R_KM], R[i, R_LAGINV], R[i, R_TARGET],
+                       ideal, jc, P[P_TAUMAX])
+        tau_out[i] = tm
+        p += tm * w
+    return p * RPM_TO_RAD_S
+
+
+@njit
 def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
-    """Time derivative of x; also writes the specific force (body) into sf_B."""
+    """Time derivative of x; also writes the specific force (body) into sf_B[0:3] and the
+    motors' shaft power Σ τ_m ω (W) into sf_B[3]."""
     n = R.shape[0]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     # R_NB
@@ -159,6 +211,9 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     krot = P[P_KROT]
     jrot = P[P_JROT]
     ideal = P[P_IDEAL] > 0.5
+    jc = P[P_JMOT] * RPM_TO_RAD_S  # J_r in N m per (rpm/s)
+    taumax = P[P_TAUMAX]
+    pshaft = 0.0  # Σ τ_m ω (N m rpm; × RPM_TO_RAD_S = W)
     Fx = 0.0
     Fy = 0.0
     Fz = 0.0
@@ -189,10 +244,9 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
         Mz += px * fy - py * fx
         ys = R[i, R_YAWSIGN]
         Mz += ys * eff * R[i, R_KM] * ww
-        if ideal:
-            wdot = 0.0
-        else:
-            wdot = R[i, R_LAGINV] * (R[i, R_TARGET] - w)
+        tm, wdot = _motor(w, ww, eff, R[i, R_KM], R[i, R_LAGINV], R[i, R_TARGET], ideal, jc,
+                          taumax)
+        pshaft += tm * w
         dx[13 + i] = wdot
         if jrot > 0.0:
             hz += -ys * jrot * w * RPM_TO_RAD_S
@@ -224,6 +278,7 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     sf_B[0] = (Fx + febx) / m
     sf_B[1] = (Fy + feby) / m
     sf_B[2] = (Fz + febz) / m
+    sf_B[3] = pshaft * RPM_TO_RAD_S
     dx[0] = x[3]
     dx[1] = x[4]
     dx[2] = x[5]
@@ -332,10 +387,10 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
     k3 = np.empty(nx)
     k4 = np.empty(nx)
     xs = np.empty(nx)
-    s1 = np.empty(3)
-    s2 = np.empty(3)
-    s3 = np.empty(3)
-    s4 = np.empty(3)
+    s1 = np.empty(4)
+    s2 = np.empty(4)
+    s3 = np.empty(4)
+    s4 = np.empty(4)
     wind = np.empty(3)
     fext = np.empty(3)
     mext = np.empty(3)
@@ -392,6 +447,8 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
         g2 = (x[12] + 2.0 * (x[12] + 0.5 * dt * k1[12]) + 2.0 * (x[12] + 0.5 * dt * k2[12])
               + (x[12] + dt * k3[12])) / 6.0
         gx = g0
+        # shaft energy: the same RK4 quadrature as the state (Ė = Σ τ_m ω)
+        A[A_ENERGY] += dt / 6.0 * (s1[3] + 2.0 * s2[3] + 2.0 * s3[3] + s4[3])
         f0 = (s1[0] + 2.0 * s2[0] + 2.0 * s3[0] + s4[0]) / 6.0
         f1 = (s1[1] + 2.0 * s2[1] + 2.0 * s3[1] + s4[1]) / 6.0
         f2 = (s1[2] + 2.0 * s2[2] + 2.0 * s3[2] + s4[2]) / 6.0
@@ -488,6 +545,8 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
             out[k, j] = x[j]
         for j in range(3):
             out[k, nx + j] = wind[j]
+    # motor torques and shaft power at the end state (ground truth)
+    A[A_PSHAFT] = motor_torques(x, P, R, A[A_TAUM:A_TAUM + nrot])
     # a state no physics reaches: the integration diverged (codes: DIVERGED_WHY)
     why = 0.0
     xsum = 0.0  # a NaN or ±inf anywhere in the state makes the sum non-finite
@@ -511,7 +570,7 @@ def body_wrench(x, P, R, wind_N, ap_B):
     """[Mx, My, Mz, Fx, Fy, Fz] in FRD (N·m, N) at state x, without gravity."""
     nx = x.shape[0]
     dx = np.empty(nx)
-    sf = np.empty(3)
+    sf = np.empty(4)
     zero = np.zeros(3)
     _rhs(x, P, R, wind_N, ap_B, zero, zero, dx, sf)
     out = np.empty(6)
@@ -536,7 +595,7 @@ def body_wrench(x, P, R, wind_N, ap_B):
 def rhs_python(x, P, R, wind_N, ap_B, fext_N, mext_B):
     """Allocating wrapper of the right-hand side (for tests against scipy)."""
     dx = np.empty(x.shape[0])
-    sf = np.empty(3)
+    sf = np.empty(4)
     _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf)
     return dx
 
@@ -654,6 +713,8 @@ class Physics:
         P[P_TD_TILT] = math.radians(touchdown_tilt_max_deg)
         P[P_GROUND_D] = 0.0
         P[P_WMAX] = af.motor.omega_max_rpm
+        P[P_JMOT] = af.motor.rotor_inertia_kg_m2
+        P[P_TAUMAX] = af.motor_torque_max_Nm
         self.P = P
         R = np.zeros((n, R_SIZE))
         for i, r in enumerate(af.rotors):
@@ -696,6 +757,8 @@ class Physics:
         if on_ground is None:
             on_ground = x[2] >= self.P[P_GROUND_D] - 1e-9 and np.allclose(x[3:6], 0)
         self.A[A_ONGROUND] = 1.0 if on_ground else 0.0
+        self.A[A_ENERGY] = 0.0
+        self.A[A_PSHAFT] = motor_torques(self.x, self.P, self.R, self.A[A_TAUM:A_TAUM + self.n])
 
     def set_imu_bias(self, gyro_B_rad_s, accel_B_m_s2) -> None:
         self.A[A_BG:A_BG + 3] = gyro_B_rad_s
@@ -716,6 +779,21 @@ class Physics:
     @property
     def omega_rpm(self) -> np.ndarray:
         return self.x[13:]
+
+    @property
+    def motor_torque_Nm(self) -> np.ndarray:
+        """τ_m per rotor (N m) at the end of the last advance (view)."""
+        return self.A[A_TAUM:A_TAUM + self.n]
+
+    @property
+    def shaft_power_W(self) -> float:
+        """Σ τ_m ω (W) at the end of the last advance."""
+        return float(self.A[A_PSHAFT])
+
+    @property
+    def shaft_energy_J(self) -> float:
+        """∫ Σ τ_m ω dt since the start (J), integrated with the state."""
+        return float(self.A[A_ENERGY])
 
     @property
     def wind_N_m_s(self) -> np.ndarray:

@@ -88,6 +88,10 @@ class TruthState:
     on_ground: bool
     crashed: bool
     failed_motors: tuple[int, ...]  # 1-based, any fault kind
+    # motor torque model (docs/plant.md, "Motors"), at the end of the last tick
+    motor_torque_Nm: np.ndarray | None = None  # τ_m per motor (N m), in [0, τ_max]
+    shaft_power_W: float = 0.0  # Σ τ_m ω (W)
+    shaft_energy_J: float = 0.0  # ∫ Σ τ_m ω dt since the plant started (J)
 
     @property
     def euler_rad(self) -> np.ndarray:
@@ -333,7 +337,8 @@ class Vehicle:
         return TruthState(self.time_us, x[0:3].copy(), x[3:6].copy(), x[6:10].copy(),
                           x[10:13].copy(), x[13:].copy(), self.physics.wind_N_m_s.copy(),
                           self._cmd.copy(), self._cmd_source == "override", self.physics.on_ground,
-                          self.crashed, self.failed_motors)
+                          self.crashed, self.failed_motors, self.physics.motor_torque_Nm.copy(),
+                          self.physics.shaft_power_W, self.physics.shaft_energy_J)
 
     # ------------------------------------------------------------------ commands
     def _wrap(self, res: CommandResult) -> CommandResult:

@@ -126,7 +126,8 @@ class Flight:
     err_vertical_m: np.ndarray  # (N,) |altitude - reference|
     q_NB: np.ndarray  # (N, 4) w, x, y, z
     omega_rpm: np.ndarray  # (N, n)
-    km_Nm_per_rpm2: np.ndarray  # (n,) rotor drag-torque coefficients of the airframe
+    motor_torque_Nm: np.ndarray  # (N, n) τ_m per motor (the plant's motor torque model)
+    shaft_energy_J: np.ndarray  # (N,) ∫ Σ τ_m ω dt since the plant started (J)
     faults: list[tuple[float, int]]  # (t_s, motor) as the plant applied them
     detections: list[tuple[float, int, bool]] = field(default_factory=list)  # (t_s, motor, first)
     touchdown: dict | None = None  # first touchdown: t_s, speed_m_s, v_down_m_s, crash
@@ -174,7 +175,7 @@ def fly(spec, stop=None) -> Flight:
     c = np.asarray(CIRCLE_CENTER_N_m, float)
     ref = c if circle else np.array([0.0, 0.0, -alt])
     t_end = t0 + spec.duration_s
-    ts, pos, qs, ws = [], [], [], []
+    ts, pos, qs, ws, taus, es = [], [], [], [], [], []
     orbit_sent = False
     crash_t = math.nan
     stopped = False
@@ -187,6 +188,8 @@ def fly(spec, stop=None) -> Flight:
         pos.append(p)
         qs.append(tr.q_NB)
         ws.append(tr.omega_rpm)
+        taus.append(tr.motor_torque_Nm)
+        es.append(tr.shaft_energy_J)
         if circle and not orbit_sent and t >= ORBIT_AT_S - 1e-9:
             v.orbit(c, CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0)
             orbit_sent = True
@@ -210,7 +213,8 @@ def fly(spec, stop=None) -> Flight:
     pos_a = np.asarray(pos, float)
     eh, ev = _errors(pos_a, ref, circle)
     f = Flight(t_s=t_s, err_horizontal_m=eh, err_vertical_m=ev, q_NB=np.asarray(qs, float),
-               omega_rpm=np.asarray(ws, float), km_Nm_per_rpm2=np.asarray(af.km_Nm_per_rpm2, float),
+               omega_rpm=np.asarray(ws, float), motor_torque_Nm=np.asarray(taus, float),
+               shaft_energy_J=np.asarray(es, float),
                faults=[(e.time_us * 1e-6 - t0, int(e.data.get("motor")))
                        for e in v.events if e.kind == "fault"],
                crashed=bool(v.crashed), crash_t_s=(v.crash_info["t_s"] - t0) if v.crash_info

@@ -55,7 +55,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "max_pitch_deg": ("float", "max absolute pitch (deg)"),
     "max_tilt_deg": ("float", "max tilt arccos(cos roll cos pitch), seed 003 eq. 72 (deg)"),
     "max_heading_err_deg": ("float", "max heading change from the start, wrapped to 180, seed 003 eq. 71 (deg)"),
-    "power_aero_W": ("float", "PHASE 1: mean aerodynamic shaft power sum k_M w^3 (W), not seed 003's motor power"),
+    "power_W": ("float", "mean motor shaft power (1/t_e) int sum tau_m w dt, seed 003 eq. 64 (W)"),
     "episode_s": ("float", "simulated episode length scored (s)"),
     # companion
     "isolated": ("bool", "the companion isolated every failed motor"),

@@ -14,12 +14,11 @@ relative to the episode start; nothing here runs a simulation or opens a file.
   violation, whichever is first (seed 003 stops an episode there): horizontal and vertical
   position error, |roll|, |pitch|, tilt η̂_xy, heading error η̂_z = max |ψ − ψ(0)| wrapped to
   (−180°, 180°].
-- **Mean power** (eq. 64, ``(1/t_e) ∫ Σ τ_i ω_i dt``) needs the motor torque, which today's
-  plant does not model (no aerodynamic torque state, no torque limit): the column
-  ``power_aero_W`` is the **aerodynamic shaft power** ``Σ k_M ω_i² · ω_i`` (rotor drag torque
-  from the airframe's k_M times rotor speed) averaged over the same window. It leaves out the
-  rotor acceleration term ``J ω̇ ω`` (its integral is the change of rotor kinetic energy, a
-  fraction of a watt over an episode here) and any torque clamp. docs/campaign.md, "Power".
+- **Mean power** (eq. 64, ``P_m = (1/t_e) ∫ Σ τ_i ω_i dt``, τ_i the motor torque): the
+  plant integrates the motors' shaft energy ``E(t) = ∫ Σ τ_m,i ω_i dt`` with its state
+  (docs/plant.md, "Motors"), so ``power_W = (E(t_end) − E(t_start)) / (t_end − t_start)``
+  over the same window as the maxima, exact to the integrator, not a sampled sum.
+  docs/campaign.md, "Power".
 - **Ground impact**: any touchdown (the vehicle starts in the air and never lands on purpose);
   ``touchdown_speed_m_s`` is the plant's impact speed.
 - **Survived**: stable by seed 003's rule, no ground impact and no crash.
@@ -37,7 +36,7 @@ import numpy as np
 
 from hexcore.frames import euler_from_quat, tilt_angle_rad, wrap_pi
 
-__all__ = ["position_unstable", "episode_metrics", "RPM_TO_RAD_S"]
+__all__ = ["position_unstable", "episode_metrics", "mean_power_W", "RPM_TO_RAD_S"]
 
 RPM_TO_RAD_S = math.pi / 30.0
 
@@ -45,6 +44,16 @@ RPM_TO_RAD_S = math.pi / 30.0
 def position_unstable(err_horizontal_m: float, err_vertical_m: float, threshold_m: float) -> bool:
     """Seed 003's position rule: ``‖r − r_ref‖ ≥ threshold`` (3-D distance)."""
     return math.hypot(err_horizontal_m, err_vertical_m) >= threshold_m
+
+
+def mean_power_W(t_s, shaft_energy_J) -> float:
+    """Seed 003 eq. 64 over the samples ``t_s`` from the plant's cumulative shaft energy:
+    ``(E[-1] − E[0]) / (t[-1] − t[0])`` (W); NaN for a window of no duration."""
+    t = np.asarray(t_s, float)
+    e = np.asarray(shaft_energy_J, float)
+    if len(t) < 2 or not t[-1] > t[0]:
+        return math.nan
+    return float((e[-1] - e[0]) / (t[-1] - t[0]))
 
 
 def episode_metrics(flight, failed_motors, instability_position_m: float = 15.0,
@@ -81,9 +90,7 @@ def episode_metrics(flight, failed_motors, instability_position_m: float = 15.0,
     out["max_pitch_deg"] = float(np.degrees(np.max(np.abs(euler[:, 1]))))
     out["max_tilt_deg"] = float(np.degrees(np.max(tilt[win])))
     out["max_heading_err_deg"] = float(np.degrees(max(abs(wrap_pi(y - yaw0)) for y in euler[:, 2])))
-    w = np.asarray(flight.omega_rpm, float)[win]
-    km = np.asarray(flight.km_Nm_per_rpm2, float)
-    out["power_aero_W"] = float(np.mean((km * w**2 * (w * RPM_TO_RAD_S)).sum(axis=1)))
+    out["power_W"] = mean_power_W(t[win], np.asarray(flight.shaft_energy_J, float)[win])
     out["episode_s"] = float(t[win][-1]) if np.any(t[win] >= 0) else 0.0
     td = flight.touchdown
     out["ground_impact"] = td is not None

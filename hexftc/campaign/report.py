@@ -126,7 +126,7 @@ def plot_power(df, c) -> Figure:
     for ax, (title, sub) in zip(axes, panels, strict=True):
         ok = sub[(sub["error"] == "") & sub["survived"]]
         for s in _strategies(df, c):
-            r = ok[ok["strategy"] == s].groupby("wind_m_s")["power_aero_W"]
+            r = ok[ok["strategy"] == s].groupby("wind_m_s")["power_W"]
             if r.ngroups == 0:
                 continue
             m, sd = r.mean(), r.std().fillna(0.0)
@@ -134,11 +134,11 @@ def plot_power(df, c) -> Figure:
                         color=COLOURS.get(s), label=_label(s), ls="--" if s in BASELINES else "-")
         ax.set_title(title)
         ax.set_xlabel("mean wind speed (m/s)")
-        ax.set_ylabel("mean aero shaft power Σ k_M ω³ (W)")
+        ax.set_ylabel("mean motor power (1/t_e) ∫ Σ τ_m ω dt (W)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("Power over survived episodes (mean ± 1 s.d.). Phase 1: aerodynamic shaft power, "
-                 "not seed 003's motor power (no torque limit in the plant yet)", fontsize=9)
+    fig.suptitle("Mean motor power, seed 003 eq. 64, over survived episodes (mean ± 1 s.d.)",
+                 fontsize=9)
     return fig
 
 
@@ -304,11 +304,11 @@ def write_report(out_dir, c, df, res, command: str = ""):
         sub = sub.assign(failure=[f if k in ("off", "none") else f"{f} ({k})"
                                   for f, k in zip(sub["failure_set"], sub["failure_kind"], strict=True)])
         parts.append(_pivot_html(sub, c, "failure", "failed motors"))
-    parts.append("<h2>Power</h2><p class='note'>Phase 1 column <code>power_aero_W</code>: the "
-                 "aerodynamic shaft power Σ k<sub>M</sub> ω<sub>i</sub><sup>3</sup> from the airframe's "
-                 "rotor torque coefficient. Seed 003's eq. 64 uses the motor torque, which needs a "
-                 "motor torque state and limit the plant does not model yet.</p>")
-    parts.append(_figure(plot_power(flown, c), "mean aerodynamic shaft power"))
+    parts.append("<h2>Power</h2><p class='note'>Column <code>power_W</code>: seed 003's mean "
+                 "power (eq. 64), (1/t<sub>e</sub>) ∫ Σ τ<sub>m,i</sub> ω<sub>i</sub> dt with "
+                 "τ<sub>m</sub> the plant's motor torque (speed loop limited to [0, τ<sub>max</sub>], "
+                 "no regenerative braking), from the shaft energy the plant integrates.</p>")
+    parts.append(_figure(plot_power(flown, c), "mean motor power"))
     parts.append("<h2>Error distributions</h2>")
     parts.append(_figure(plot_errors(flown, c), "seed 003 maxima"))
     fig = plot_latency(flown, c)

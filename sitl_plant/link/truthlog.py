@@ -35,6 +35,9 @@ class TruthLogWriter:
         cols += [f"omega{i + 1}_rpm" for i in range(self.n)]
         cols += [f"cmd{i + 1}" for i in range(self.n)]
         cols += ["override", "wind_n_m_s", "wind_e_m_s", "wind_d_m_s"]
+        # motor torque model (docs/plant.md "Motors"): τ_m per motor, Σ τ_m ω, ∫ Σ τ_m ω dt
+        cols += [f"torque{i + 1}_Nm" for i in range(self.n)]
+        cols += ["shaft_power_W", "shaft_energy_J"]
         self._csv.write(",".join(cols) + "\n")
 
     def due(self, time_us: int) -> bool:
@@ -58,6 +61,10 @@ class TruthLogWriter:
         vals = [t * 1e-6, *truth.pos_N_m, *truth.vel_N_m_s, *q, *rpy, *truth.omega_B_rad_s,
                 *np.asarray(truth.omega_rpm, dtype=float)[: self.n], *cmd[: self.n], override,
                 *wind]
+        tau = getattr(truth, "motor_torque_Nm", None)
+        tau = np.full(self.n, math.nan) if tau is None else np.asarray(tau, dtype=float)
+        vals += [*tau[: self.n], getattr(truth, "shaft_power_W", math.nan),
+                 getattr(truth, "shaft_energy_J", math.nan)]
         self._csv.write(",".join(_fmt(v) for v in vals) + "\n")
 
     def event(self, ev) -> None:

@@ -42,7 +42,8 @@ def test_reference_rows_are_real_flights(small_reference):
     plain = df[df["strategy"] == "plain"]
     lost = plain[~plain["survived"]]
     assert len(lost) >= 1 and (lost["unstable_reason"] == "attitude").all()  # it flips
-    assert (df["power_aero_W"] > 100).all() and (df["power_aero_W"] < 400).all()
+    # hover ≈ 215 W (6 × 0.080 N m × 447.5 rad/s); more in wind and with five or four rotors
+    assert (df["power_W"] > 150).all() and (df["power_W"] < 400).all()
     # common random numbers: the three strategies of an episode share its draws
     g = df.groupby(["wind_m_s", "episode"])
     assert (g["seed"].nunique() == 1).all() and (g["fail_at_s"].nunique() == 1).all()

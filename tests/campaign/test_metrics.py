@@ -9,26 +9,40 @@ import pytest
 
 from hexcore.frames import quat_from_euler
 from hexftc.campaign.adapter import Flight
-from hexftc.campaign.metrics import RPM_TO_RAD_S, episode_metrics, position_unstable
+from hexftc.campaign.metrics import RPM_TO_RAD_S, episode_metrics, mean_power_W, position_unstable
+
+
+#: the synthetic flights' motors: two at 3000 rpm holding 0.05 and 0.10 N m
+TAU = np.array([0.05, 0.10])
+P_STEADY = (0.05 + 0.10) * 3000.0 * RPM_TO_RAD_S  # Σ τ ω = 47.12 W
+
+
+def _energy(t, tau, w_rpm):
+    """The plant's cumulative shaft energy of a sampled flight: ∫ Σ τ ω dt (trapezoid)."""
+    p = (tau * w_rpm * RPM_TO_RAD_S).sum(axis=1)
+    return np.concatenate([[12.5], 12.5 + np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))])
 
 
 def _flight(n=501, dt=0.01, t_start=-1.0, **kw):
     t = t_start + dt * np.arange(n)
     q = np.tile(quat_from_euler(0.0, 0.0, 0.0), (n, 1))
+    w = np.full((n, 2), 3000.0)
+    tau = np.tile(TAU, (n, 1))
     f = Flight(t_s=t, err_horizontal_m=np.zeros(n), err_vertical_m=np.zeros(n), q_NB=q,
-               omega_rpm=np.full((n, 2), 3000.0), km_Nm_per_rpm2=np.array([1e-8, 2e-8]),
+               omega_rpm=w, motor_torque_Nm=tau, shaft_energy_J=_energy(t, tau, w),
                faults=[], companion=True)
     for k, v in kw.items():
         setattr(f, k, v)
     return f
 
 
-def test_steady_flight_survives_and_power_is_km_w3():
+def test_steady_flight_survives_and_power_is_sum_tau_omega():
     f = _flight()
     m = episode_metrics(f, ())
     assert m["survived"] and not m["unstable"] and not m["ground_impact"]
-    w = 3000.0
-    assert m["power_aero_W"] == pytest.approx((1e-8 + 2e-8) * w**2 * w * RPM_TO_RAD_S, rel=1e-12)
+    # eq. 64 over the episode (t >= 0), not the pre-roll: the energy the plant had
+    # accumulated before (12.5 J at t = -1 s, plus the pre-roll's) does not count
+    assert m["power_W"] == pytest.approx(P_STEADY, rel=1e-12)
     assert m["max_err_horizontal_m"] == 0 and m["max_tilt_deg"] == 0
     assert m["episode_s"] == pytest.approx(4.0)
     assert math.isnan(m["isolation_ms"]) and m["false_alarms"] == 0 and not m["isolated"]
@@ -42,12 +56,26 @@ def test_position_rule_is_3d_and_ends_the_scoring_window():
     f.err_vertical_m[k:] = 12.0  # 15 m in 3-D
     f.err_horizontal_m[k + 50:] = 40.0  # after the violation: not scored
     f.omega_rpm[k + 1:] = 6000.0
+    f.motor_torque_Nm[k + 1:] = 4 * TAU
+    f.shaft_energy_J = _energy(f.t_s, f.motor_torque_Nm, f.omega_rpm)
     m = episode_metrics(f, ())
     assert m["unstable"] and m["unstable_reason"] == "position" and not m["survived"]
     assert m["unstable_t_s"] == pytest.approx(2.0)
     assert m["max_err_horizontal_m"] == 9.0 and m["max_err_vertical_m"] == 12.0
     assert m["episode_s"] == pytest.approx(2.0)
-    assert m["power_aero_W"] == pytest.approx(3e-8 * 3000.0**3 * RPM_TO_RAD_S)
+    assert m["power_W"] == pytest.approx(P_STEADY, rel=1e-12)  # the faster motors come later
+
+
+def test_power_is_the_time_mean_of_a_varying_power():
+    """Power ramping linearly from 0 to 100 W over the 4 s episode: eq. 64 gives 50 W; a
+    pre-roll at 1 kW and a window of no duration (NaN) do not disturb it."""
+    t = -1.0 + 0.01 * np.arange(501)
+    p = np.where(t < 0, 1000.0, 25.0 * t)
+    e = np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))])
+    f = _flight(shaft_energy_J=e)
+    assert episode_metrics(f, ())["power_W"] == pytest.approx(50.0, rel=1e-9)
+    assert math.isnan(mean_power_W([1.0], [5.0]))
+    assert mean_power_W([0.0, 2.0], [10.0, 110.0]) == pytest.approx(50.0)
 
 
 def test_attitude_rule_is_tilt_past_90_deg():

@@ -21,7 +21,7 @@ def _row(i: int, **kw) -> dict:
 def test_rows_come_back_bit_identical(tmp_path):
     with Store(tmp_path) as s:
         for i in range(5):
-            s.append(_row(i, power_aero_W=math.pi * 1e-7 * i))
+            s.append(_row(i, power_W=math.pi * 1e-7 * i))
         mem = dict(s.rows)
     with Store(tmp_path) as s2:
         assert set(s2.rows) == {f"ep{i}" for i in range(5)}

@@ -205,8 +205,13 @@ def unchecked_airframes(monkeypatch):
 
 
 def _fast_lag(tmp_path) -> Path:
+    """An airframe RK4 at 1 kHz cannot integrate: a 0.1 mN m motor on a 1e-10 kg m² rotor
+    (its speed settles with time scale J_r c/(2 kM ω) of microseconds, the loader's bound is
+    4 ms). (A 0.3 ms lag alone no longer diverges: the motor's torque limits clip the
+    overshoots that made it.)"""
     p = tmp_path / "tau.toml"
-    p.write_text(HEX.replace("time_constant_s = 0.030", "time_constant_s = 0.0003"))
+    p.write_text(HEX.replace("rotor_inertia_kg_m2 = 6.0e-5",
+                             "rotor_inertia_kg_m2 = 1e-10\ntorque_max_Nm = 1e-4"))
     return p
 
 
@@ -216,9 +221,10 @@ def test_diverged_physics_raises_and_keeps_raising(tmp_path, unchecked_airframes
 
     v = Vehicle(str(_fast_lag(tmp_path)))
     v.arm()
-    with pytest.raises(SimulationError, match=r"diverged by t = 0\.004 s: rotor speeds .* "
+    with pytest.raises(SimulationError, match=r"diverged by t = 0\.0\d\d s: rotor speeds .* "
                                               r"outside \[0, 7000\] rpm \(RK4 at 1000 Hz"):
-        v.tick()
+        for _ in range(25):  # the spin-up to idle gets there within 0.1 s
+            v.tick()
     with pytest.raises(SimulationError):  # never silently goes on from a garbage state
         v.tick()
 
@@ -245,7 +251,7 @@ def test_plant_stops_with_statustext_and_one_line(tmp_path, capsys, unchecked_ai
                             str(free_udp_port()), "--gcs-port", str(gcs.getsockname()[1]),
                             "--api-port", "9", *ANY_LOCAL, "--speed-factor", "0",
                             "--initial-altitude", "10", "--duration", "5"],
-                   "simulation diverged by t = 0.0", "rpm outside [0, 7000] rpm")
+                   "simulation diverged by t = 0.0", "rotor")
         from hexcore.mavframe import split_frames
         from sitl_plant.link.mav import new_codec
 
