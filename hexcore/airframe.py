@@ -71,6 +71,9 @@ class Motor:
     rotor_inertia_kg_m2: float  # spinning parts (propeller + bell): J_r of the motor ODE, gyroscopic terms
     #: the ESC's torque limit (N m); None: derived (:meth:`Airframe.motor_torque_max_Nm`)
     torque_max_Nm: float | None = None
+    #: the largest braking (negative) torque the ESC applies, N m (active braking); 0: none,
+    #: a rotor slows by its drag alone (seed 003: no regenerative braking)
+    brake_torque_max_Nm: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -257,6 +260,7 @@ _SECTION_FIELDS: dict[str, list[tuple[str, Any, Any]]] = {
         ("time_constant_s", "float", _POS),
         ("rotor_inertia_kg_m2", "float", _NONNEG),
         ("torque_max_Nm", "float*", _POS),  # optional: absent = derived from the other keys
+        ("brake_torque_max_Nm", "float?", _NONNEG),  # optional: absent = 0, no braking
     ],
     "aero": [
         ("air_density_kg_m3", "float", _POS),

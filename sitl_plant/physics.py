@@ -14,11 +14,12 @@ Equations (see docs/plant.md for their sources)::
     ω̇ = I⁻¹ (M_B + M_ext,B − ω × I ω)
     J_r ω̇_i = τ_m,i − τ_a,i                         (motor ODE; ω̇_i = 0 when stuck)
     τ_a,i = e_i kM_i ω_i|ω_i|                         (rotor drag torque)
-    τ_m,i = sat_[0, τ_max](J_r (ω_cmd,i − ω_i)/τ + τ_a,i)   (ESC speed loop)
+    τ_m,i = sat_[−τ_brake, τ_max](J_r (ω_cmd,i − ω_i)/τ + τ_a,i)   (ESC speed loop)
 
-so that, unsaturated, ``ω̇_i = (ω_cmd,i − ω_i)/τ`` exactly (today's first-order lag); the motor
-torque never goes negative (no regenerative braking: a rotor slows by its drag alone, as in
-seed 003 Fig. 3), nor above the airframe's ``motor_torque_max_Nm``. The shaft energy
+so that, unsaturated, ``ω̇_i = (ω_cmd,i − ω_i)/τ`` exactly (today's first-order lag); by
+default the motor torque never goes negative (τ_brake = 0, no regenerative braking: a rotor
+slows by its drag alone, as in seed 003 Fig. 3), nor above the airframe's
+``motor_torque_max_Nm``. The shaft energy
 ``∫ Σ τ_m,i ω_i dt`` is integrated with the state (an extra RK4 quadrature).
 
 with, per rotor i at r_i, thrust T_i = e_i kF_i ω_i|ω_i| along −z_B, reaction torque
@@ -86,6 +87,7 @@ P_GROUND_D = 51  # ground level, NED down (m)
 P_WMAX = 52  # motor top speed (rpm): commands are saturated to [0, ω_max]
 P_JMOT = 53  # rotor inertia J_r of the motor ODE (kg m², always the airframe's)
 P_TAUMAX = 54  # motor torque limit τ_max (N m)
+P_BRAKE = 55  # largest braking torque (N m, ≥ 0): τ_m ≥ −P_BRAKE; 0 = no braking
 P_SIZE = 56
 
 # rotor table R[i, ...]
@@ -147,13 +149,14 @@ NOISE_COLS = 18  # ... then 6 for the wind: turbulence, application point
 
 # ----------------------------------------------------------------------------- kernels
 @njit
-def _motor(w, ww, eff, km, laginv, target, ideal, jc, taumax):
+def _motor(w, ww, eff, km, laginv, target, ideal, jc, taumax, brake):
     """(τ_m in N m, ω̇ in rpm/s) of one rotor at speed ``w`` rpm (``ww = w|w|``).
 
     The ESC's speed loop asks for the torque that makes the speed a first-order lag,
     ``τ = J_r (ω_cmd − ω)/τ_lag + τ_a`` with the rotor's drag torque ``τ_a = e kM ω|ω|``; the
-    motor gives it within ``[0, τ_max]`` and the rotor obeys ``J_r ω̇ = τ_m − τ_a``. Unclipped
-    the speed derivative is the lag's, computed as such (bit for bit today's lag).
+    motor gives it within ``[−brake, τ_max]`` (``brake`` 0: none) and the rotor obeys
+    ``J_r ω̇ = τ_m − τ_a``. Unclipped the speed derivative is the lag's, computed as such
+    (bit for bit the first-order lag of before).
     ``jc`` is ``J_r`` in N m per rpm/s; ``laginv`` 0 is a stuck rotor (τ_m = τ_a, ω̇ = 0).
     """
     taua = eff * km * ww
@@ -161,8 +164,8 @@ def _motor(w, ww, eff, km, laginv, target, ideal, jc, taumax):
         return taua, 0.0
     wdot = laginv * (target - w)  # the speed loop's demand (rpm/s)
     tm = jc * wdot + taua  # the torque it takes (N m)
-    if tm < 0.0:  # no regenerative braking: the rotor slows by its drag alone
-        return 0.0, -taua / jc
+    if tm < -brake:  # braking torque limit (0: the rotor slows by its drag alone)
+        return -brake, (-brake - taua) / jc
     if tm > taumax:
         return taumax, (taumax - taua) / jc
     return tm, wdot
@@ -178,7 +181,7 @@ def motor_torques(x, P, R, tau_out):
     for i in range(R.shape[0]):
         w = x[13 + i]
         tm, _ = _motor(w, w * abs(w), R[i, R_EFF], R[i, R_KM], R[i, R_LAGINV], R[i, R_TARGET],
-                       ideal, jc, P[P_TAUMAX])
+                       ideal, jc, P[P_TAUMAX], P[P_BRAKE])
         tau_out[i] = tm
         p += tm * w
     return p * RPM_TO_RAD_S
@@ -213,6 +216,7 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     ideal = P[P_IDEAL] > 0.5
     jc = P[P_JMOT] * RPM_TO_RAD_S  # J_r in N m per (rpm/s)
     taumax = P[P_TAUMAX]
+    brake = P[P_BRAKE]
     pshaft = 0.0  # Σ τ_m ω (N m rpm; × RPM_TO_RAD_S = W)
     Fx = 0.0
     Fy = 0.0
@@ -245,7 +249,7 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
         ys = R[i, R_YAWSIGN]
         Mz += ys * eff * R[i, R_KM] * ww
         tm, wdot = _motor(w, ww, eff, R[i, R_KM], R[i, R_LAGINV], R[i, R_TARGET], ideal, jc,
-                          taumax)
+                          taumax, brake)
         pshaft += tm * w
         dx[13 + i] = wdot
         if jrot > 0.0:
@@ -715,6 +719,7 @@ class Physics:
         P[P_WMAX] = af.motor.omega_max_rpm
         P[P_JMOT] = af.motor.rotor_inertia_kg_m2
         P[P_TAUMAX] = af.motor_torque_max_Nm
+        P[P_BRAKE] = af.motor.brake_torque_max_Nm
         self.P = P
         R = np.zeros((n, R_SIZE))
         for i, r in enumerate(af.rotors):

@@ -50,6 +50,25 @@ BAD = [
     ("rotor_drag_N_s_per_m_per_rpm = 1.5e-5", "rotor_drag_N_s_per_m_per_rpm = 0.1",
      "aero.rotor_drag_N_s_per_m_per_rpm"),
     ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 0.01", "motor.rotor_inertia_kg_m2"),
+    # a torqueless rotor slows with time scale J_r c/(2 kM ω_max) = 1e-8 × 0.1047/(2 × 4.38e-9
+    # × 7000) = 17 µs: under the 4 ms RK4 bound (and J_r = 0 leaves the motor ODE undefined)
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 1e-8", "motor.rotor_inertia_kg_m2"),
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 0.0", "motor.rotor_inertia_kg_m2"),
+    # the optional torque limit: a positive number above kM ω_max² = 0.2146 N m
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = 0.0",
+     "motor.torque_max_Nm"),
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = -1.0",
+     "motor.torque_max_Nm"),
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = 0.2",
+     "motor.torque_max_Nm"),
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = nan",
+     "motor.torque_max_Nm"),
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = \"big\"",
+     "motor.torque_max_Nm"),
+    ("rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nms = 1.0",
+     "motor.torque_max_Nms"),
+    ("brake_torque_max_Nm = 1.26", "brake_torque_max_Nm = -0.5", "motor.brake_torque_max_Nm"),
+    ("brake_torque_max_Nm = 1.26", "brake_torque_max_Nm = inf", "motor.brake_torque_max_Nm"),
     ("omega_min_rpm = 1000.0", "omega_min_rpm = 5000.0", "motor.omega_min_rpm"),
     ("omega_max_rpm = 7000.0", "omega_max_rpm = 900.0", "motor.omega_max_rpm"),
     ("omega_max_rpm = 7000.0", "omega_max_rpm = 3000.0", "motor.omega_max_rpm"),
@@ -95,6 +114,20 @@ def test_unusable_value_is_one_line_naming_file_and_key(tmp_path, old, new, key)
     msg = str(ei.value)
     assert msg.startswith(f"{p}: ") and "\n" not in msg
     assert key in msg.split(": ", 2)[1], msg  # the key is in the key field, not only the text
+
+
+def test_torque_limit_is_optional_and_read_when_given(tmp_path):
+    p = _bad(tmp_path, "rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = 0.5")
+    af = load_airframe(p)
+    assert af.motor.torque_max_Nm == 0.5 and af.motor_torque_max_Nm == 0.5
+    # just above the drag torque at top speed is allowed (it can still get there)
+    p = _bad(tmp_path, "rotor_inertia_kg_m2 = 6.0e-5", "rotor_inertia_kg_m2 = 6.0e-5\ntorque_max_Nm = 0.215",
+             name="b.toml")
+    assert load_airframe(p).motor_torque_max_Nm == 0.215
+    assert load_airframe("hex-seed000").motor.torque_max_Nm is None  # derived (docs/plant.md)
+    # no braking key: seed 003's ESC (no braking torque)
+    p = _bad(tmp_path, "brake_torque_max_Nm = 1.26\n", "", name="c.toml")
+    assert load_airframe(p).motor.brake_torque_max_Nm == 0.0
 
 
 def test_shipped_airframes_pass_every_bound():

@@ -4,7 +4,8 @@ Each rotor obeys ``J_r ω̇ = τ_m − τ_a`` with the drag torque ``τ_a = kM �
 torque's kM) and ``τ_m = sat_[0, τ_max](J_r (ω_cmd − ω)/τ + τ_a)``. Units: ω in rpm as in the
 airframe files, ``c = 2π/60`` converts to rad/s, so ``J_r c`` is the inertia in N m per rpm/s.
 Seed 000 hexarotor: m = 2 kg, kF = 1.79e-7 N/rpm², kM = 4.38e-9 N m/rpm², J_r = 6e-5 kg m²,
-τ = 30 ms, ω_max = 7000 rpm.
+τ = 30 ms, ω_max = 7000 rpm; its files give an ESC braking torque of 1.26 N m, and
+``_seed003`` takes it away (seed 003: τ_m ≥ 0, no regenerative braking).
 """
 
 from __future__ import annotations
@@ -30,6 +31,11 @@ JC = JR * C  # 6.2832e-6 N m per rpm/s
 
 def _with_torque_max(af, tau_max):
     return dataclasses.replace(af, motor=dataclasses.replace(af.motor, torque_max_Nm=tau_max))
+
+
+def _seed003(af):
+    """The airframe with seed 003's ESC: no braking torque (τ_m ≥ 0)."""
+    return dataclasses.replace(af, motor=dataclasses.replace(af.motor, brake_torque_max_Nm=0.0))
 
 
 def _airborne(ph, omega_rpm, alt_m=1000.0):
@@ -75,7 +81,8 @@ def test_spin_up_against_the_torque_limit_follows_the_hand_derived_ramp(hexa):
     w0 = 1000.0
     ramp0 = (tau_max - KM * w0**2) / JC
     assert ramp0 == pytest.approx(62965, abs=2)
-    ph = Physics(_with_torque_max(hexa, tau_max), imu_noise=False, physics_rate_hz=10_000)
+    ph = Physics(_seed003(_with_torque_max(hexa, tau_max)), imu_noise=False,
+                 physics_rate_hz=10_000)
     _airborne(ph, np.full(6, w0))
     ph.command_rpm(np.full(6, WMAX))
     out, _ = ph.advance(1)  # 0.1 ms
@@ -88,7 +95,8 @@ def test_spin_up_against_the_torque_limit_follows_the_hand_derived_ramp(hexa):
     w_sw = (-b - math.sqrt(b * b - 4 * a * c0)) / (2 * a)
     assert w_sw == pytest.approx(5792, abs=1)
     t_sw = (math.atanh(w_sw / w_inf) - math.atanh(w0 / w_inf)) / rate
-    ph2 = Physics(_with_torque_max(hexa, tau_max), imu_noise=False, physics_rate_hz=10_000)
+    ph2 = Physics(_seed003(_with_torque_max(hexa, tau_max)), imu_noise=False,
+                  physics_rate_hz=10_000)
     _airborne(ph2, np.full(6, w0))
     ph2.command_rpm(np.full(6, WMAX))
     n = int(t_sw / 1e-4) - 1
@@ -111,7 +119,7 @@ def test_spin_down_with_no_torque_is_drag_only_and_hand_derived(hexa):
     w0 = hover_rpm(hexa)
     k = KM * w0 / JC
     assert k == pytest.approx(2.979, abs=1e-3)
-    ph = Physics(hexa, imu_noise=False)
+    ph = Physics(_seed003(hexa), imu_noise=False)
     ph.reset(omega_rpm=np.full(6, w0), on_ground=True)  # held by the ground: only the motors move
     ph.command_rpm(np.zeros(6))
     out, _ = ph.advance(3000)
@@ -126,9 +134,9 @@ def test_spin_down_with_no_torque_is_drag_only_and_hand_derived(hexa):
     assert ph.shaft_energy_J == e
 
 
-def test_failed_motor_in_the_air_coasts_down_by_its_drag(hexa):
+def test_without_braking_a_failed_motor_coasts_down_by_its_drag(hexa):
     w = hover_rpm(hexa)
-    ph = Physics(hexa, imu_noise=False)
+    ph = Physics(_seed003(hexa), imu_noise=False)
     _airborne(ph, np.full(6, w))
     ph.set_fault(1, "off")
     ph.command_rpm(np.full(6, WMAX))  # commanded flat out: still no torque
@@ -138,10 +146,13 @@ def test_failed_motor_in_the_air_coasts_down_by_its_drag(hexa):
     assert ph.motor_torque_Nm[0] == 0.0 and np.all(ph.motor_torque_Nm[1:] > 0)
 
 
-def test_default_torque_limit_reproduces_the_old_first_order_lag(hexa):
+@pytest.mark.parametrize("braking", ["shipped", "seed003"])
+def test_default_torque_limit_reproduces_the_old_first_order_lag(hexa, braking):
     """With the default τ_max the upper limit never binds for a command in [0, ω_max] from a
-    speed in [0, ω_max] (J c (ω_c − ω)/τ + kM ω² ≤ J c ω_max/τ + kM ω_max² = τ_max), and the
-    lower one only when slowing by more than τ kM ω²/(J c) (382 rpm at hover). Inside that the
+    speed in [0, ω_max] (J c (ω_c − ω)/τ + kM ω² ≤ J c ω_max/τ + kM ω_max² = τ_max). The
+    shipped braking torque 1.26 N m covers the hardest deceleration, J c ω_max/τ − kM ω_max² =
+    1.2515 N m (7000 rpm to 0), so any step is the old lag; without braking only down-steps
+    smaller than τ kM ω²/(J c) (382 rpm at hover) are. Inside that the
     speed derivative is the lag's, so the RK4 solution is the old one: for the linear lag one
     step multiplies the error by R(z) = 1 + z + z²/2 + z³/6 + z⁴/24, z = −dt/τ, exactly the
     discrete response of today's model (compared to 1e-12: only float rounding differs). The
@@ -149,21 +160,27 @@ def test_default_torque_limit_reproduces_the_old_first_order_lag(hexa):
     of the step (RK4's error at dt/τ = 1/30)."""
     z = -1e-3 / TAU
     R = 1 + z + z * z / 2 + z**3 / 6 + z**4 / 24
+    assert JR * WMAX * C / TAU - KM * WMAX**2 == pytest.approx(1.2515, abs=1e-4)
+    assert hexa.motor.brake_torque_max_Nm == 1.26
+    af = hexa if braking == "shipped" else _seed003(hexa)
     rng = np.random.default_rng(7)
     w0 = rng.uniform(0.0, WMAX, 6)
     w0[0], w0[1] = 0.0, WMAX  # the extremes: from standstill, and from top speed
-    # every up-step allowed, down-steps just inside the no-braking bound
-    up = rng.uniform(w0, WMAX)
-    down = w0 - 0.95 * TAU * KM * w0**2 / JC * rng.uniform(0, 1, 6)
+    up = rng.uniform(w0, WMAX)  # every up-step
+    if braking == "shipped":  # every down-step, top speed to 0 included
+        down = rng.uniform(0.0, w0)
+        down[1] = 0.0
+    else:  # down-steps just inside the no-braking bound
+        down = w0 - 0.95 * TAU * KM * w0**2 / JC * rng.uniform(0, 1, 6)
     for target in (up, down, np.full(6, WMAX)):
-        ph = Physics(hexa, imu_noise=False)
+        ph = Physics(af, imu_noise=False)
         ph.reset(omega_rpm=w0, on_ground=True)
         ph.command_rpm(target)
         out, _ = ph.advance(300)
         n = np.arange(1, 301)[:, None]
         old = target + (w0 - target) * R**n
         assert np.allclose(out[:, 13:19], old, rtol=1e-12, atol=1e-9)
-        assert np.all(ph.motor_torque_Nm >= 0)
+        assert np.all(ph.motor_torque_Nm >= -af.motor.brake_torque_max_Nm)
         assert np.all(ph.motor_torque_Nm <= hexa.motor_torque_max_Nm)
         cont = target + (w0 - target) * np.exp(-n * 1e-3 / TAU)
         assert np.allclose(out[:, 13:19], cont, rtol=0, atol=4e-9 * WMAX)
@@ -226,3 +243,29 @@ def test_truth_state_and_truth_log_carry_the_motor_torques(tmp_path):
                                                                       "shaft_energy_J"]
     last = dict(zip(head, map(float, lines[-1].split(",")), strict=True))
     assert 0 < last["torque1_Nm"] < af.motor_torque_max_Nm and last["shaft_energy_J"] > 0
+
+
+def test_braking_torque_is_limited_and_its_power_is_negative(hexa):
+    """A 7000 → 0 rpm step with the shipped ESC: the loop asks J c (0 − 7000)/τ + kM 7000² =
+    −1.4661 + 0.2146 = −1.2515 N m, inside the 1.26 N m braking limit: the motor brakes
+    (negative shaft power, energy back out of the rotor) and the speed is the lag's. With a
+    1.0 N m limit the first part of the slow-down is braked at −1.0 N m:
+    J c ω̇ = −1.0 − kM ω² (ramp −(1.0 + 0.2146)/(J c) = −193 300 rpm/s)."""
+    ph = Physics(hexa, imu_noise=False)
+    ph.reset(omega_rpm=np.full(6, WMAX), on_ground=True)
+    ph.command_rpm(np.zeros(6))
+    ph.advance(1)
+    w1 = ph.omega_rpm[0]
+    assert ph.motor_torque_Nm[0] == pytest.approx(JC * (0 - w1) / TAU + KM * w1**2, rel=1e-12)
+    assert ph.motor_torque_Nm[0] < 0 and ph.shaft_power_W < 0
+    e0 = ph.shaft_energy_J
+    assert e0 < 0  # the rotors gave energy back while braking
+    af = dataclasses.replace(hexa, motor=dataclasses.replace(hexa.motor, brake_torque_max_Nm=1.0))
+    ph = Physics(af, imu_noise=False, physics_rate_hz=10_000)
+    ph.reset(omega_rpm=np.full(6, WMAX), on_ground=True)
+    ph.command_rpm(np.zeros(6))
+    out, _ = ph.advance(1)
+    ramp = -(1.0 + KM * WMAX**2) / JC
+    assert ramp == pytest.approx(-193_300, abs=100)
+    assert (out[0, 13] - WMAX) / 1e-4 == pytest.approx(ramp, rel=2e-3)
+    assert np.allclose(ph.motor_torque_Nm, -1.0)

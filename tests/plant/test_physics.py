@@ -98,8 +98,15 @@ def test_per_rotor_wrench_equals_companion_model_B_u(name):
     assert np.allclose(ph.wrench_B(), B @ (e * u), rtol=1e-12, atol=1e-9)
 
 
-def _rk4_vs_scipy(hexa, w0, target):
+def test_rk4_matches_scipy_adaptive_solver(hexa):
+    """Fixed-step RK4 at 1 kHz vs DOP853 (rtol 1e-12) on a tumbling, drifting, spinning-up
+    vehicle (body rates reach 20 rad/s) with drag, rotor drag and gyroscopic terms. Stated
+    bound after 2 s: position error < 1e-7 m, quaternion error < 1e-8; halving the rate
+    multiplies the attitude error by ~16 (fourth order)."""
     wind = WindConfig(mean_speed_m_s=4.0, from_direction_deg=30.0)
+    rng = np.random.default_rng(1)
+    w0 = rng.uniform(3800, 4700, 6)  # around hover, rotors spinning up and down
+    target = rng.uniform(3800, 4700, 6)
     x0 = dict(pos_N_m=(1.0, -2.0, -500.0), vel_N_m_s=(3.0, -1.0, 0.5),
               q_NB=(0.97, 0.1, -0.15, 0.1), omega_B_rad_s=(0.8, -0.5, 1.2))
 
@@ -123,20 +130,6 @@ def _rk4_vs_scipy(hexa, w0, target):
     err_pos = np.linalg.norm(ph.x[0:3] - xr[0:3])
     dq = ph.x[6:10] * np.sign(ph.x[6]) - xr[6:10] * np.sign(xr[6])
     err_q = np.linalg.norm(dq)
-    return ph, xr, err_pos, err_q, run
-
-
-def test_rk4_matches_scipy_adaptive_solver(hexa):
-    """Fixed-step RK4 at 1 kHz vs DOP853 (rtol 1e-12) on a tumbling, drifting, spinning-up
-    vehicle (body rates reach 20 rad/s) with drag, rotor drag and gyroscopic terms. Stated
-    bound after 2 s: position error < 1e-7 m, quaternion error < 1e-8; halving the rate
-    multiplies the attitude error by ~16 (fourth order). The rotors slow down by less than
-    the no-braking bound (τ kM ω²/(J_r c) ≈ 300-460 rpm here), so the motor torque stays
-    inside [0, τ_max] and the right-hand side is smooth (see the next test for the kink)."""
-    rng = np.random.default_rng(1)
-    w0 = rng.uniform(3800, 4700, 6)  # around hover, rotors spinning up and down
-    target = np.maximum(rng.uniform(3800, 4700, 6), w0 - 250.0)
-    ph, xr, err_pos, err_q, run = _rk4_vs_scipy(hexa, w0, target)
     assert err_pos < 1e-7
     assert err_q < 1e-8
     assert np.allclose(ph.x[13:], xr[13:], rtol=1e-8)
@@ -144,21 +137,6 @@ def test_rk4_matches_scipy_adaptive_solver(hexa):
     x500 = run(500).x
     err_half = np.linalg.norm(x500[6:10] * np.sign(x500[6]) - xr[6:10] * np.sign(xr[6]))
     assert 10 < err_half / err_q < 25
-
-
-def test_rk4_across_the_no_braking_kink_stays_within_micrometres(hexa):
-    """Rotors told to slow by up to 830 rpm: their torque is clipped at 0 (no regenerative
-    braking) and unclipped again as they close in, a kink in ω̇ that fixed-step RK4 steps
-    across without locating it, so the order drops to ~2 at those few steps. Measured after
-    2 s: 3.3e-6 m and 1.9e-6 in the quaternion; stated bound 1e-5 for both (the sensors'
-    noise is 10⁴ times larger), and the rotor speeds themselves still agree to 1e-8."""
-    rng = np.random.default_rng(1)
-    w0 = rng.uniform(3800, 4700, 6)
-    target = rng.uniform(3800, 4700, 6)
-    assert np.max(w0 - target) > 800  # some are clipped at first
-    ph, xr, err_pos, err_q, _ = _rk4_vs_scipy(hexa, w0, target)
-    assert err_pos < 1e-5 and err_q < 1e-5
-    assert np.allclose(ph.x[13:], xr[13:], rtol=1e-8)
 
 
 def test_motor_lag_step_response_has_the_airframe_time_constant(hexa):
@@ -228,18 +206,17 @@ def test_nonphysical_parameters_are_clear_errors(hexa, change, msg):
         Physics(change(hexa))
 
 
-def test_failed_motor_gets_no_torque_and_coasts_down_by_its_drag(hexa):
-    """No torque, no regenerative braking: J_r c ω̇ = −kM ω², ω(t) = ω0/(1 + kM ω0 t/(J_r c))
-    (tests/plant/test_motor_torque.py derives it): a third of its speed after 1 s."""
+def test_failed_motor_spins_down_through_its_lag_and_stays_at_zero(hexa):
     w = hover_rpm(hexa)
     ph = Physics(hexa, imu_noise=False)
-    ph.reset(omega_rpm=np.full(6, w), on_ground=True)
+    _airborne(ph, np.full(6, w), alt_m=1000.0)
     ph.set_fault(1, "off")
-    ph.command_rpm(np.full(6, hexa.motor.omega_max_rpm))  # commanded flat out: still no torque
-    k = hexa.rotors[0].km_Nm_per_rpm2 * w / (hexa.motor.rotor_inertia_kg_m2 * 2 * math.pi / 60)
-    ph.advance(1000)
-    assert ph.omega_rpm[0] == pytest.approx(w / (1 + k * 1.0), rel=1e-9)
-    assert ph.motor_torque_Nm[0] == 0.0
+    ph.command_rpm(np.full(6, hexa.motor.omega_max_rpm))  # commanded flat out: still stops
+    tau = hexa.motor.time_constant_s
+    out, _ = ph.advance(int(round(tau * 1000)))
+    assert out[-1, 13] == pytest.approx(w * math.exp(-1), rel=1e-3)
+    ph.advance(500)
+    assert ph.omega_rpm[0] < 1e-3 * w
     # a stuck motor keeps its speed whatever it is told
     ph.set_fault(2, "stuck")
     keep = ph.omega_rpm[1]
@@ -273,7 +250,7 @@ def test_hard_touchdown_is_a_crash_with_speed_and_attitude(hexa):
 
 
 def test_without_any_failure_handling_a_failed_motor_makes_the_vehicle_depart(hexa):
-    # open loop at the analysed hover speeds, motor 1 (front, cw) fails: it coasts down, the
+    # open loop at the analysed hover speeds, motor 1 (front, cw) fails: it spins down, the
     # front loses thrust and the body pitches nose-down and yaws; it departs from hover
     w = hover_rpm(hexa)
     ph = Physics(hexa, imu_noise=False)
@@ -284,7 +261,5 @@ def test_without_any_failure_handling_a_failed_motor_makes_the_vehicle_depart(he
     tilt = [float(np.degrees(np.arccos(1 - 2 * (r[7] ** 2 + r[8] ** 2)))) for r in out]
     t_depart = (np.argmax(np.array(tilt) > 90.0) + 1) * 1e-3
     assert 0.2 < t_depart < 2.0
-    # the failed rotor coasts by its drag alone (no torque): ω0 / (1 + kM ω0 t / (J_r c))
-    k = hexa.rotors[0].km_Nm_per_rpm2 * w / (hexa.motor.rotor_inertia_kg_m2 * 2 * math.pi / 60)
-    assert out[-1, 13] == pytest.approx(w / (1 + 3.0 * k), rel=1e-9)
+    assert out[-1, 13] < 1e-3 * w
     assert euler_from_quat(out[200, 6:10])[1] < 0  # nose down first (pitch negative)

@@ -65,9 +65,7 @@ def test_motor_stop_is_a_valid_override_value():
     assert v.submit_override(cmd)
     v.run(0.2, callback=lambda f: v.submit_override(cmd))  # the companion answers every tick
     assert v.override_engaged
-    # a stopped motor gets no torque and coasts down by its drag (no regenerative braking)
-    assert v.truth.motor_torque_Nm[0] == 0.0
-    assert v.truth.omega_rpm[0] < _coast_bound_rpm(v.airframe, 0.2 - 2 * v.tick_dt_s)
+    assert v.truth.omega_rpm[0] < 0.01 * v.airframe.motor.omega_max_rpm
 
 
 def test_override_times_out_after_com_ovr_loss_t_and_the_autopilot_takes_back():
@@ -97,16 +95,7 @@ def test_disarm_stops_every_motor_whatever_the_override_says():
     f = v.tick()
     assert np.all(f.motors.command == MOTOR_STOP) and not v.override_engaged
     v.run(0.3)
-    assert np.all(v.truth.motor_torque_Nm == 0.0)  # stopped: no torque, the rotors coast
-    assert np.all(v.truth.omega_rpm < _coast_bound_rpm(v.airframe, 0.3))
-
-
-def _coast_bound_rpm(af, t_s):
-    """The fastest a torqueless rotor can still spin t_s after its motor stopped: coasting
-    from top speed, J_r c ω̇ = −kM ω², ω = ω_max / (1 + kM ω_max t / (J_r c))."""
-    w = af.motor.omega_max_rpm
-    jc = af.motor.rotor_inertia_kg_m2 * 2 * np.pi / 60
-    return w / (1 + max(af.km_Nm_per_rpm2) * w * t_s / jc)
+    assert np.all(v.truth.omega_rpm < 0.01 * v.airframe.motor.omega_max_rpm)
 
 
 # ----------------------------------------------------------------------------- commands
