@@ -269,3 +269,19 @@ def test_braking_torque_is_limited_and_its_power_is_negative(hexa):
     assert ramp == pytest.approx(-193_300, abs=100)
     assert (out[0, 13] - WMAX) / 1e-4 == pytest.approx(ramp, rel=2e-3)
     assert np.allclose(ph.motor_torque_Nm, -1.0)
+
+
+def test_torques_and_energy_are_deterministic_for_a_seed():
+    from sitl_plant.config import FaultSpec, PlantConfig
+    from sitl_plant.vehicle import Vehicle
+
+    def fly():
+        v = Vehicle("hex-seed000", PlantConfig(initial_altitude_m=10.0,
+                                               faults=(FaultSpec(2, 0.4, "off"),)), seed=11)
+        for _ in range(200):
+            v.tick()
+        return v.truth
+
+    a, b = fly(), fly()
+    assert np.array_equal(a.motor_torque_Nm, b.motor_torque_Nm)
+    assert a.shaft_energy_J == b.shaft_energy_J and a.shaft_energy_J > 0
