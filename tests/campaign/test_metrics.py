@@ -11,7 +11,6 @@ from hexcore.frames import quat_from_euler
 from hexftc.campaign.adapter import Flight
 from hexftc.campaign.metrics import RPM_TO_RAD_S, episode_metrics, mean_power_W, position_unstable
 
-
 #: the synthetic flights' motors: two at 3000 rpm holding 0.05 and 0.10 N m
 TAU = np.array([0.05, 0.10])
 P_STEADY = (0.05 + 0.10) * 3000.0 * RPM_TO_RAD_S  # Σ τ ω = 47.12 W
