@@ -16,18 +16,19 @@ Equations (see docs/plant.md for their sources)::
     τ_a,i = e_i kM_i ω_i|ω_i|                         (rotor drag torque)
     τ_m,i = sat_[−τ_brake, τ_max](J_r (ω_cmd,i − ω_i)/τ + τ_a,i)   (ESC speed loop)
 
-so that, unsaturated, ``ω̇_i = (ω_cmd,i − ω_i)/τ`` exactly (today's first-order lag); by
-default the motor torque never goes negative (τ_brake = 0, no regenerative braking: a rotor
-slows by its drag alone, as in seed 003 Fig. 3), nor above the airframe's
-``motor_torque_max_Nm``. The shaft energy
-``∫ Σ τ_m,i ω_i dt`` is integrated with the state (an extra RK4 quadrature).
-
 with, per rotor i at r_i, thrust T_i = e_i kF_i ω_i|ω_i| along −z_B, reaction torque
-``yaw_sign_i e_i kM_i ω_i|ω_i|`` about z_B (the drag torque τ_a,i the motor holds against), rotor drag ``−k_rd |ω_i| (v_hub,x, v_hub,y, 0)`` with
-the hub's air-relative velocity ``v_hub = R_NBᵀ(v − w) + ω × r_i``, moments ``r_i × f_i``,
+``yaw_sign_i e_i kM_i ω_i|ω_i|`` about z_B (the drag torque τ_a,i the motor holds against),
+rotor drag ``−k_rd |ω_i| (v_hub,x, v_hub,y, 0)`` with the hub's air-relative velocity
+``v_hub = R_NBᵀ(v − w) + ω × r_i``, moments ``r_i × f_i``,
 gyroscopic moment ``−ω × h_i`` with ``h_i = J_r ω_i (−yaw_sign_i) e_z`` (rad/s) and the
 spin-up reaction ``yaw_sign_i J_r ω̇_i``; body drag ``−½ ρ C_D,j A_j v_rel,j |v_rel,j|`` per body
 axis (seed 003 eq. 35) applied at the wandering application point; yaw damping ``−c ω_z``.
+
+The motor rows: unsaturated, ``ω̇_i = (ω_cmd,i − ω_i)/τ`` exactly (the first-order lag of
+before); without braking (τ_brake = 0, the default: seed 003 Fig. 3, no regenerative braking)
+the motor torque never goes negative and a rotor slows by its drag alone; it never exceeds
+the airframe's ``motor_torque_max_Nm``. The shaft energy ``∫ Σ τ_m,i ω_i dt`` is integrated
+with the state (an extra RK4 quadrature).
 
 The per-tick work is one numba kernel call (:func:`tick_kernel`) running ``n`` fixed RK4
 steps plus the IMU model; it takes parameter arrays and pre-drawn unit normals, owns no RNG
