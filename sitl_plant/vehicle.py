@@ -97,6 +97,10 @@ class TruthState:
     failed_motors: tuple[int, ...]  # 1-based, any fault kind
     sensor_faults: tuple[tuple[str, str], ...] = ()  # (unit, kind) of each faulty sensor
     gps_offset_N_m: tuple[float, float] = (0.0, 0.0)  # a GPS glitch's offset now (N, E)
+    # motor torque model (docs/plant.md, "Motors"), at the end of the last tick
+    motor_torque_Nm: np.ndarray | None = None  # τ_m per motor (N m), in [0, τ_max]
+    shaft_power_W: float = 0.0  # Σ τ_m ω (W)
+    shaft_energy_J: float = 0.0  # ∫ Σ τ_m ω dt since the plant started (J)
 
     @property
     def euler_rad(self) -> np.ndarray:
@@ -348,7 +352,9 @@ class Vehicle:
                           self._cmd.copy(), self._cmd_source == "override", self.physics.on_ground,
                           self.crashed, self.failed_motors,
                           tuple((u, f.kind) for u, f in sf.items()),
-                          self.sensors.gps_offset_N_m(self.time_us) if sf else (0.0, 0.0))
+                          self.sensors.gps_offset_N_m(self.time_us) if sf else (0.0, 0.0),
+                          self.physics.motor_torque_Nm.copy(), self.physics.shaft_power_W,
+                          self.physics.shaft_energy_J)
 
     # ------------------------------------------------------------------ commands
     def _wrap(self, res: CommandResult) -> CommandResult:
