@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import select
 import socket
+import sys
 import time
 from collections import Counter
 
@@ -43,16 +44,14 @@ from hexcore.px4 import (
     PLANT_SYSID,
     px4_mode_from_custom,
 )
+from hexcore.wire import ftc_status as fs
+from hexcore.wire.ftc_status import CLASS_CODES, STATE_CODES, STRATEGY_CODES
+from hexcore.wire.signing import RejectionWatch
 
-from .mavwire import FrameChecker, make_decoder, make_encoder, mavlink
+from .mavwire import FrameChecker, Signer, make_decoder, make_encoder, mavlink
 
 M = mavlink
 SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
-
-STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, "link-lost": 4}
-CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
-STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
-                  "partial": 5, "lqr-yaw-held": 6}
 
 # PX4 custom modes → PathTarget.kind
 _KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
@@ -159,7 +158,9 @@ class CompanionLink:
         self.clock = clock
         self.checker = FrameChecker(signing_key)
         self.dec = make_decoder()
-        self.enc = make_encoder(SYSID, COMPID, signing_key)
+        self.enc = make_encoder(SYSID, COMPID)
+        self.signer = Signer(signing_key) if signing_key is not None else None
+        self.reject_watch = RejectionWatch("plant")
         self.frames = FrameDecoder(af.n_rotors)
         self.counters: Counter = Counter()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -182,6 +183,8 @@ class CompanionLink:
         # pack() uses the channel's sequence number but only send() advances it: advance it
         # here, or every frame goes out as seq 0 and MAVLink tools report packet loss
         self.enc.seq = (self.enc.seq + 1) % 256
+        if self.signer is not None:
+            frame = self.signer.sign(frame)
         return frame
 
     def _send(self, msgs) -> None:
@@ -237,6 +240,7 @@ class CompanionLink:
     # ------------------------------------------------------------------ receiving
     def handle_datagram(self, data: bytes, addr) -> None:
         frames = self.checker.split(data)
+        self._watch_signing()
         msgs = []
         for f in frames:
             if f[5] != PLANT_SYSID or f[6] != PLANT_COMPID:
@@ -269,6 +273,26 @@ class CompanionLink:
             self.log(line)
             if self.on_converged is not None:
                 self.on_converged(line)
+
+    def _watch_signing(self) -> None:
+        """A plant stream rejected (old, replayed, unsigned, badly signed) for more than a
+        second: a warning on stderr and a STATUSTEXT (hexcore.wire.signing.RejectionWatch)."""
+        ck = self.checker
+        now = self.clock()
+        if ck.last_accepted:
+            text = self.reject_watch.accepted(now)
+            sev = M.MAV_SEVERITY_NOTICE
+        elif ck.last_reject is not None:
+            text = self.reject_watch.rejected(ck.last_reject, now)
+            sev = M.MAV_SEVERITY_WARNING
+        else:
+            return
+        if text is None:
+            return
+        self.counters["signing_warnings" if sev == M.MAV_SEVERITY_WARNING else
+                      "signing_recovered"] += 1
+        print(f"hexftc companion: {text}", file=sys.stderr, flush=True)
+        self._send([M.MAVLink_statustext_message(sev, f"companion: {text}".encode()[:50], 0, 0)])
 
     def poll(self, timeout_s: float = 0.02) -> None:
         now = self.clock()
@@ -314,7 +338,7 @@ class CompanionLink:
         return sim, wall, (sim / wall if wall > 0 else float("nan"))
 
 
-def status_messages(st, time_us: int) -> list:
+def status_messages(st, time_us: int, reengagements: int = 0) -> list:
     ms = int(time_us // 1000) & 0xFFFFFFFF
     failed = 0
     for m in st.failed_motors:
@@ -322,10 +346,16 @@ def status_messages(st, time_us: int) -> list:
     det = st.detection_time_us
     det_i = -1 if det < 0 else int(min(det, 2**31 - 1))
     return [
-        M.MAVLink_named_value_int_message(ms, b"FTC_STATE", STATE_CODES.get(st.state, -1)),
-        M.MAVLink_named_value_int_message(ms, b"FTC_FAILED", failed),
-        M.MAVLink_named_value_int_message(ms, b"FTC_DET_US", det_i),
-        M.MAVLink_named_value_int_message(ms, b"FTC_CLASS", CLASS_CODES.get(st.failure_class, -1)),
-        M.MAVLink_named_value_int_message(ms, b"FTC_STRAT", STRATEGY_CODES.get(st.strategy, -1)),
-        M.MAVLink_named_value_float_message(ms, b"FTC_SAT", float(st.saturation)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_STATE.encode(),
+                                          STATE_CODES.get(st.state, -1)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_FAILED.encode(), failed),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_DET_US.encode(), det_i),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_CLASS.encode(),
+                                          CLASS_CODES.get(st.failure_class, -1)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_STRATEGY.encode(),
+                                          STRATEGY_CODES.get(st.strategy, -1)),
+        M.MAVLink_named_value_float_message(ms, fs.NAME_SATURATION.encode(),
+                                            float(st.saturation)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_REENGAGEMENTS.encode(),
+                                          int(reengagements)),
     ]

@@ -2,10 +2,10 @@
 
 The companion checks every frame itself before pymavlink sees it: a complete MAVLink 2 frame,
 a known message id (so CRC_EXTRA is known), a correct checksum, and — with signing on — a valid
-signature whose timestamp is newer than the last one of its stream. The signature is verified
-*before* any timestamp is recorded, so a forged frame with a far-future timestamp cannot lock
-out the real sender (pymavlink records the timestamp first); unknown ids are dropped, never
-passed on as ``UNKNOWN_<id>``.
+signature whose timestamp is fresh. The signing rules (epoch, key file, the outgoing
+timestamp ``max(now, last + 1)``, verification before any timestamp is recorded, the
+one-minute window for a new stream) are the plant's, from :mod:`hexcore.wire.signing`;
+unknown ids are dropped, never passed on as ``UNKNOWN_<id>``.
 """
 
 from __future__ import annotations
@@ -13,82 +13,81 @@ from __future__ import annotations
 import time
 from collections import Counter
 
-from hexcore.mavframe import RawFrame, mavlink, signature_of, split_frames
+from hexcore.mavframe import mavlink, sign_frame, split_frames
+from hexcore.wire.signing import (
+    EPOCH_2015_UNIX_S,
+    SignatureVerifier,
+    TimestampClock,
+    load_key,
+    signing_time_now,
+)
 
-EPOCH_2015 = 1420070400.0
-
-
-def signing_timestamp_now(clock=time.time) -> int:
-    """MAVLink signing timestamp: 10 µs units since 2015-01-01 00:00 UTC."""
-    return int((clock() - EPOCH_2015) * 1e5)
-
-
-def load_key(path) -> bytes:
-    """A 32-byte key from a file holding 64 hex characters (whitespace ignored)."""
-    from hexcore.errors import ConfigError
-
-    try:
-        text = open(path, encoding="ascii").read()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"signing key {path}: cannot read ({e})") from None
-    s = "".join(text.split())
-    if len(s) != 64:
-        raise ConfigError(f"signing key {path}: need 64 hex characters (got {len(s)})")
-    try:
-        return bytes.fromhex(s)
-    except ValueError:
-        raise ConfigError(f"signing key {path}: not hexadecimal") from None
+__all__ = ["FrameChecker", "Signer", "make_encoder", "make_decoder", "load_key",
+           "signing_time_now", "EPOCH_2015_UNIX_S", "mavlink"]
 
 
 class FrameChecker:
     """Checked frames of the plant's datagrams: :func:`hexcore.mavframe.split_frames` drops
     what is malformed (the same parser as the plant's), this class adds MAVLink 2 only and
-    signatures."""
+    signatures (:class:`hexcore.wire.signing.SignatureVerifier`, the plant's verifier).
 
-    def __init__(self, key: bytes | None):
+    ``last_reject`` is the signing reason of the last frame dropped by :meth:`split`
+    (``None`` when the last datagram had no such drop); ``last_accepted`` counts the frames
+    of the last datagram that passed."""
+
+    def __init__(self, key: bytes | None, clock=time.time):
         self.key = key
         self.counters: Counter = Counter()
-        self._stream_ts: dict[tuple[int, int, int], int] = {}
+        self.verifier = SignatureVerifier(key, clock) if key is not None else None
+        self.last_reject: str | None = None
+        self.last_accepted = 0
 
     def split(self, data: bytes) -> list[bytes]:
         """Checked frames of one datagram; everything else is counted and dropped."""
         out = []
+        self.last_reject = None
         for f in split_frames(data, self.counters):
             if not f.v2:
                 self.counters["not_mavlink2"] += 1
                 continue
-            if self.key is not None and not self._signature_ok(f):
-                continue
+            if self.verifier is not None:
+                reason = self.verifier.check(f)
+                if reason is not None:
+                    self.counters[reason] += 1
+                    self.last_reject = reason
+                    continue
             out.append(f.buf)
+        self.last_accepted = len(out)
         return out
 
-    def _signature_ok(self, f: RawFrame) -> bool:
-        c = self.counters
-        if not f.signed:
-            c["unsigned"] += 1
-            return False
-        if signature_of(self.key, memoryview(f.buf)[:-6]) != f.buf[-6:]:
-            c["bad_signature"] += 1
-            return False
-        key = (f.link_id, f.sysid, f.compid)
-        ts = f.sign_timestamp
-        last = self._stream_ts.get(key)
-        if last is not None and ts <= last:
-            c["replayed"] += 1
-            return False
-        self._stream_ts[key] = ts
-        return True
+
+class Signer:
+    """Signs the companion's outgoing frames with the link key and clock-following
+    timestamps (:class:`hexcore.wire.signing.TimestampClock`)."""
+
+    def __init__(self, key: bytes, link_id: int = 0, clock=time.time):
+        self.key = bytes(key)
+        self.link_id = int(link_id) & 0xFF
+        self.clock = TimestampClock(clock)
+
+    def sign(self, frame: bytes) -> bytes:
+        return sign_frame(frame, self.key, self.link_id, self.clock.next())
 
 
-def make_encoder(sysid: int, compid: int, key: bytes | None, link_id: int = 0):
-    """A pymavlink MAVLink object that packs (and signs) our outgoing messages."""
+def make_encoder(sysid: int, compid: int, key: bytes | None = None, link_id: int = 0):
+    """A pymavlink MAVLink object that packs messages.
+
+    :class:`companion.link.CompanionLink` packs unsigned and signs with :class:`Signer`
+    (timestamps follow the clock). With ``key`` the object signs by itself, pymavlink's way
+    (one unit per frame from the clock at creation): only a stand-in peer for tests and
+    tools, never the companion's own sending."""
     mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
     mav.robust_parsing = True
     if key is not None:
         mav.signing.secret_key = key
         mav.signing.sign_outgoing = True
         mav.signing.link_id = link_id
-        mav.signing.timestamp = signing_timestamp_now()
+        mav.signing.timestamp = signing_time_now()
     return mav
 
 

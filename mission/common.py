@@ -33,17 +33,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexcore.errors import HexftcError
+from hexcore.wire.ftc_status import CLASS_NAMES, STATE_NAMES, STRATEGY_NAMES
 
 DEFAULT_CONNECT = "udpin://0.0.0.0:14540"
 
 #: MAVLink component id of the companion computer (MAV_COMP_ID_ONBOARD_COMPUTER).
 COMPANION_COMPID = 191
 
-#: The companion's status codes (docs/ARCHITECTURE.md, "status"); unknown codes show as numbers.
-FTC_STATES = {0: "converging", 1: "monitoring", 2: "overriding", 3: "landing", 4: "link-lost"}
-FTC_CLASSES = {0: "", 1: "full", 2: "yaw-relaxed", 3: "boundary", 4: "uncontrollable"}
-FTC_STRATEGIES = {0: "", 1: "yaw-relaxed", 2: "yaw-held", 3: "descent", 4: "paper", 5: "partial",
-                  6: "lqr-yaw-held"}
+#: The companion's status codes, from their one home (hexcore.wire.ftc_status); unknown codes
+#: show as numbers.
+FTC_STATES = STATE_NAMES
+FTC_CLASSES = CLASS_NAMES
+FTC_STRATEGIES = STRATEGY_NAMES
 
 
 class PlantUnreachable(HexftcError):
@@ -147,6 +148,7 @@ class CompanionReport:
     failure_class: int | None = None
     strategy: int | None = None
     saturation: float | None = None
+    reengagements: int = 0  # FTC_REENG: override asked for again after the plant released it
     seen: bool = False
 
     @property
@@ -341,6 +343,8 @@ class VehicleWatch:
                 c.failure_class = value
             elif name == "FTC_STRAT":
                 c.strategy = value
+            elif name == "FTC_REENG":
+                c.reengagements = value
 
     async def _watch_named_float(self):
         async for msg in self._direct.subscribe_message("NAMED_VALUE_FLOAT"):

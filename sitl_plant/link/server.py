@@ -33,6 +33,7 @@ import numpy as np
 from hexcore.errors import SimulationError
 from hexcore.frames import euler_from_quat
 from hexcore.mavframe import split_frames
+from hexcore.wire.signing import RejectionWatch
 from sitl_plant.geofence import Geofence, Zone
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
 from sitl_plant.link.companion import (
@@ -119,6 +120,8 @@ class ServerConfig:
     # (the test suite sets HEXFTC_STRICT=1: a caught exception is a bug, never hidden)
     strict: bool = field(default_factory=lambda: os.environ.get("HEXFTC_STRICT") == "1")
     log: Callable[[str], None] = field(default=lambda s: print(s, file=sys.stderr, flush=True))
+    # warnings that must reach a user even with -q (a companion stream rejected for > 1 s)
+    warn: Callable[[str], None] = field(default=lambda s: print(s, file=sys.stderr, flush=True))
 
 
 class PlantServer:
@@ -142,6 +145,7 @@ class PlantServer:
         now_us = lambda: int(self.vehicle.time_us)  # noqa: E731
         self.signer = (SigningGuard(cfg.signing_key, cfg.companion_link_id)
                        if cfg.signing_key is not None else None)
+        self.reject_watch = RejectionWatch("companion")
         mk = dict(tlog=self.tlog, now_us=now_us, max_datagram=cfg.max_datagram)
         links = []
         try:
@@ -409,7 +413,11 @@ class PlantServer:
                     reason = self.signer.check(f)
                     if reason is not None:
                         link.counters[reason] += 1
+                        self._signing_report(self.reject_watch.rejected(reason, self.clock()),
+                                             M.MAV_SEVERITY_WARNING)
                         continue
+                    self._signing_report(self.reject_watch.accepted(self.clock()),
+                                         M.MAV_SEVERITY_NOTICE)
                 if f.sysid != COMPANION_SYSID or f.compid != COMPANION_COMPID:
                     link.counters["wrong_source"] += 1
                     continue
@@ -437,6 +445,16 @@ class PlantServer:
                 # A caught exception is a bug (every handler validates before it acts):
                 # under HEXFTC_STRICT=1 (the test suite) it is raised, never hidden.
                 self._handler_error(link, msg.get_type(), e)
+
+    def _signing_report(self, text: str | None, severity: int) -> None:
+        """A companion stream rejected by the signature check for more than a second (or
+        accepted again after that): STATUSTEXT on every link and a line on stderr."""
+        if text is None:
+            return
+        self.counters["signing_warnings" if severity == M.MAV_SEVERITY_WARNING
+                      else "signing_recovered"] += 1
+        self.cfg.warn(f"hexftc plant: {text}")
+        self._statustext(severity, text, self.links)
 
     def _handler_error(self, link, what: str, e: BaseException) -> None:
         link.counters["handler_error"] += 1

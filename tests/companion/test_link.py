@@ -13,7 +13,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from companion.link import CompanionLink, FrameDecoder, parse_connect  # noqa: E402
 from companion.loop import CompanionLoop  # noqa: E402
-from companion.mavwire import FrameChecker, make_encoder, mavlink  # noqa: E402
+from companion.mavwire import EPOCH_2015_UNIX_S, FrameChecker, make_encoder, mavlink  # noqa: E402
 from hexcore.errors import ConfigError  # noqa: E402
 from hexftc.cli import main as hexftc_main  # noqa: E402
 
@@ -142,6 +142,7 @@ def test_a_false_start_in_a_corrupted_frame_does_not_hide_the_next_signed_frame(
     bad[-10:] = bytes([0xFD, 30, 0x04, 0, 1, 1, 0, 0, 0, 0])
     bad[-14] ^= 0xFF  # and a broken checksum, so the parser looks for a frame inside it
     good = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc)
-    fc = FrameChecker(key)
+    # the checker's clock at that timestamp (a stream's first frame must be within a minute)
+    fc = FrameChecker(key, clock=lambda: EPOCH_2015_UNIX_S + 10**12 / 100_000)
     assert fc.split(bytes(bad) + bytes(good)) == [bytes(good)]
     assert fc.counters["bad_crc"] == 1 and fc.counters["bad_flags"] == 1

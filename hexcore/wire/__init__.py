@@ -1,0 +1,7 @@
+"""Wire contracts both ends of the companion link import (one home each, no I/O):
+
+* :mod:`hexcore.wire.signing` — MAVLink 2 signing: the 2015 epoch, key files, the outgoing
+  timestamp rule, verification with the new-stream window, and the rejected-stream watch;
+* :mod:`hexcore.wire.ftc_status` — the companion's ``FTC_*`` status values and their codes;
+* :mod:`hexcore.wire.engagement` — the plant's per-tick report of the override engagement.
+"""
