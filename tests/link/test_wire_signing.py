@@ -126,7 +126,7 @@ def test_companion_warns_when_the_plants_frames_are_rejected_for_a_second(hexa, 
         assert "plant frames rejected" in err and "bad_signature" in err
         assert err.count("rejected") == 1
         st = [m for msgs in sent for m in msgs if m.get_type() == "STATUSTEXT"]
-        assert len(st) == 1 and b"rejected" in st[0].text
+        assert len(st) == 1 and "rejected" in str(st[0].text)
     finally:
         lk.close()
 
