@@ -33,6 +33,7 @@ from hexcore.messages import (
     ImuSample,
     MagSample,
     MotorOutputs,
+    OverrideCommand,
     PathTarget,
     SensorFrame,
 )
@@ -44,6 +45,7 @@ from hexcore.px4 import (
     PLANT_SYSID,
     px4_mode_from_custom,
 )
+from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
 from hexcore.wire.ftc_status import CLASS_CODES, STATE_CODES, STRATEGY_CODES
 from hexcore.wire.signing import RejectionWatch
@@ -81,12 +83,14 @@ class FrameDecoder:
         self.armed = False
         self.kind = "idle"
         self.orbit: tuple | None = None
+        self.ovr_since_us = -1  # the plant's engagement report (hexcore.wire.engagement)
+        self.acks: list = []  # COMMAND_ACKs of the last datagram
         self.counters: Counter = Counter()
 
     def frame(self, msgs) -> SensorFrame | None:
         imu: list[ImuSample] = []
         mag = baro = gps = motors = target = None
-        override = False
+        self.acks = []
         for m in msgs:
             t = m.get_type()
             if t == "HIGHRES_IMU":
@@ -106,9 +110,8 @@ class FrameDecoder:
                              float("nan"), int(m.satellites_visible))
             elif t == "ACTUATOR_OUTPUT_STATUS":
                 cmd = np.array(m.actuator[: self.n], float)
-                override = m.active != 0
                 motors = MotorOutputs(int(m.time_usec), cmd,
-                                      "override" if override else "autopilot")
+                                      "override" if m.active != 0 else "autopilot")
             elif t == "POSITION_TARGET_LOCAL_NED":
                 mask = m.type_mask
                 pos = (np.full(3, np.nan) if mask & 0x7 else np.array([m.x, m.y, m.z], float))
@@ -124,6 +127,10 @@ class FrameDecoder:
                 self.home = Home(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
             elif t == "ORBIT_EXECUTION_STATUS":
                 self.orbit = (float(m.radius), m.x * 1e-7, m.y * 1e-7, float(m.z))
+            elif t == "NAMED_VALUE_INT" and _text(m.name) == wire_engagement.NAME:
+                self.ovr_since_us = wire_engagement.decode_since_us(m.value)
+            elif t == "COMMAND_ACK":
+                self.acks.append(m)
             else:
                 self.counters[f"ignored_{t}"] += 1
         if not imu:
@@ -140,7 +147,14 @@ class FrameDecoder:
             target.kind = "idle" if idle else self.kind
         return SensorFrame(time_us=t_us, imu=imu, mag=mag, baro=baro, gps=gps, motors=motors,
                            target=target, home=self.home, armed=self.armed,
-                           override_engaged=override)
+                           override_engaged=self.ovr_since_us >= 0,
+                           override_since_us=self.ovr_since_us)
+
+
+def _text(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", "replace")
+    return str(raw).split("\x00", 1)[0]
 
 
 class CompanionLink:
@@ -175,6 +189,9 @@ class CompanionLink:
         self._converged_said = False
         self._first_rx: tuple[float, int] | None = None
         self._last_frame_us = 0
+        # the answer owed to the newest frame of a burst (see poll): frame, merged answer
+        self._owed: tuple[SensorFrame, OverrideCommand] | None = None
+        self._resets_seen = 0
         self.stop = False
 
     # ------------------------------------------------------------------ sending
@@ -199,7 +216,8 @@ class CompanionLink:
 
     def _heartbeat(self):
         st = self.loop.status.state
-        sys_state = M.MAV_STATE_CRITICAL if st in ("overriding", "landing") else M.MAV_STATE_ACTIVE
+        sys_state = (M.MAV_STATE_CRITICAL if st in ("overriding", "landing", "engaging")
+                     else M.MAV_STATE_ACTIVE)
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
                                            0, 0, sys_state, 3)
 
@@ -234,11 +252,25 @@ class CompanionLink:
         for sev, text in self.loop.pop_statustexts():
             out.append(M.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0))
         if self.loop.status_due(frame.time_us):
-            out += status_messages(self.loop.status, frame.time_us)
+            out += status_messages(self.loop.status, frame.time_us,
+                                   self.loop.counters.get("reengagements", 0))
         return out
 
     # ------------------------------------------------------------------ receiving
     def handle_datagram(self, data: bytes, addr) -> None:
+        """One datagram in, its answer out at once."""
+        self._ingest(data, addr)
+        self._answer_owed()
+
+    def _answer_owed(self) -> None:
+        if self._owed is not None:
+            frame, ans = self._owed
+            self._owed = None
+            self._send(self.answer_messages(frame, ans))
+
+    def _ingest(self, data: bytes, addr) -> None:
+        """Check, decode and step one datagram; its answer is owed (merged with the
+        engage/release of frames before it that were not answered)."""
         frames = self.checker.split(data)
         self._watch_signing()
         msgs = []
@@ -255,6 +287,10 @@ class CompanionLink:
         if self.kind == "udpin":
             self.peer = addr
         frame = self.frames.frame(msgs)
+        for ack in self.frames.acks:
+            if ack.command == M.MAV_CMD_NAV_GUIDED_ENABLE and ack.result != M.MAV_RESULT_ACCEPTED:
+                self.counters["engage_refused"] += 1
+                self.loop.on_engage_refused(int(ack.result))
         if frame is None:
             return
         self._last_rx = self.clock()
@@ -263,7 +299,20 @@ class CompanionLink:
         self._last_frame_us = frame.time_us
         self.counters["frames"] += 1
         ans = self.loop.step(frame)
-        self._send(self.answer_messages(frame, ans))
+        if self._owed is not None:  # an earlier frame of this burst was not answered
+            self.counters["answers_skipped"] += 1
+            prev = self._owed[1]
+            if prev.engage and not ans.release:
+                ans.engage = True
+            if prev.release and not ans.engage:
+                ans.release = True
+        self._owed = (frame, ans)
+        if self.loop.counters.get("time_resets", 0) != self._resets_seen:
+            self._resets_seen = self.loop.counters["time_resets"]
+            self._converged_said = False
+            self._first_rx = (self._last_rx, frame.time_us)
+            self.log(f"hexftc companion: plant time reset to t={frame.time_us * 1e-6:.3f} s "
+                     "(plant restarted?): re-synchronised, estimator restarted")
         if self.loop.converged and not self._converged_said:
             self._converged_said = True
             e = self.loop.ekf
@@ -296,12 +345,17 @@ class CompanionLink:
 
     def poll(self, timeout_s: float = 0.02) -> None:
         now = self.clock()
-        # 1 Hz once the plant talks to us; 5 Hz until then, so it finds us quickly
-        if now - self._last_hb >= (1.0 if self._last_rx is not None else 0.2):
+        # 1 Hz while the plant talks to us; 5 Hz until then and while the link is lost, so
+        # a (re)started plant, which sends nothing before it has heard us, finds us quickly
+        talking = self._last_rx is not None and self.loop.state != "link-lost"
+        if now - self._last_hb >= (1.0 if talking else 0.2):
             self._last_hb = now
             self._send([self._heartbeat()])
         r, _, _ = select.select([self.sock], [], [], timeout_s)
         if r:
+            # drain what is there, step every frame (the estimator needs every sample) and
+            # answer only the newest: after a stall of this process the backlog's answers
+            # would be stale commands, and one engagement request per frame a flood
             for _ in range(256):
                 try:
                     data, addr = self.sock.recvfrom(65535)
@@ -310,7 +364,8 @@ class CompanionLink:
                 except OSError:  # e.g. ICMP port unreachable before the plant is up
                     self.counters["rx_errors"] += 1
                     break
-                self.handle_datagram(data, addr)
+                self._ingest(data, addr)
+            self._answer_owed()
         if (self._last_rx is not None and self.clock() - self._last_rx > self.loop.cfg.link_loss_s
                 and self.loop.state != "link-lost"):
             self.loop.on_link_timeout()

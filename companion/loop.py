@@ -10,8 +10,17 @@ converts messages around it.
 Modes (``status.state``): ``converging`` (EKF not converged yet) → ``monitoring`` (estimating
 and testing for failures, not touching the motors) → ``overriding`` (a failure is isolated: the
 override is engaged in the same answer, with the first command) → ``landing`` (overriding while
-the autopilot's target descends) and ``link-lost`` (no frames for ``link_loss_s``: the override
-is released and the plant's own controller is flying; it is re-engaged when frames return).
+the autopilot's target descends) and ``link-lost`` (no frames for ``link_loss_s``; the plant's
+watchdog takes the motors back after ``COM_OVR_LOSS_T``).
+
+Engagement is explicit state on both ends (docs/companion.md, "Engagement"): every frame says
+whether the plant has the override engaged and since when (``SensorFrame.override_engaged``,
+``override_since_us``). Whenever a failure is isolated and the plant does not report the
+override engaged, the loop asks for it again (``engage`` in the answer) — at once the first
+time, then after a back-off of 20 ms doubling to 1 s while the plant keeps refusing — with a
+STATUSTEXT each time, counted in ``reengagements``; ``status.state`` says ``engaging`` until
+the plant reports it. Nothing is inferred from a link loss. A frame stream whose simulation
+time restarts (a restarted plant) is detected and the loop re-synchronises (a new flight).
 
 Bad input is rejected, counted (``counters``) and reported, never raised: frames older than or
 equal to the last one (out of order, duplicated), frames without usable IMU data, NaN in any
@@ -40,6 +49,12 @@ ON_FAILURE_CHOICES = ("continue", "hold", "land")
 
 # Statustext severities (MAV_SEVERITY)
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+#: Back-off between engagement requests the plant did not honour (simulation µs).
+ENGAGE_WAIT_US = 20_000
+ENGAGE_WAIT_MAX_US = 1_000_000
+#: Consecutive in-order frames behind the newest one that mean the plant's clock restarted.
+RESYNC_FRAMES = 5
 
 __all__ = ["CompanionConfig", "CompanionLoop", "ON_FAILURE_CHOICES"]
 
@@ -91,7 +106,8 @@ class CompanionLoop:
         self.saturation = 0.0
         self.counters = {"frames": 0, "frames_out_of_order": 0, "frames_duplicate": 0,
                          "frames_no_imu": 0, "gaps": 0, "link_lost": 0, "targets_invalid": 0,
-                         "reconfigurations": 0, "engagements": 0}
+                         "reconfigurations": 0, "engagements": 0, "reengagements": 0,
+                         "override_lapses": 0, "engage_refused": 0, "time_resets": 0}
         self._last_time_us = -1
         self._texts: list[tuple[int, str]] = []
         self._actions: list[str] = []
@@ -99,6 +115,8 @@ class CompanionLoop:
         self._hold_N_m: np.ndarray | None = None
         self._engaged_sent = False
         self._released = False
+        self._reset_engagement()
+        self._behind: list[int] = []  # frames behind the newest one, in order (time reset?)
         self._last_cmd: np.ndarray | None = None
         self._ground_since: int | None = None  # land detector (see _on_ground)
         self._grounded = False
@@ -114,8 +132,11 @@ class CompanionLoop:
     @property
     def status(self) -> CompanionStatus:
         s = self.strategy
+        state = self.state
+        if state in ("overriding", "landing") and self.overriding and not self.plant_engaged:
+            state = "engaging"  # asked for, but the plant does not report it engaged
         return CompanionStatus(
-            time_us=max(self._last_time_us, 0), state=self.state, failed_motors=self.failed,
+            time_us=max(self._last_time_us, 0), state=state, failed_motors=self.failed,
             detection_time_us=self.detection_time_us,
             failure_class=s.failure_class if s else "", strategy=s.name if s else "",
             saturation=float(self.saturation), text=s.note if s else "")
@@ -145,7 +166,92 @@ class CompanionLoop:
 
     @property
     def overriding(self) -> bool:
+        """A failure is isolated and the companion wants the motors (engaged or asking)."""
         return self.controller is not None and self.cfg.enable_override and not self._released
+
+    @property
+    def plant_engaged(self) -> bool:
+        """What the plant reported in the last frame: the override is engaged."""
+        return self._plant_engaged
+
+    # ------------------------------------------------------------------ engagement
+    def _reset_engagement(self) -> None:
+        self._plant_engaged = False
+        self._plant_since_us = -1
+        self._engage_req_us: int | None = None  # frame time our outstanding request answered
+        self._engage_wait_us = ENGAGE_WAIT_US
+        self._had_engagement = False  # the plant reported our engagement since the request
+        self._release_req_us: int | None = None
+
+    def _sync_engagement(self, frame: SensorFrame) -> None:
+        """Take the plant's report of the engagement (every frame) as the truth."""
+        eng = bool(frame.override_engaged)
+        since = int(frame.override_since_us)
+        if eng:
+            if not self._plant_engaged or since != self._plant_since_us:
+                self._engage_req_us = None  # honoured
+                self._engage_wait_us = ENGAGE_WAIT_US
+            self._had_engagement = True
+        elif self._plant_engaged and self.overriding and frame.armed:
+            self.counters["override_lapses"] += 1  # released without our asking
+        self._plant_engaged = eng
+        self._plant_since_us = since
+
+    def on_engage_refused(self, result: int) -> None:
+        """The plant answered an engagement request with something else than ACCEPTED."""
+        self.counters["engage_refused"] += 1
+
+    def _want_engage(self, t: int) -> bool:
+        """Ask for the override in this answer? (see the module docstring)."""
+        if self._plant_engaged:
+            return False
+        req = self._engage_req_us
+        if req is not None:
+            if t - req < self._engage_wait_us:
+                return False  # asked; the plant's report may not have caught up yet
+            self._engage_wait_us = min(2 * self._engage_wait_us, ENGAGE_WAIT_MAX_US)
+        again = self.counters["engagements"] > 0
+        self._engage_req_us = t
+        self._engaged_sent = True
+        self.counters["engagements"] += 1
+        if again:
+            self.counters["reengagements"] += 1
+            why = "lapsed" if self._had_engagement else "not engaged"
+            self._say(SEV_WARNING, f"companion: override {why} at plant, re-engaging "
+                                   f"({self.counters['reengagements']})")
+        self._had_engagement = False
+        return True
+
+    def _time_reset(self, t: int) -> None:
+        """The plant's simulation time started again (a restarted plant): a new flight.
+
+        Estimator, detector, strategy and landing state start afresh (the vehicle is not the
+        one they were tracking); counters and the engagement history are kept."""
+        old = self._last_time_us
+        self.counters["time_resets"] += 1
+        self.ekf = ErrorStateEkf(self.af, self.cfg.ekf)
+        self.detector = FailureDetector(self.af, self.cfg.detector)
+        self.strategy = None
+        self.controller = None
+        self.state = "converging"
+        self.failed = ()
+        self.detection_time_us = -1
+        self.saturation = 0.0
+        self._hold_N_m = None
+        self._engaged_sent = False
+        self._released = False
+        self._last_cmd = None
+        self._ground_since = None
+        self._grounded = False
+        self._landing_seen = False
+        self.converged_at_us = -1
+        self.last_output = None
+        self.mission_phase = "fly"
+        self._last_status_us = -(10**12)
+        self._reset_engagement()
+        self._last_time_us = self._behind[0] - 1
+        self._say(SEV_WARNING, f"companion: plant time reset ({old * 1e-6:.1f} s -> "
+                               f"{t * 1e-6:.1f} s), resync")
 
     # ------------------------------------------------------------------ link supervision
     def on_link_timeout(self) -> None:
@@ -154,7 +260,8 @@ class CompanionLoop:
             self.counters["link_lost"] += 1
             self._prev_state = self.state
             self.state = "link-lost"
-            self._engaged_sent = False
+            # no release is inferred from this: the next frame says whether the plant still
+            # has the override engaged (a stalled plant) or took the motors back (re-engage)
             self._say(SEV_WARNING, "companion: link lost, override stopped")
         self.detector.reset_history()
 
@@ -163,8 +270,16 @@ class CompanionLoop:
         c = self.counters
         t = int(frame.time_us)
         if t <= self._last_time_us:
-            c["frames_duplicate" if t == self._last_time_us else "frames_out_of_order"] += 1
-            return OverrideCommand(time_us=t)  # never act on stale data
+            if t < self._last_time_us and (not self._behind or t > self._behind[-1]):
+                self._behind.append(t)
+                if len(self._behind) >= RESYNC_FRAMES:  # in order among themselves: the
+                    self._time_reset(t)  # plant's clock restarted, not a stray datagram
+            else:
+                self._behind.clear()
+            if t <= self._last_time_us:
+                c["frames_duplicate" if t == self._last_time_us else "frames_out_of_order"] += 1
+                return OverrideCommand(time_us=t)  # never act on stale data
+        self._behind.clear()
         gap_s = (t - self._last_time_us) * 1e-6 if self._last_time_us >= 0 else 0.0
         self._last_time_us = t
         c["frames"] += 1
@@ -174,6 +289,7 @@ class CompanionLoop:
         if self.state == "link-lost":
             self.state = getattr(self, "_prev_state", "monitoring")
             self._say(SEV_NOTICE, "companion: link back")
+        self._sync_engagement(frame)
         if not self.ekf.process(frame):
             c["frames_no_imu"] += 1
             return self._answer(t, None)
@@ -217,11 +333,17 @@ class CompanionLoop:
             release = self._released and self._engaged_sent
             if release:
                 self._engaged_sent = False
+            elif self._plant_engaged and not self.overriding:
+                # engaged at the plant but not wanted (e.g. left by a companion that was
+                # restarted, or shadow mode): our echo would freeze the motors, hand them back
+                req = self._release_req_us
+                if req is None or t - req >= ENGAGE_WAIT_US:
+                    self._release_req_us = t
+                    self.counters["unwanted_releases"] = self.counters.get(
+                        "unwanted_releases", 0) + 1
+                    release = True
             return OverrideCommand(time_us=t, release=release)
-        engage = not self._engaged_sent
-        if engage:
-            self._engaged_sent = True
-            self.counters["engagements"] += 1
+        engage = self._want_engage(t)
         self._last_cmd = cmd
         return OverrideCommand(time_us=t, command=cmd, engage=engage)
 

@@ -110,7 +110,8 @@ class SensorFrame:
     target: PathTarget | None = None
     home: Home | None = None
     armed: bool = False
-    override_engaged: bool = False
+    override_engaged: bool = False  # the plant's arbitration state at the end of the tick
+    override_since_us: int = -1  # when the current engagement began (sim µs), -1 not engaged
 
 
 @dataclass(slots=True)

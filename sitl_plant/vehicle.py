@@ -302,6 +302,11 @@ class Vehicle:
         return self._ovr_engaged
 
     @property
+    def override_since_us(self) -> int:
+        """Simulation time the current engagement began, -1 while the autopilot flies."""
+        return self._ovr_engage_us if self._ovr_engaged else -1
+
+    @property
     def failed_motors(self) -> tuple[int, ...]:
         return tuple(sorted(self._faults))
 
@@ -446,12 +451,12 @@ class Vehicle:
         self._say(SEV_WARNING, "Companion override engaged")
         return CommandResult(MAV_RESULT.ACCEPTED)
 
-    def _release(self, kind: str, why: str) -> None:
+    def _release(self, kind: str, why: str, **data) -> None:
         self._ovr_engaged = False
         self.autopilot.controller.reset()
         if self.autopilot.armed and self.autopilot.traj is not None:
             self.autopilot.traj = self.autopilot._brake()
-        self._events.append(PlantEvent(self.time_us, kind, {"reason": why}))
+        self._events.append(PlantEvent(self.time_us, kind, {"reason": why, **data}))
         sev = SEV_CRITICAL if kind == "override_timeout" else SEV_INFO
         self._say(sev, f"Companion override {'timed out' if kind == 'override_timeout' else 'released'}: "
                        f"autopilot has the motors ({why})")
@@ -550,7 +555,9 @@ class Vehicle:
                 self._release("override_released", "disarmed")
             elif (t0 - max(self._ovr_time_us, self._ovr_engage_us)) * 1e-6 > self.params.get("COM_OVR_LOSS_T") + 1e-9:
                 self._counters["override_timeouts"] += 1
-                self._release("override_timeout", "no valid frame for COM_OVR_LOSS_T")
+                silent_us = t0 - max(self._ovr_time_us, self._ovr_engage_us)
+                self._release("override_timeout", "no valid frame for COM_OVR_LOSS_T",
+                              silent_ms=silent_us / 1000.0)
         if not self.autopilot.armed:
             cmd = np.full(self.n, MOTOR_STOP)
             src = "autopilot"
@@ -581,6 +588,7 @@ class Vehicle:
             home=self._home,
             armed=self.autopilot.armed,
             override_engaged=self._ovr_engaged,
+            override_since_us=self.override_since_us,
         )
         self._collect()
         self._last_frame = frame

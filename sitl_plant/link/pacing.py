@@ -3,7 +3,11 @@
 :class:`Pacer` maps simulation time onto the wall clock at ``speed_factor``× (0 = as fast as
 possible). When the loop falls more than ``max_lag_s`` behind (a slow machine, a debugger
 pause), it re-anchors instead of sprinting to catch up, and counts the slip: simulation time
-then runs slower than asked, which :attr:`achieved_speed` reports honestly.
+then runs slower than asked, which :attr:`achieved_speed` reports honestly. While the
+companion's override is engaged the server passes a tighter bound (a quarter of
+``COM_OVR_LOSS_T`` of simulation time, see ``PlantServer.catch_up_limit_s``): a catch-up
+burst runs ticks faster than the companion can answer them, and must never by itself
+look like a silent companion.
 
 :class:`LockstepGate` holds the next tick until the companion has answered the last sensor
 frame (SET_ACTUATOR_CONTROL_TARGET whose ``time_usec`` equals the frame's time). With no
@@ -48,12 +52,17 @@ class Pacer:
             return float("-inf")
         return self._wall0 + (sim_us - self._sim0_us) * 1e-6 / self.speed
 
-    def check_lag(self, sim_us: int, now: float | None = None) -> None:
-        """Re-anchor if the tick for ``sim_us`` is more than ``max_lag_s`` overdue."""
+    def check_lag(self, sim_us: int, now: float | None = None,
+                  max_lag_s: float | None = None) -> None:
+        """Re-anchor if the tick for ``sim_us`` is more than ``max_lag_s`` overdue (default:
+        the pacer's own bound; the server passes a tighter one while the companion's
+        override is engaged, so a stall of the plant is never followed by a burst of ticks
+        the companion has no chance to answer)."""
         if self.speed == 0:
             return
         now = self.clock() if now is None else now
-        if now - self.due_at(sim_us) > self.max_lag_s:
+        lag = self.max_lag_s if max_lag_s is None else min(self.max_lag_s, max_lag_s)
+        if now - self.due_at(sim_us) > lag:
             self._wall0 = now
             self._sim0_us = int(sim_us)
             self.slips += 1

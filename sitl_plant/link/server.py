@@ -33,6 +33,8 @@ import numpy as np
 from hexcore.errors import SimulationError
 from hexcore.frames import euler_from_quat
 from hexcore.mavframe import split_frames
+from hexcore.wire.engagement import NAME as _OVR_NAME
+from hexcore.wire.engagement import encode_since
 from hexcore.wire.signing import RejectionWatch
 from sitl_plant.geofence import Geofence, Zone
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
@@ -79,6 +81,7 @@ COMPANION_RATES_HZ = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 5.0,
 }
+OVR_SINCE_NAME = _OVR_NAME.encode()
 #: Companion messages the plant forwards to the GCS and API links (signature stripped).
 FORWARDED = {"STATUSTEXT", "NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}
 _REJECT_KEYS = ("garbage", "truncated", "unknown_id", "bad_crc", "bad_flags", "unsigned",
@@ -257,7 +260,11 @@ class PlantServer:
                 if self.gate.is_open(now):
                     due = self.pacer.due_at(next_us)
                     if now >= due:
-                        self.pacer.check_lag(next_us, now)
+                        if v.override_engaged:
+                            # hear the companion before every tick while it flies (also
+                            # between the ticks of a catch-up), and never sprint far
+                            self._service(fds, 0.0)
+                        self.pacer.check_lag(next_us, now, self.catch_up_limit_s())
                         try:
                             self.tick()
                         except SimulationError:  # say it on every link, then stop (the
@@ -277,6 +284,18 @@ class PlantServer:
             summary = self.summary()
             self.close()
         return summary
+
+    def catch_up_limit_s(self) -> float | None:
+        """How far (wall s) the pacer may catch up after a stall: its own bound (0.2 s)
+        unless the override is engaged, then a quarter of ``COM_OVR_LOSS_T`` of simulation
+        time. The watchdog counts simulation time without a valid answer; ticks in a burst
+        come faster than any companion answers, so a longer burst after the plant was
+        descheduled would look like a silent companion (issue 10). Re-anchoring instead
+        counts a pacer slip: simulation time then runs slower than asked, as reported."""
+        v = self.vehicle
+        if not v.override_engaged or self.pacer.unpaced:
+            return None
+        return 0.25 * float(v.params.get("COM_OVR_LOSS_T")) / self.pacer.speed
 
     def close(self) -> None:
         for link in self.links:
@@ -323,6 +342,10 @@ class PlantServer:
             for m in encode_sensor_frame(frame):
                 comp.queue_msg(m)
             comp.queue_msg(actuator_output_status(frame, now_us))
+            # engagement as explicit state, every tick (hexcore.wire.engagement)
+            comp.queue_msg(M.MAVLink_named_value_int_message(
+                tb.time_boot_ms, OVR_SINCE_NAME,
+                encode_since(frame.override_engaged, frame.override_since_us)))
             comp.queue_msg(position_target_local_ned(frame, tb.time_boot_ms))
             for mid in self.streams[comp.name].due(now_us):
                 # the companion's HOME_POSITION is the local frame's origin (never moves)
