@@ -217,8 +217,8 @@ class CompanionLoop:
         if again:
             self.counters["reengagements"] += 1
             why = "lapsed" if self._had_engagement else "not engaged"
-            self._say(SEV_WARNING, f"companion: override {why} at plant, re-engaging "
-                                   f"({self.counters['reengagements']})")
+            self._say(SEV_WARNING, f"companion: re-engaging override ({why}, "
+                                   f"{self.counters['reengagements']})")
         self._had_engagement = False
         return True
 

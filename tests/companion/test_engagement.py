@@ -1,0 +1,217 @@
+"""The companion's side of the engagement (issue 10): it compares what the plant reports
+every frame with what it wants, re-engages with a back-off and a STATUSTEXT, infers nothing
+from a link loss, hands back an engagement it does not want, and re-synchronises when the
+plant's clock restarts (issue 18/20). In process: a Vehicle and a CompanionLoop stepped by
+hand, with answers or frames withheld as a real link would lose them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.loop import ENGAGE_WAIT_US, CompanionConfig, CompanionLoop
+from sitl_plant.autopilot import MAV_RESULT, CommandResult
+from sitl_plant.config import PlantConfig
+from sitl_plant.vehicle import Vehicle
+
+pytestmark = pytest.mark.slow
+
+
+class Flight:
+    """Vehicle + CompanionLoop, answers applied as the plant's server applies them."""
+
+    def __init__(self, hexa, seed=7, altitude=3.0, loop=None):
+        self.v = Vehicle(hexa, PlantConfig(initial_altitude_m=altitude), seed=seed)
+        self.loop = loop or CompanionLoop(hexa, CompanionConfig())
+        self.answers = []  # (frame time, OverrideCommand)
+        self.texts = []
+
+    def tick(self, deliver=True, answer=True):
+        f = self.v.tick()
+        if not deliver:
+            return f, None
+        ans = self.loop.step(f)
+        self.answers.append((f.time_us, ans))
+        self.texts += [t for _, t in self.loop.pop_statustexts()]
+        if answer:
+            if ans.engage:
+                self.v.engage_override(True)
+            if ans.command is not None:
+                self.v.submit_override(ans.command)
+            if ans.release:
+                self.v.engage_override(False)
+        return f, ans
+
+    def run(self, s, **kw):
+        for _ in range(int(round(s / 0.004))):
+            self.tick(**kw)
+
+    def converge_and_fail(self, motor=1):
+        for _ in range(int(20 / 0.004)):
+            self.tick()
+            if self.loop.converged:
+                break
+        assert self.loop.converged
+        self.run(1.0)
+        self.v.inject_motor_failure(motor, "off")
+        self.run(0.5)
+        assert self.loop.failed == (motor,) and self.v.override_engaged
+        assert self.loop.counters["engagements"] == 1
+        assert self.loop.status.state == "overriding"
+
+
+def _engage_times(fl, since=0):
+    return [t for t, a in fl.answers if a.engage and t >= since]
+
+
+def test_answers_lost_for_150_ms_the_plant_releases_and_the_companion_re_engages(hexa):
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    t_loss = fl.v.time_us
+    states = []
+    for _ in range(38):  # the companion hears every frame, the plant none of its answers
+        fl.tick(answer=False)
+        states.append(fl.loop.status.state)
+    assert not fl.v.override_engaged
+    assert fl.v.counters["override_timeouts"] == 1
+    # as soon as a frame said "not engaged", the companion asked again (answer lost), then
+    # backed off; it never claimed to be overriding while the plant flew its mixer
+    t_rel = next(e.time_us for e in fl.v.events if e.kind == "override_timeout")
+    asks = _engage_times(fl, t_loss)
+    assert asks and asks[0] == t_rel + 4000  # the first frame reporting the release
+    assert states[-1] == "engaging"
+    assert all(s == "overriding"
+               for s, (t, _) in zip(states, fl.answers[-38:], strict=True) if t <= t_rel)
+    fl.run(0.2)  # answers get through again
+    assert fl.v.override_engaged and fl.loop.status.state == "overriding"
+    c = fl.loop.counters
+    asks = _engage_times(fl, t_loss)  # the lost ones and the one that got through
+    assert c["reengagements"] == len(asks) == 3 and c["override_lapses"] == 1
+    assert any("re-engaging" in t for t in fl.texts)
+    assert fl.v.truth.altitude_m == pytest.approx(3.0, abs=0.5) and not fl.v.crashed
+
+
+def test_back_off_while_the_plant_keeps_refusing(hexa, monkeypatch):
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    fl.v.engage_override(False)  # taken back (as by another party) ...
+    real = fl.v.engage_override
+    refused = []
+
+    def refuse(engage=True):  # ... and refused for 1 s
+        if engage and fl.v.time_us < t_end:
+            refused.append(fl.v.time_us)
+            return CommandResult(MAV_RESULT.DENIED, "test refuses")
+        return real(engage)
+
+    t_end = fl.v.time_us + 1_000_000
+    monkeypatch.setattr(fl.v, "engage_override", refuse)
+    t0 = fl.v.time_us
+    fl.run(1.5)
+    asks = _engage_times(fl, t0)
+    gaps = np.diff(asks)
+    # 20 ms, then doubling: 20, 40, 80, 160, 320 ms (simulation time)
+    assert list(gaps[:5]) == [ENGAGE_WAIT_US * 2**k for k in range(5)]
+    assert len(refused) == len([t for t in asks if t < t_end])
+    assert fl.v.override_engaged  # accepted once the plant stopped refusing
+    n = fl.loop.counters["reengagements"]
+    assert n == len(asks) and sum("re-engaging" in t for t in fl.texts) == n
+
+
+def test_a_stalled_plant_is_not_a_release(hexa):
+    """No frames for 300 ms of wall time (the adapter's watchdog fires) while the plant,
+    stopped, still has the override engaged: the companion carries on without asking."""
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    fl.loop.on_link_timeout()  # what CompanionLink.poll does after link_loss_s of wall time
+    assert fl.loop.status.state == "link-lost"
+    fl.run(1.0)
+    c = fl.loop.counters
+    assert c["engagements"] == 1 and c["reengagements"] == 0 and c["override_lapses"] == 0
+    assert fl.v.override_engaged and fl.loop.status.state == "overriding"
+    assert fl.v.counters["override_timeouts"] == 0
+
+
+def test_a_companion_stall_releases_at_the_plant_and_it_re_engages_in_its_first_answer(hexa):
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    for _ in range(38):  # 152 ms of frames the companion does not hear
+        fl.tick(deliver=False)
+    assert not fl.v.override_engaged
+    f, ans = fl.tick()
+    assert ans.engage and ans.command is not None  # the very first answer asks again
+    f, _ = fl.tick()
+    assert f.override_engaged and fl.loop.status.state == "overriding"
+    assert fl.loop.counters["reengagements"] == 1
+
+
+def test_an_engagement_the_companion_does_not_want_is_handed_back(hexa):
+    fl = Flight(hexa)
+    for _ in range(500):
+        fl.tick()
+    fl.v.engage_override(True)  # left engaged by a companion that was restarted
+    f, ans = fl.tick()
+    assert f.override_engaged and ans.release and ans.command is None  # at once
+    f, _ = fl.tick()
+    fl.tick()
+    assert not f.override_engaged and fl.loop.counters["unwanted_releases"] == 1
+
+
+def test_the_override_is_kept_through_landing_until_disarm(hexa):
+    """Land after the failure: the companion never releases while armed; the plant's
+    release, if any, is the disarm."""
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    fl.v.land()
+    armed_releases = []
+    sources = set()
+    for _ in range(int(30 / 0.004)):
+        f, ans = fl.tick()
+        if ans is not None and ans.release and f.armed:
+            armed_releases.append(f.time_us)
+        if f.armed:
+            sources.add(f.motors.source)
+        if not fl.v.armed:
+            break
+    assert not fl.v.armed  # landed and disarmed within 30 s
+    assert armed_releases == [] and sources == {"override"}  # no lapse on the way down
+    kinds = [e.kind for e in fl.v.events]
+    assert "override_timeout" not in kinds and kinds.count("touchdown") == 1
+    rel = [e for e in fl.v.events if e.kind == "override_released"]
+    assert len(rel) == 1 and rel[0].data["reason"] == "disarmed"
+    assert fl.loop.counters["reengagements"] == 0
+
+
+def test_a_restarted_plant_is_detected_and_the_companion_takes_over_again(hexa):
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    t_old = fl.v.time_us
+    # the plant restarts: a new vehicle, simulation time from 0
+    fl.v = Vehicle(hexa, PlantConfig(initial_altitude_m=3.0), seed=8)
+    fl.tick()
+    assert fl.loop.counters["time_resets"] == 0  # one frame behind could be a stray one
+    for _ in range(4):
+        fl.tick()
+    c = fl.loop.counters
+    assert c["time_resets"] == 1
+    assert any("time reset" in t for t in fl.texts)
+    assert fl.loop.state == "converging" and fl.loop.failed == ()
+    t_reset = fl.v.time_us
+    # accepted again at once: every frame from the 5th on is answered with a command
+    fl.run(0.1)
+    assert all(a.command is not None or not fl.loop.overriding for t, a in fl.answers[-25:])
+    assert c["frames_out_of_order"] == 4 and fl.loop._last_time_us == fl.v.time_us
+    assert t_reset < t_old
+    # converges on the new vehicle and takes over when a motor fails there
+    for _ in range(int(20 / 0.004)):
+        fl.tick()
+        if fl.loop.converged:
+            break
+    assert fl.loop.converged
+    fl.run(1.0)
+    fl.v.inject_motor_failure(2, "off")
+    fl.run(0.5)
+    assert fl.loop.failed == (2,) and fl.v.override_engaged
+    assert c["reengagements"] == 1  # the second engagement of this companion's life
+    fl.run(2.0)
+    assert not fl.v.crashed and fl.v.truth.altitude_m == pytest.approx(3.0, abs=0.5)

@@ -1,0 +1,125 @@
+"""The companion's MAVLink adapter and the engagement: the plant's OVR_SINCE report, refused
+engagements, a backlog after a stall answered once, a faster heartbeat while the link is
+lost (a restarted plant hears the companion within 0.2 s), FTC_REENG in the status."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from companion.link import CompanionLink, FrameDecoder, status_messages  # noqa: E402
+from companion.loop import CompanionConfig, CompanionLoop  # noqa: E402
+from companion.mavwire import make_decoder, make_encoder, mavlink  # noqa: E402
+from hexcore.messages import CompanionStatus  # noqa: E402
+from tests.companion.test_link import _tick_msgs  # noqa: E402
+from tests.conftest import free_udp_port  # noqa: E402
+
+M = mavlink
+
+
+def _ovr(t_us, value):
+    return M.MAVLink_named_value_int_message(t_us // 1000, b"OVR_SINCE", value)
+
+
+def _decode(msgs):
+    enc, dec = make_encoder(1, 1), make_decoder()
+    return [dec.decode(bytearray(m.pack(enc))) for m in msgs]
+
+
+def test_decoder_takes_the_engagement_from_ovr_since():
+    d = FrameDecoder(6)
+    f = d.frame(_decode(_tick_msgs(8000) + [_ovr(8000, -1)]))
+    assert not f.override_engaged and f.override_since_us == -1
+    f = d.frame(_decode(_tick_msgs(12000) + [_ovr(12000, 8)]))
+    assert f.override_engaged and f.override_since_us == 8000
+    # ACTUATOR_OUTPUT_STATUS.active says who drove the motors this tick, not the engagement
+    f = d.frame(_decode(_tick_msgs(16000) + [_ovr(16000, -1)]))
+    assert not f.override_engaged
+
+
+class Clock:
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        return self.t
+
+
+def _link(hexa, clock=None):
+    loop = CompanionLoop(hexa, CompanionConfig(precompute_plans=False))
+    lk = CompanionLink(hexa, loop, f"udpin:127.0.0.1:{free_udp_port()}", None, log=lambda _m: None,
+                       **({"clock": clock} if clock else {}))
+    sent = []
+    lk._send = lambda msgs: sent.append(msgs)
+    return lk, loop, sent
+
+
+def test_a_backlog_is_stepped_frame_by_frame_and_answered_once(hexa):
+    lk, loop, sent = _link(hexa)
+    try:
+        port = lk.sock.getsockname()[1]
+        enc = make_encoder(1, 1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
+            for k in range(10):  # 40 ms of datagrams queued while the companion was stopped
+                t = 8000 + 4000 * k
+                plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) + [_ovr(t, -1)]),
+                             ("127.0.0.1", port))
+            lk.poll(0.5)
+        assert loop.counters["frames"] == 10
+        answers = [m for msgs in sent for m in msgs
+                   if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+        assert [a.time_usec for a in answers] == [8000 + 4000 * 9]  # the newest only
+        assert lk.counters["answers_skipped"] == 9
+    finally:
+        lk.close()
+
+
+def test_a_refused_engagement_is_counted(hexa):
+    lk, loop, sent = _link(hexa)
+    try:
+        ack = M.MAVLink_command_ack_message(M.MAV_CMD_NAV_GUIDED_ENABLE, M.MAV_RESULT_DENIED,
+                                            0, 0, 1, 191)
+        enc = make_encoder(1, 1)
+        lk.handle_datagram(b"".join(m.pack(enc) for m in _tick_msgs(8000) + [ack]), None)
+        assert lk.counters["engage_refused"] == 1 and loop.counters["engage_refused"] == 1
+    finally:
+        lk.close()
+
+
+def test_heartbeat_goes_to_5_hz_while_the_link_is_lost(hexa):
+    clk = Clock()
+    lk, loop, sent = _link(hexa, clk)
+    lk.peer = ("127.0.0.1", 9)
+    try:
+        enc = make_encoder(1, 1)
+        lk.handle_datagram(b"".join(m.pack(enc) for m in _tick_msgs(8000)), None)
+
+        t_us = [8000]
+
+        def heartbeats_in(seconds, feed=False):
+            n0 = sum(m.get_type() == "HEARTBEAT" for msgs in sent for m in msgs)
+            for _ in range(round(seconds / 0.01)):
+                clk.t += 0.01
+                if feed:  # the plant talks: a frame every 10 ms
+                    t_us[0] += 4000
+                    lk.handle_datagram(b"".join(m.pack(enc) for m in _tick_msgs(t_us[0])),
+                                       None)
+                lk.poll(0.0)
+            return sum(m.get_type() == "HEARTBEAT" for msgs in sent for m in msgs) - n0
+
+        heartbeats_in(0.15)
+        assert loop.state == "link-lost"  # 150 ms without frames
+        assert 9 <= heartbeats_in(2.0) <= 10  # every 0.2 s: a restarted plant finds us quickly
+        assert heartbeats_in(2.0, feed=True) <= 3  # talking again: 1 Hz
+        assert loop.state != "link-lost"
+    finally:
+        lk.close()
+
+
+def test_status_carries_the_reengagement_count():
+    st = CompanionStatus(time_us=1_000_000, state="engaging")
+    msgs = {m.name if isinstance(m.name, str) else m.name.decode(): m.value
+            for m in status_messages(st, 1_000_000, reengagements=3)}
+    assert msgs["FTC_REENG"] == 3 and msgs["FTC_STATE"] == 5
