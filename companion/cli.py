@@ -79,6 +79,9 @@ def run(name: str, args: argparse.Namespace) -> int:
     print(f"hexftc companion: {af.name}, {args.connect}, "
           f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
           f"on failure {args.on_failure}", flush=True)
+    from hexcore.realtime import settle
+
+    settle()  # a full garbage collection of the set-up's objects took 0.1-0.5 s mid-flight
     try:
         link.run(args.duration)
     finally:

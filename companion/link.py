@@ -54,6 +54,8 @@ from .mavwire import FrameChecker, Signer, make_decoder, make_encoder, mavlink
 
 M = mavlink
 SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
+#: While working through a backlog, answer (the newest frame so far) at least this often.
+ANSWER_EVERY_S = 0.02
 
 # PX4 custom modes → PathTarget.kind
 _KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
@@ -192,6 +194,7 @@ class CompanionLink:
         # the answer owed to the newest frame of a burst (see poll): frame, merged answer
         self._owed: tuple[SensorFrame, OverrideCommand] | None = None
         self._resets_seen = 0
+        self._last_answer = -1e9
         self.stop = False
 
     # ------------------------------------------------------------------ sending
@@ -266,6 +269,7 @@ class CompanionLink:
         if self._owed is not None:
             frame, ans = self._owed
             self._owed = None
+            self._last_answer = self.clock()
             self._send(self.answer_messages(frame, ans))
 
     def _ingest(self, data: bytes, addr) -> None:
@@ -353,9 +357,11 @@ class CompanionLink:
             self._send([self._heartbeat()])
         r, _, _ = select.select([self.sock], [], [], timeout_s)
         if r:
-            # drain what is there, step every frame (the estimator needs every sample) and
-            # answer only the newest: after a stall of this process the backlog's answers
-            # would be stale commands, and one engagement request per frame a flood
+            # step every frame that is there (the estimator needs every sample) but answer
+            # the newest: after a stall of this process the backlog's answers would be stale
+            # commands, and one engagement request per frame a flood. A long backlog (a
+            # companion slower than the plant) is still answered every ANSWER_EVERY_S, or
+            # its silence would trip the plant's watchdog while it works through it
             for _ in range(256):
                 try:
                     data, addr = self.sock.recvfrom(65535)
@@ -365,6 +371,8 @@ class CompanionLink:
                     self.counters["rx_errors"] += 1
                     break
                 self._ingest(data, addr)
+                if self._owed is not None and self.clock() - self._last_answer >= ANSWER_EVERY_S:
+                    self._answer_owed()
             self._answer_owed()
         if (self._last_rx is not None and self.clock() - self._last_rx > self.loop.cfg.link_loss_s
                 and self.loop.state != "link-lost"):

@@ -267,6 +267,9 @@ def run(name: str, args) -> int:
         print(line, flush=True)
         if args.ready_file:
             _write_ready_file(args.ready_file, line)
+        from hexcore.realtime import settle
+
+        settle()  # no full garbage collection of the set-up's objects mid-flight
         summary = server.run()
         _print_summary(summary, cfg)
         if args.stats_json:

@@ -445,6 +445,10 @@ class PlantServer:
                     link.counters["wrong_source"] += 1
                     continue
                 # only an authenticated frame may (re)direct where sensor data goes
+                if link.peer != addr:
+                    self.counters["companion_connects"] += 1
+                    self.log(f"hexftc plant: t={self.vehicle.time_us * 1e-6:.3f} s companion "
+                             f"connected from {addr[0]}:{addr[1]}")
                 link.peer = addr
                 self.gate.companion_seen()
             elif f.sysid == PLANT_SYSID and f.compid == PLANT_COMPID:
