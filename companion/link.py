@@ -194,7 +194,7 @@ class CompanionLink:
         # the answer owed to the newest frame of a burst (see poll): frame, merged answer
         self._owed: tuple[SensorFrame, OverrideCommand] | None = None
         self._resets_seen = 0
-        self._last_answer = -1e9
+        self._last_answer = clock()
         self.stop = False
 
     # ------------------------------------------------------------------ sending

@@ -57,7 +57,8 @@ def _link(hexa, clock=None):
 
 
 def test_a_backlog_is_stepped_frame_by_frame_and_answered_once(hexa):
-    lk, loop, sent = _link(hexa)
+    # a clock that does not move: the whole backlog is read within ANSWER_EVERY_S
+    lk, loop, sent = _link(hexa, Clock())
     try:
         port = lk.sock.getsockname()[1]
         enc = make_encoder(1, 1)
@@ -72,6 +73,33 @@ def test_a_backlog_is_stepped_frame_by_frame_and_answered_once(hexa):
                    if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
         assert [a.time_usec for a in answers] == [8000 + 4000 * 9]  # the newest only
         assert lk.counters["answers_skipped"] == 9
+    finally:
+        lk.close()
+
+
+def test_a_long_backlog_is_still_answered_every_20_ms(hexa):
+    clk = Clock()
+    lk, loop, sent = _link(hexa, clk)
+    try:
+        port = lk.sock.getsockname()[1]
+        enc = make_encoder(1, 1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
+            for k in range(10):
+                t = 8000 + 4000 * k
+                plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) + [_ovr(t, -1)]),
+                             ("127.0.0.1", port))
+            real_ingest = lk._ingest
+
+            def slow_ingest(data, addr):  # each frame takes 8 ms to step
+                real_ingest(data, addr)
+                clk.t += 0.008
+
+            lk._ingest = slow_ingest
+            lk.poll(0.5)
+        answers = [m.time_usec for msgs in sent for m in msgs
+                   if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+        # answered after the 3rd, 6th, 9th frame (24 ms each) and the newest at the end
+        assert answers == [16000, 28000, 40000, 44000]
     finally:
         lk.close()
 
