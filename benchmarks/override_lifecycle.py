@@ -102,9 +102,14 @@ def main(argv=None) -> int:
             while not engaged_now(st) and time.monotonic() < end:
                 time.sleep(0.05)
             n_to = len(st.plant.events("override_timeout"))
+            was_engaged = engaged_now(st)
             t_kill = st.companion.kill9()
-            time.sleep(1.0)
+            end = time.monotonic() + 5
+            while len(st.plant.events("override_timeout")) == n_to and time.monotonic() < end:
+                time.sleep(0.02)
             tos = st.plant.events("override_timeout")[n_to:]
+            if not was_engaged:
+                print("(the plant was not engaged when the companion was killed)")
             kill_ms = _silent(tos[0]) if tos else float("nan")
             kill_wall = (tos[0][0] - t_kill) * 1000 if tos else float("nan")
             # restart the plant under a running companion
