@@ -125,6 +125,11 @@ def main(argv=None) -> int:
             t_reset, _ = st.companion.wait_line("plant time reset", 20, after=t_k)
         finally:
             st.close()
+    for p in st.plants:
+        for ev in p.events():
+            if ev[2] in ("fault", "crash", "override_engaged", "override_released",
+                         "override_timeout", "disarm"):
+                print(f"  plant event t={ev[1]:.3f} s {ev[2]} {ev[3][:60]}")
     print(f"load average {os.getloadavg()[0]:.1f} (2 cores), speed factor {a.speed:g}")
     print(f"{'stalled':10} {'ms':>4} {'losses':>6} {'silent ms':>9} {'re-engaged after':>17}")
     for r in rows:
