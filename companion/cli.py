@@ -99,6 +99,9 @@ def run(name: str, args: argparse.Namespace) -> int:
           f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
           f"on failure {args.on_failure}, "
           f"land on GPS loss {'off' if land is None else f'after {land:g} s'}", flush=True)
+    from hexcore.realtime import settle
+
+    settle()  # a full garbage collection of the set-up's objects took 0.1-0.5 s mid-flight
     try:
         link.run(args.duration)
     finally:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import select
 import socket
+import sys
 import time
 from collections import Counter
 
@@ -32,6 +33,7 @@ from hexcore.messages import (
     ImuSample,
     MagSample,
     MotorOutputs,
+    OverrideCommand,
     PathTarget,
     SensorFrame,
 )
@@ -43,18 +45,17 @@ from hexcore.px4 import (
     PLANT_SYSID,
     px4_mode_from_custom,
 )
+from hexcore.wire import engagement as wire_engagement
+from hexcore.wire import ftc_status as fs
+from hexcore.wire.ftc_status import CLASS_CODES, NAV_CODES, STATE_CODES, STRATEGY_CODES
+from hexcore.wire.signing import RejectionWatch
 
-from .mavwire import FrameChecker, make_decoder, make_encoder, mavlink
+from .mavwire import FrameChecker, Signer, make_decoder, make_encoder, mavlink
 
 M = mavlink
 SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
-
-STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, "link-lost": 4}
-CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
-STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
-                  "partial": 5, "lqr-yaw-held": 6}
-#: FTC_NAV: navigation health (companion.navhealth.NAV_STATES)
-NAV_CODES = {"ok": 0, "gps-lost": 1, "gps-rejected": 2, "degraded": 3}
+#: While working through a backlog, answer (the newest frame so far) at least this often.
+ANSWER_EVERY_S = 0.02
 
 # PX4 custom modes → PathTarget.kind
 _KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
@@ -84,12 +85,14 @@ class FrameDecoder:
         self.armed = False
         self.kind = "idle"
         self.orbit: tuple | None = None
+        self.ovr_since_us = -1  # the plant's engagement report (hexcore.wire.engagement)
+        self.acks: list = []  # COMMAND_ACKs of the last datagram
         self.counters: Counter = Counter()
 
     def frame(self, msgs) -> SensorFrame | None:
         imu: list[ImuSample] = []
         mag = baro = gps = motors = target = None
-        override = False
+        self.acks = []
         for m in msgs:
             t = m.get_type()
             if t == "HIGHRES_IMU":
@@ -109,9 +112,8 @@ class FrameDecoder:
                              float("nan"), int(m.satellites_visible))
             elif t == "ACTUATOR_OUTPUT_STATUS":
                 cmd = np.array(m.actuator[: self.n], float)
-                override = m.active != 0
                 motors = MotorOutputs(int(m.time_usec), cmd,
-                                      "override" if override else "autopilot")
+                                      "override" if m.active != 0 else "autopilot")
             elif t == "POSITION_TARGET_LOCAL_NED":
                 mask = m.type_mask
                 pos = (np.full(3, np.nan) if mask & 0x7 else np.array([m.x, m.y, m.z], float))
@@ -127,6 +129,10 @@ class FrameDecoder:
                 self.home = Home(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
             elif t == "ORBIT_EXECUTION_STATUS":
                 self.orbit = (float(m.radius), m.x * 1e-7, m.y * 1e-7, float(m.z))
+            elif t == "NAMED_VALUE_INT" and _text(m.name) == wire_engagement.NAME:
+                self.ovr_since_us = wire_engagement.decode_since_us(m.value)
+            elif t == "COMMAND_ACK":
+                self.acks.append(m)
             else:
                 self.counters[f"ignored_{t}"] += 1
         if not imu:
@@ -143,7 +149,14 @@ class FrameDecoder:
             target.kind = "idle" if idle else self.kind
         return SensorFrame(time_us=t_us, imu=imu, mag=mag, baro=baro, gps=gps, motors=motors,
                            target=target, home=self.home, armed=self.armed,
-                           override_engaged=override)
+                           override_engaged=self.ovr_since_us >= 0,
+                           override_since_us=self.ovr_since_us)
+
+
+def _text(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", "replace")
+    return str(raw).split("\x00", 1)[0]
 
 
 class CompanionLink:
@@ -161,7 +174,9 @@ class CompanionLink:
         self.clock = clock
         self.checker = FrameChecker(signing_key)
         self.dec = make_decoder()
-        self.enc = make_encoder(SYSID, COMPID, signing_key)
+        self.enc = make_encoder(SYSID, COMPID)
+        self.signer = Signer(signing_key) if signing_key is not None else None
+        self.reject_watch = RejectionWatch("plant")
         self.frames = FrameDecoder(af.n_rotors)
         self.counters: Counter = Counter()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -176,6 +191,10 @@ class CompanionLink:
         self._converged_said = False
         self._first_rx: tuple[float, int] | None = None
         self._last_frame_us = 0
+        # the answer owed to the newest frame of a burst (see poll): frame, merged answer
+        self._owed: tuple[SensorFrame, OverrideCommand] | None = None
+        self._resets_seen = 0
+        self._last_answer = clock()
         self.stop = False
 
     # ------------------------------------------------------------------ sending
@@ -184,6 +203,8 @@ class CompanionLink:
         # pack() uses the channel's sequence number but only send() advances it: advance it
         # here, or every frame goes out as seq 0 and MAVLink tools report packet loss
         self.enc.seq = (self.enc.seq + 1) % 256
+        if self.signer is not None:
+            frame = self.signer.sign(frame)
         return frame
 
     def _send(self, msgs) -> None:
@@ -198,7 +219,8 @@ class CompanionLink:
 
     def _heartbeat(self):
         st = self.loop.status.state
-        sys_state = M.MAV_STATE_CRITICAL if st in ("overriding", "landing") else M.MAV_STATE_ACTIVE
+        sys_state = (M.MAV_STATE_CRITICAL if st in ("overriding", "landing", "engaging")
+                     else M.MAV_STATE_ACTIVE)
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
                                            0, 0, sys_state, 3)
 
@@ -233,12 +255,28 @@ class CompanionLink:
         for sev, text in self.loop.pop_statustexts():
             out.append(M.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0))
         if self.loop.status_due(frame.time_us):
-            out += status_messages(self.loop.status, frame.time_us)
+            out += status_messages(self.loop.status, frame.time_us,
+                                   self.loop.counters.get("reengagements", 0))
         return out
 
     # ------------------------------------------------------------------ receiving
     def handle_datagram(self, data: bytes, addr) -> None:
+        """One datagram in, its answer out at once."""
+        self._ingest(data, addr)
+        self._answer_owed()
+
+    def _answer_owed(self) -> None:
+        if self._owed is not None:
+            frame, ans = self._owed
+            self._owed = None
+            self._last_answer = self.clock()
+            self._send(self.answer_messages(frame, ans))
+
+    def _ingest(self, data: bytes, addr) -> None:
+        """Check, decode and step one datagram; its answer is owed (merged with the
+        engage/release of frames before it that were not answered)."""
         frames = self.checker.split(data)
+        self._watch_signing()
         msgs = []
         for f in frames:
             if f[5] != PLANT_SYSID or f[6] != PLANT_COMPID:
@@ -253,6 +291,10 @@ class CompanionLink:
         if self.kind == "udpin":
             self.peer = addr
         frame = self.frames.frame(msgs)
+        for ack in self.frames.acks:
+            if ack.command == M.MAV_CMD_NAV_GUIDED_ENABLE and ack.result != M.MAV_RESULT_ACCEPTED:
+                self.counters["engage_refused"] += 1
+                self.loop.on_engage_refused(int(ack.result))
         if frame is None:
             return
         self._last_rx = self.clock()
@@ -261,7 +303,20 @@ class CompanionLink:
         self._last_frame_us = frame.time_us
         self.counters["frames"] += 1
         ans = self.loop.step(frame)
-        self._send(self.answer_messages(frame, ans))
+        if self._owed is not None:  # an earlier frame of this burst was not answered
+            self.counters["answers_skipped"] += 1
+            prev = self._owed[1]
+            if prev.engage and not ans.release:
+                ans.engage = True
+            if prev.release and not ans.engage:
+                ans.release = True
+        self._owed = (frame, ans)
+        if self.loop.counters.get("time_resets", 0) != self._resets_seen:
+            self._resets_seen = self.loop.counters["time_resets"]
+            self._converged_said = False
+            self._first_rx = (self._last_rx, frame.time_us)
+            self.log(f"hexftc companion: plant time reset to t={frame.time_us * 1e-6:.3f} s "
+                     "(plant restarted?): re-synchronised, estimator restarted")
         if self.loop.converged and not self._converged_said:
             self._converged_said = True
             e = self.loop.ekf
@@ -272,14 +327,41 @@ class CompanionLink:
             if self.on_converged is not None:
                 self.on_converged(line)
 
+    def _watch_signing(self) -> None:
+        """A plant stream rejected (old, replayed, unsigned, badly signed) for more than a
+        second: a warning on stderr and a STATUSTEXT (hexcore.wire.signing.RejectionWatch)."""
+        ck = self.checker
+        now = self.clock()
+        if ck.last_accepted:
+            text = self.reject_watch.accepted(now)
+            sev = M.MAV_SEVERITY_NOTICE
+        elif ck.last_reject is not None:
+            text = self.reject_watch.rejected(ck.last_reject, now)
+            sev = M.MAV_SEVERITY_WARNING
+        else:
+            return
+        if text is None:
+            return
+        self.counters["signing_warnings" if sev == M.MAV_SEVERITY_WARNING else
+                      "signing_recovered"] += 1
+        print(f"hexftc companion: {text}", file=sys.stderr, flush=True)
+        self._send([M.MAVLink_statustext_message(sev, f"companion: {text}".encode()[:50], 0, 0)])
+
     def poll(self, timeout_s: float = 0.02) -> None:
         now = self.clock()
-        # 1 Hz once the plant talks to us; 5 Hz until then, so it finds us quickly
-        if now - self._last_hb >= (1.0 if self._last_rx is not None else 0.2):
+        # 1 Hz while the plant talks to us; 5 Hz until then and while the link is lost, so
+        # a (re)started plant, which sends nothing before it has heard us, finds us quickly
+        talking = self._last_rx is not None and self.loop.state != "link-lost"
+        if now - self._last_hb >= (1.0 if talking else 0.2):
             self._last_hb = now
             self._send([self._heartbeat()])
         r, _, _ = select.select([self.sock], [], [], timeout_s)
         if r:
+            # step every frame that is there (the estimator needs every sample) but answer
+            # the newest: after a stall of this process the backlog's answers would be stale
+            # commands, and one engagement request per frame a flood. A long backlog (a
+            # companion slower than the plant) is still answered every ANSWER_EVERY_S, or
+            # its silence would trip the plant's watchdog while it works through it
             for _ in range(256):
                 try:
                     data, addr = self.sock.recvfrom(65535)
@@ -288,7 +370,10 @@ class CompanionLink:
                 except OSError:  # e.g. ICMP port unreachable before the plant is up
                     self.counters["rx_errors"] += 1
                     break
-                self.handle_datagram(data, addr)
+                self._ingest(data, addr)
+                if self._owed is not None and self.clock() - self._last_answer >= ANSWER_EVERY_S:
+                    self._answer_owed()
+            self._answer_owed()
         if (self._last_rx is not None and self.clock() - self._last_rx > self.loop.cfg.link_loss_s
                 and self.loop.state != "link-lost"):
             self.loop.on_link_timeout()
@@ -316,7 +401,7 @@ class CompanionLink:
         return sim, wall, (sim / wall if wall > 0 else float("nan"))
 
 
-def status_messages(st, time_us: int) -> list:
+def status_messages(st, time_us: int, reengagements: int = 0) -> list:
     ms = int(time_us // 1000) & 0xFFFFFFFF
     failed = 0
     for m in st.failed_motors:
@@ -324,11 +409,17 @@ def status_messages(st, time_us: int) -> list:
     det = st.detection_time_us
     det_i = -1 if det < 0 else int(min(det, 2**31 - 1))
     return [
-        M.MAVLink_named_value_int_message(ms, b"FTC_STATE", STATE_CODES.get(st.state, -1)),
-        M.MAVLink_named_value_int_message(ms, b"FTC_FAILED", failed),
-        M.MAVLink_named_value_int_message(ms, b"FTC_DET_US", det_i),
-        M.MAVLink_named_value_int_message(ms, b"FTC_CLASS", CLASS_CODES.get(st.failure_class, -1)),
-        M.MAVLink_named_value_int_message(ms, b"FTC_STRAT", STRATEGY_CODES.get(st.strategy, -1)),
-        M.MAVLink_named_value_int_message(ms, b"FTC_NAV", NAV_CODES.get(st.nav, -1)),
-        M.MAVLink_named_value_float_message(ms, b"FTC_SAT", float(st.saturation)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_STATE.encode(),
+                                          STATE_CODES.get(st.state, -1)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_FAILED.encode(), failed),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_DET_US.encode(), det_i),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_CLASS.encode(),
+                                          CLASS_CODES.get(st.failure_class, -1)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_STRATEGY.encode(),
+                                          STRATEGY_CODES.get(st.strategy, -1)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_NAV.encode(), NAV_CODES.get(st.nav, -1)),
+        M.MAVLink_named_value_float_message(ms, fs.NAME_SATURATION.encode(),
+                                            float(st.saturation)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_REENGAGEMENTS.encode(),
+                                          int(reengagements)),
     ]

@@ -3,7 +3,7 @@
 :class:`NavHealth` reads the EKF's own state once per tick (``companion.estimation``): the
 time since it last fused a GPS position, the run of GPS positions its innovation gate
 rejected, and its horizontal position covariance. From them it names the state of
-navigation (``state``, sent as ``NAMED_VALUE_INT FTC_NAV`` with ``companion.link.NAV_CODES``):
+navigation (``state``, sent as ``NAMED_VALUE_INT FTC_NAV`` with ``hexcore.wire.ftc_status.NAV_CODES``):
 
 ``ok``            GPS positions are being fused;
 ``gps-lost``      no GPS position fused for ``gps_loss_s`` and none arriving (receiver off,
