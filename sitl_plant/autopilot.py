@@ -8,9 +8,10 @@ trajectories of :mod:`sitl_plant.trajectory`; the cascade of :mod:`sitl_plant.co
 flies them on the estimate of :mod:`sitl_plant.estimate`. The autopilot has no motor-failure
 handling.
 
-The land detector reads the plant's ground-contact flag (held for ``LAND_DETECT_S``); a real
-PX4 infers contact from low thrust and no vertical motion. That flag is the only truth the
-autopilot reads besides its noisy estimate.
+Landing is detected as PX4 does (:mod:`sitl_plant.land_detector`): from the collective thrust
+being commanded, the estimate's velocity and roll/pitch rates and the trajectory's descent
+setpoint; never from the physics' ground contact. The autopilot reads no truth besides its
+noisy estimate.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from hexcore.px4 import MODE, MODE_NAMES, PX4_MAIN
 
 from .controller import ATTITUDE, CASCADE, RATES, CascadeController, Estimate, Setpoint
 from .geofence import Geofence
+from .land_detector import LandDetector, LandDetectorInput
 from .params import ParamStore
 from .trajectory import Brake, Descent, Hold, Orbit, Segment, YawRamp
 
@@ -103,7 +105,6 @@ ALT_ABOVE_HOME_MAX_M = 10_000.0
 #: How far (m) above or below the flat ground a home set with DO_SET_HOME may be (a roof).
 HOME_ALT_RANGE_M = 500.0
 
-LAND_DETECT_S = 0.3  # ground contact held this long -> landed
 SEV_INFO, SEV_NOTICE, SEV_WARNING, SEV_CRITICAL = 6, 5, 4, 2
 
 
@@ -172,8 +173,8 @@ class Autopilot:
         self.armed = False
         self.mode = MODE.AUTO_LOITER
         self.traj = None
-        self.landed = True
-        self._contact_since = 0.0
+        self.land_detector = LandDetector(params, landed=True)
+        self._landed = True
         self._landed_since = 0.0
         self._armed_at = 0.0
         self._took_off_since_arm = False
@@ -219,6 +220,10 @@ class Autopilot:
         self.landing = False
         self._last_cmd = np.full(self.n, MOTOR_STOP)
         self._idle_controller = False  # True while the companion's override drives the motors
+        self._thrust_N = 0.0  # collective thrust the controller commanded last tick
+        self._kf = af.kf_N_per_rpm2
+        self._w_min = af.motor.omega_min_rpm
+        self._w_span = af.motor.omega_max_rpm - af.motor.omega_min_rpm
 
     # ------------------------------------------------------------------ messages
     def _say(self, severity: int, text: str) -> None:
@@ -1096,37 +1101,23 @@ class Autopilot:
         return MAV_LANDED_STATE.IN_AIR
 
     # ------------------------------------------------------------------ per tick
-    def step(self, t_s: float, est: Estimate, ground_contact: bool,
-             drive: bool = True) -> np.ndarray:
+    def step(self, t_s: float, est: Estimate, drive: bool = True,
+             motor_cmd: np.ndarray | None = None) -> np.ndarray:
         """Advance the mode logic to time t_s and return the normalised motor commands.
 
         ``drive=False`` (the companion's override has the motors): modes, land detection and
         setpoints advance as usual, but the attitude/rate loops and the mixer are not run and
         the last command is returned; the controller is reset so that it starts clean if the
-        motors come back to it."""
+        motors come back to it. ``motor_cmd`` is then the command the motors are getting (the
+        override's): the land detector reads its collective thrust."""
         self.t = t_s
         self.est = est
         p = self._p
-        # --- land detector
-        if ground_contact:
-            if self._contact_since is None:
-                self._contact_since = t_s
-            if not self.landed and t_s - self._contact_since >= LAND_DETECT_S:
-                self.landed = True
-                self._landed_since = t_s
-                self._event("landed")
-                if self.armed:
-                    self._say(SEV_INFO, "Landing detected")
-                self.landing = False
-                if self.traj is not None and self.traj.kind not in ("takeoff",):
-                    self.traj = None
-        else:
-            self._contact_since = None
-            if self.landed:
-                self.landed = False
-                self._took_off_since_arm = True
+        # --- land detector (PX4's: thrust, estimate and descent setpoint; no truth)
+        self._detect_landing(t_s, est, None if drive else motor_cmd)
         if not self.armed:
             self.last_sp = None
+            self._thrust_N = 0.0
             self._last_cmd = np.full(self.n, MOTOR_STOP)
             return self._last_cmd
         # --- auto-disarm
@@ -1136,10 +1127,10 @@ class Autopilot:
             flying_intent = self.traj is not None and self.traj.kind == "takeoff"
             if self._took_off_since_arm and ld >= 0 and t_s - self._landed_since >= ld and not flying_intent:
                 self.disarm(reason="auto disarm after landing")
-                return self.step(t_s, est, ground_contact)
+                return self.step(t_s, est, drive, motor_cmd)
             if not self._took_off_since_arm and pf >= 0 and t_s - self._armed_at >= pf and not flying_intent:
                 self.disarm(reason="auto disarm: no takeoff")
-                return self.step(t_s, est, ground_contact)
+                return self.step(t_s, est, drive, motor_cmd)
         # --- geofence
         if not self.landed and self.fence_active:
             inside = self._fence_ok(est.pos)
@@ -1171,9 +1162,17 @@ class Autopilot:
             self.last_sp = None
             self.controller.reset()
             self._last_cmd = np.zeros(self.n)
+            self._thrust_N = 0.0
             return self._last_cmd
         if self.traj is None:
-            self.traj = self._brake()
+            if mode == MODE.AUTO_LAND or (mode == MODE.AUTO_RTL and self._rtl_phase == "land"):
+                # in the air in a landing mode (lifted off again after a landing was detected,
+                # or the land trajectory was dropped): keep descending, never hold (PX4's land
+                # task descends until the land detector says landed)
+                self.traj = self._descent()
+                self.landing = True
+            else:
+                self.traj = self._brake()
         if isinstance(self.traj, _OffboardTarget):
             sp = self.traj.setpoint()
         else:
@@ -1186,8 +1185,74 @@ class Autopilot:
                 self._idle_controller = True
             return self._last_cmd
         self._idle_controller = False
+        ld = self.land_detector
+        if self.landing and (ld.ground_contact or ld.maybe_landed):
+            # PX4's limit_thrust_during_landing: on ground contact in a descent, thrust to
+            # zero (motors idle) and the integrators reset; this is what lets the detector
+            # go on to "maybe landed" and "landed"
+            self.controller.reset()
+            self._last_cmd = np.zeros(self.n)
+            self._thrust_N = 0.0
+            return self._last_cmd
         self._last_cmd = self.controller.update(self.dt, est, sp)
+        self._thrust_N = self.controller.last_thrust_N
         return self._last_cmd
+
+    # ------------------------------------------------------------------ land detection
+    @property
+    def landed(self) -> bool:
+        return self._landed
+
+    @landed.setter
+    def landed(self, value: bool) -> None:
+        """Set the landed state (a vehicle started in the air); the detector follows."""
+        self._landed = bool(value)
+        self.land_detector.reset(self._landed)
+
+    def _override_thrust_N(self, cmd) -> float:
+        """Collective thrust of normalised motor commands (what ACTUATOR_OUTPUT_STATUS
+        reports), assuming every motor delivers what it is told (the autopilot knows no
+        failure)."""
+        c = np.asarray(cmd, float)
+        w = self._w_min + np.clip(c, 0.0, 1.0) * self._w_span
+        w = np.where(c == MOTOR_STOP, 0.0, w)
+        return float(self._kf @ (w * w))
+
+    def _detect_landing(self, t_s: float, est: Estimate, motor_cmd) -> None:
+        p = self._p
+        thrust = self._thrust_N if motor_cmd is None else self._override_thrust_N(motor_cmd)
+        sp = self.last_sp
+        vz_sp = NAN
+        climb = True
+        if sp is not None:
+            if getattr(sp, "mode", CASCADE) != CASCADE:
+                climb = False  # offboard attitude/rates: no climb-rate control
+            else:
+                # the vertical speed the setpoint asks for: its velocity (feed-forward) plus
+                # what the position loop adds (a position setpoint below the vehicle descends)
+                vz_sp = float(sp.vel[2]) if sp.vel[2] == sp.vel[2] else 0.0
+                if sp.pos[2] == sp.pos[2]:
+                    vz_sp += p("MPC_Z_P") * (float(sp.pos[2]) - float(est.pos[2]))
+                if not (sp.vel[2] == sp.vel[2] or sp.pos[2] == sp.pos[2]):
+                    vz_sp = NAN
+        ld = self.land_detector
+        was = self._landed
+        now = ld.update(LandDetectorInput(
+            t_s=t_s, armed=self.armed, vel_N_m_s=tuple(est.vel), omega_B_rad_s=tuple(est.omega),
+            thrust_N=thrust, thrust_min_N=self.controller.T_min, thrust_hover_N=self.af.weight_N,
+            vz_sp_m_s=vz_sp, climb_rate_control=climb))
+        if now and not was:
+            self._landed = True
+            self._landed_since = t_s
+            self._event("landed")
+            if self.armed:
+                self._say(SEV_INFO, "Landing detected")
+            self.landing = False
+            if self.traj is not None and self.traj.kind not in ("takeoff",):
+                self.traj = None
+        elif was and not now:
+            self._landed = False
+            self._took_off_since_arm = True
 
     def path_target(self, time_us: int) -> PathTarget:
         """The current trajectory setpoint for the SensorFrame (no truth in it)."""

@@ -104,6 +104,11 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("COM_OVR_LOSS_T", 0.1, 0.004, 10,
        "s", "companion override frames older than this -> autopilot takes the motors back",
        px4=False),
+    # land detector (sitl_plant/land_detector.py; PX4's LNDMC_* defaults)
+    _f("LNDMC_TRIG_TIME", 1.0, 0.1, 10, "s", "time through the three land detector stages"),
+    _f("LNDMC_Z_VEL_MAX", 0.25, 0.05, 2, "m/s", "vertical speed bound of the landed state"),
+    _f("LNDMC_XY_VEL_MAX", 1.5, 0.1, 5, "m/s", "horizontal speed bound of the landed state"),
+    _f("LNDMC_ROT_MAX", 20.0, 1, 360, "deg/s", "roll/pitch rate bound of the landed state"),
     _f("COM_DISARM_LAND", 2.0, -1, 20, "s", "auto-disarm this long after landing (<0 off)"),
     _f("COM_DISARM_PRFLT", 10.0, -1, 20, "s", "auto-disarm if not taken off (<0 off)"),
     _i("SYS_FAILURE_EN", 0, 0, 1, "", "allow MAV_CMD_INJECT_FAILURE"),

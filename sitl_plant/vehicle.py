@@ -205,7 +205,6 @@ class Vehicle:
                                omega_rpm=np.full(self.n, w), on_ground=False)
             ap = self.autopilot
             ap.landed = False
-            ap._contact_since = None
             ap.armed = True
             ap._took_off_since_arm = True
             ap.est = self.estimator.estimate(self.physics.x)
@@ -543,7 +542,8 @@ class Vehicle:
                       and self._ovr_time_us >= self._ovr_engage_us - self.tick_dt_us
                       and (t0 - max(self._ovr_time_us, self._ovr_engage_us)) * 1e-6
                       <= self.params.get("COM_OVR_LOSS_T") + 1e-9)
-        ap_cmd = self.autopilot.step(t_s, est, ph.on_ground, drive=not overriding)
+        ap_cmd = self.autopilot.step(t_s, est, drive=not overriding,
+                                     motor_cmd=self._ovr_cmd if overriding else None)
         # --- arbitration
         if self._ovr_engaged:
             if not self.autopilot.armed:

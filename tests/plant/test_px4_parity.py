@@ -238,13 +238,15 @@ def test_offboard_acceleration_setpoint_accelerates():
 
 @pytest.mark.slow
 def test_offboard_setpoint_on_the_ground_lands_and_disarms():
-    """In process the contact-based land detector already sees this landing; the land
-    detector itself is being reworked on branch continuity (issue 10/19)."""
+    """PX4's land detector needs a descent asked for before it calls ground contact: an
+    offboard position setpoint half a metre below the ground keeps asking for one (the
+    position loop's vertical speed demand), and the vehicle lands and disarms."""
     v = _hover(5.0, seed=11)
-    v.set_offboard_setpoint(pos_N_m=(0.0, 0.0, 0.0), yaw_rad=0.0)  # at ground level
+    below = (0.0, 0.0, 0.5)  # 0.5 m below the ground
+    v.set_offboard_setpoint(pos_N_m=below, yaw_rad=0.0)
     assert v.set_mode(*MODE.OFFBOARD).ok
     for i in range(int(20 / v.tick_dt_s)):
         if i % 25 == 0:
-            v.set_offboard_setpoint(pos_N_m=(0.0, 0.0, 0.0), yaw_rad=0.0)
+            v.set_offboard_setpoint(pos_N_m=below, yaw_rad=0.0)
         v.tick()
     assert v.landed_state == 1 and not v.armed
