@@ -163,8 +163,12 @@ def test_auto_land_with_a_failed_motor_spinning_lands_and_disarms(motor, seed):
     assert not v.armed, "never disarmed"
     ev = [e for e in v.events if e.time_us * 1e-6 >= t_land]
     kinds = [e.kind for e in ev]
-    assert "crash" not in kinds and kinds.count("touchdown") == 1
-    touchdown = next(e for e in ev if e.kind == "touchdown").time_us * 1e-6
+    assert "crash" not in kinds
+    tds = [e.time_us * 1e-6 for e in ev if e.kind == "touchdown"]
+    touchdown = tds[0]
+    # tilted 13-16 deg, one side meets the ground first: the contact may chatter for a few
+    # physics steps, but the vehicle never hops (no second touchdown after 0.1 s)
+    assert all(t - touchdown < 0.1 for t in tds), tds
     landed = next(e for e in ev if e.kind == "landed").time_us * 1e-6
     disarm = next(e for e in ev if e.kind == "disarm").time_us * 1e-6
     assert touchdown < landed < touchdown + 4.0  # detected from thrust/speed, after contact
