@@ -37,6 +37,10 @@ from .estimation import EkfConfig, ErrorStateEkf
 from .fdi import Detection, DetectorConfig, FailureDetector
 
 ON_FAILURE_CHOICES = ("continue", "hold", "land")
+#: Touchdown by impact: the tick's mean specific force beyond this many g (and beyond
+#: 1.5 x the thrust-to-weight ratio), below IMPACT_MAX_HEIGHT_M over home, while descending.
+IMPACT_G = 4.0
+IMPACT_MAX_HEIGHT_M = 3.0
 
 # Statustext severities (MAV_SEVERITY)
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
@@ -103,6 +107,8 @@ class CompanionLoop:
         self._ground_since: int | None = None  # land detector (see _on_ground)
         self._grounded = False
         self._landing_seen = False
+        self._impact_m_s2 = max(IMPACT_G, 1.5 * airframe.thrust_to_weight) * airframe.gravity_m_s2
+        self._vz_before_m_s = 0.0  # EKF down speed before this tick's prediction (impact test)
         self._tick_s = 0.004
         if self.cfg.precompute_plans:
             self._warm_controller()
@@ -174,6 +180,7 @@ class CompanionLoop:
         if self.state == "link-lost":
             self.state = getattr(self, "_prev_state", "monitoring")
             self._say(SEV_NOTICE, "companion: link back")
+        self._vz_before_m_s = float(self.ekf.vel_N_m_s[2]) if self.ekf.initialised else 0.0
         if not self.ekf.process(frame):
             c["frames_no_imu"] += 1
             return self._answer(t, None)
@@ -344,6 +351,11 @@ class CompanionLoop:
             return False
         vz = float(self.ekf.vel_N_m_s[2])
         t = frame.time_us
+        if vel_ref[2] > 0.2 and self._impact():
+            # the accelerometers felt the ground stop the descent: idle at once. Waiting
+            # touchdown_s here let the attitude loop answer the impact's jolt with full
+            # thrust on two motors, and the vehicle left the ground again for a tick
+            return self._touch_down("impact")
         if vel_ref[2] > 0.2 and abs(vz) < 0.15:  # descent asked for, but stopped
             if self._ground_since is None:
                 self._ground_since = t
@@ -352,6 +364,15 @@ class CompanionLoop:
         else:
             self._ground_since = None
         return False
+
+    def _impact(self) -> bool:
+        """A touchdown's jolt: specific force beyond what the rotors can give (``IMPACT_G``
+        times the weight, above the thrust-to-weight ratio) while descending low over home."""
+        e = self.ekf
+        f = float(np.linalg.norm(e.accel_mean_B_m_s2))
+        limit = self._impact_m_s2
+        low = -float(e.pos_N_m[2]) < IMPACT_MAX_HEIGHT_M
+        return bool(low and self._vz_before_m_s > 0.1 and f > limit)
 
     def _touch_down(self, why: str) -> bool:
         self._grounded = True

@@ -383,6 +383,18 @@ class Autopilot:
         self._say(SEV_INFO, "Landing at current position")
         return _ok()
 
+    def take_back(self) -> None:
+        """The motors come back from the companion's override: brake to a hold from the
+        current motion, except in a landing, which goes on descending from where the vehicle
+        is (a hold there hovered a metre up in AUTO_LAND for good, issue 10)."""
+        if not self.armed or self.traj is None:
+            return
+        if self.landing or self.traj.kind == "land":
+            self.traj = self._descent(kind=self.traj.kind)
+            self.landing = True
+        else:
+            self.traj = self._brake()
+
     def hold(self, mode=MODE.AUTO_LOITER) -> CommandResult:
         self._set_mode(mode)
         self.landing = False

@@ -439,6 +439,21 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
                     A[A_TD_TILT] = tilt
                     A[A_TD_CRASH] = 1.0 if crash else 0.0
                 x[2] = P[P_GROUND_D]
+                # the IMU feels the impact: the velocity the ground takes away in this step
+                # is an acceleration of -v/dt (body axes), the levelling a rotation of the
+                # step (without this the accelerometer never saw the touchdown and an
+                # estimator kept descending on the ground)
+                q = x[6:10]
+                w0, w1, w2, w3 = q[0], q[1], q[2], q[3]
+                d0 = -x[3] / dt
+                d1 = -x[4] / dt
+                d2 = -x[5] / dt
+                f0 += ((1 - 2 * (w2 * w2 + w3 * w3)) * d0 + 2 * (w1 * w2 + w0 * w3) * d1
+                       + 2 * (w1 * w3 - w0 * w2) * d2)
+                f1 += (2 * (w1 * w2 - w0 * w3) * d0 + (1 - 2 * (w1 * w1 + w3 * w3)) * d1
+                       + 2 * (w2 * w3 + w0 * w1) * d2)
+                f2 += (2 * (w1 * w3 + w0 * w2) * d0 + 2 * (w2 * w3 - w0 * w1) * d1
+                       + (1 - 2 * (w1 * w1 + w2 * w2)) * d2)
                 for j in range(3, 6):
                     x[j] = 0.0
                 for j in range(10, 13):
@@ -447,13 +462,27 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
                     A[A_LOCK] = 1.0
                 else:
                     # settle level on the landing gear, keeping the heading
-                    q = x[6:10]
-                    yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]),
-                                     1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
-                    x[6] = math.cos(0.5 * yaw)
+                    yaw = math.atan2(2.0 * (w0 * w3 + w1 * w2),
+                                     1.0 - 2.0 * (w2 * w2 + w3 * w3))
+                    n0 = math.cos(0.5 * yaw)
+                    n3 = math.sin(0.5 * yaw)
+                    # rotation old -> new in the old body axes: conj(q_old) * q_new
+                    r0 = w0 * n0 + w3 * n3
+                    r1 = -w1 * n0 - w2 * n3
+                    r2 = -w2 * n0 + w1 * n3
+                    r3 = w0 * n3 - w3 * n0
+                    if r0 < 0.0:
+                        r0, r1, r2, r3 = -r0, -r1, -r2, -r3
+                    sv = math.sqrt(r1 * r1 + r2 * r2 + r3 * r3)
+                    if sv > 1e-12:
+                        ang = 2.0 * math.atan2(sv, r0) / (sv * dt)
+                        gx += r1 * ang
+                        g1 += r2 * ang
+                        g2 += r3 * ang
+                    x[6] = n0
                     x[7] = 0.0
                     x[8] = 0.0
-                    x[9] = math.sin(0.5 * yaw)
+                    x[9] = n3
                 A[A_ONGROUND] = 1.0
         A[A_SF] = f0
         A[A_SF + 1] = f1

@@ -69,7 +69,14 @@ from .physics import (
 from .sensors import NoiseBlock, SensorSuite
 
 __all__ = ["Vehicle", "PlantConfig", "CommandResult", "TruthState", "PlantEvent", "MissionItem",
-           "MAV_RESULT", "MODE", "MAV_LANDED_STATE"]
+           "MAV_RESULT", "MODE", "MAV_LANDED_STATE", "CONTACT_CHATTER_S"]
+
+#: A lift-off that is back on the ground within this time (s) is contact chatter, not a
+#: bounce: the physics lets the vehicle off the ground as soon as the net force points up,
+#: and a touchdown made with thrust just above the weight leaves it for a few physics steps
+#: without rising a millimetre. Such a contact stays one "touchdown" event (its data count
+#: the ``chatter``); a longer flight is a "takeoff" and a second "touchdown".
+CONTACT_CHATTER_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -191,6 +198,8 @@ class Vehicle:
         # kernel event counters already seen
         self._seen_td = 0
         self._seen_lo = 0
+        self._pending_lo_us: int | None = None  # a lift-off not reported yet (chatter test)
+        self._last_td_event: PlantEvent | None = None
         self._seen_upset = 0
         self.crashed = False
         self.crash_info: dict | None = None
@@ -448,8 +457,7 @@ class Vehicle:
     def _release(self, kind: str, why: str) -> None:
         self._ovr_engaged = False
         self.autopilot.controller.reset()
-        if self.autopilot.armed and self.autopilot.traj is not None:
-            self.autopilot.traj = self.autopilot._brake()
+        self.autopilot.take_back()
         self._events.append(PlantEvent(self.time_us, kind, {"reason": why}))
         sev = SEV_CRITICAL if kind == "override_timeout" else SEV_INFO
         self._say(sev, f"Companion override {'timed out' if kind == 'override_timeout' else 'released'}: "
@@ -600,7 +608,14 @@ class Vehicle:
         A = self.physics.A
         if A[A_LO_COUNT] > self._seen_lo:
             self._seen_lo = int(A[A_LO_COUNT])
-            self._events.append(PlantEvent(int(round(A[A_LO_T] * 1e6)), "takeoff", {}))
+            if self._pending_lo_us is not None:  # a second lift-off: the first was real
+                self._events.append(PlantEvent(self._pending_lo_us, "takeoff", {}))
+            self._pending_lo_us = int(round(A[A_LO_T] * 1e6))
+        if (self._pending_lo_us is not None
+                and self.time_us - self._pending_lo_us > CONTACT_CHATTER_S * 1e6
+                and not A[A_TD_PENDING] > 0.5):
+            self._events.append(PlantEvent(self._pending_lo_us, "takeoff", {}))
+            self._pending_lo_us = None
         if A[A_UPSET_COUNT] > self._seen_upset:
             self._seen_upset = int(A[A_UPSET_COUNT])
             self._crash(int(round(A[A_UPSET_T] * 1e6)), "tilt", None)
@@ -610,8 +625,21 @@ class Vehicle:
             td = {"speed_m_s": float(A[A_TD_SPEED]), "v_down_m_s": float(A[A_TD_VD]),
                   "tilt_deg": math.degrees(A[A_TD_TILT]), "crash": bool(A[A_TD_CRASH] > 0.5)}
             t_us = int(round(A[A_TD_T] * 1e6))
+            lo = self._pending_lo_us
+            if lo is not None and lo < t_us:  # the lift-off came before this touchdown
+                self._pending_lo_us = None
+                prev = self._last_td_event
+                if (prev is not None and not td["crash"] and prev.time_us <= lo
+                        and t_us - lo <= CONTACT_CHATTER_S * 1e6):
+                    # off the ground for a few physics steps without rising: one contact
+                    prev.data["chatter"] = prev.data.get("chatter", 0) + 1
+                    return
+                self._events.append(PlantEvent(lo, "takeoff", {}))
+            # (a lift-off later in this tick stays pending: it left this touchdown)
             self.last_touchdown = dict(td, t_s=t_us * 1e-6)
-            self._events.append(PlantEvent(t_us, "touchdown", td))
+            ev = PlantEvent(t_us, "touchdown", td)
+            self._last_td_event = ev
+            self._events.append(ev)
             if td["crash"]:
                 reason = "speed" if td["v_down_m_s"] > self.config.crash_speed_m_s else "tilt"
                 self._crash(t_us, reason, td)

@@ -165,10 +165,8 @@ def test_auto_land_with_a_failed_motor_spinning_lands_and_disarms(motor, seed):
     kinds = [e.kind for e in ev]
     assert "crash" not in kinds
     tds = [e.time_us * 1e-6 for e in ev if e.kind == "touchdown"]
+    assert len(tds) == 1 and "takeoff" not in kinds, tds  # one contact, no hop
     touchdown = tds[0]
-    # tilted 13-16 deg, one side meets the ground first: the contact may chatter for a few
-    # physics steps, but the vehicle never hops (no second touchdown after 0.1 s)
-    assert all(t - touchdown < 0.1 for t in tds), tds
     landed = next(e for e in ev if e.kind == "landed").time_us * 1e-6
     disarm = next(e for e in ev if e.kind == "disarm").time_us * 1e-6
     assert touchdown < landed < touchdown + 4.0  # detected from thrust/speed, after contact
@@ -197,3 +195,29 @@ def test_lifted_off_again_in_land_mode_it_keeps_descending():
             break
     assert not v.armed and min(hs) < 0.05
     assert np.all(np.isfinite(hs))
+
+
+@pytest.mark.slow
+def test_override_lost_low_in_a_landing_the_plant_lands_and_disarms():
+    """Issue 10: the override lapsed 0.46 m up in the descent and the plant's AUTO_LAND then
+    hovered at 1.0-1.3 m for 110 s: the release had replaced the descent by a hold. Now the
+    plant goes on descending from where it is, detects the landing and disarms."""
+    from companion.loop import CompanionConfig
+    from hexftc.harness import Harness
+
+    h = Harness(plant=PlantConfig(initial_altitude_m=5.0),
+                companion=CompanionConfig(on_failure="land"), seed=0)
+    assert h.run_until_converged()
+    v = h.vehicle
+    v.schedule_motor_failure(1, v.time_s + 1.0, "off", 0.0)
+    h.run(30.0, until=lambda hh: hh.vehicle.time_s > 8 and -hh.vehicle.truth.pos_N_m[2] < 0.46)
+    assert v.override_engaged and v.mode == MODE.AUTO_LAND
+    h.loop = None  # the companion goes silent
+    v.engage_override(False)
+    t0 = v.time_s
+    h.run(30.0, until=lambda hh: not hh.vehicle.armed)
+    assert not v.armed and v.time_s - t0 < 10.0
+    ev = [e for e in v.events if e.time_us * 1e-6 >= t0]
+    kinds = [e.kind for e in ev]
+    assert "crash" not in kinds and kinds.count("touchdown") == 1 and "takeoff" not in kinds
+    assert "landed" in kinds and kinds[-1] == "disarm"
