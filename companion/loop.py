@@ -32,6 +32,7 @@ from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, Senso
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
 from .control.paper import PaperController
+from .control.reference import ReferenceShaper
 from .control.strategies import warm_up
 from .estimation import EkfConfig, ErrorStateEkf
 from .fdi import Detection, DetectorConfig, FailureDetector
@@ -40,6 +41,8 @@ ON_FAILURE_CHOICES = ("continue", "hold", "land")
 #: Touchdown by impact: the tick's mean specific force beyond this many g (and beyond
 #: 1.5 x the thrust-to-weight ratio), below IMPACT_MAX_HEIGHT_M over home, while descending.
 IMPACT_G = 4.0
+#: Touchdown by a stopped descent needs the thrust asked for below this share of the weight.
+LOW_THRUST_SHARE = 0.6
 IMPACT_MAX_HEIGHT_M = 3.0
 
 # Statustext severities (MAV_SEVERITY)
@@ -60,6 +63,7 @@ class CompanionConfig:
     ekf: EkfConfig = field(default_factory=EkfConfig)
     enable_override: bool = True  # False: detect and report only (shadow mode)
     precompute_plans: bool = True  # analyse every 1- and 2-motor set at start-up (~1 s, once)
+    shape_reference: bool = True  # False: fly the autopilot's setpoints unshaped (A/B runs)
 
     def __post_init__(self):
         if self.strategy not in STRATEGY_CHOICES:
@@ -104,6 +108,7 @@ class CompanionLoop:
         self._engaged_sent = False
         self._released = False
         self._last_cmd: np.ndarray | None = None
+        self._shaper = ReferenceShaper()  # the path target made flyable (control/reference.py)
         self._ground_since: int | None = None  # land detector (see _on_ground)
         self._grounded = False
         self._landing_seen = False
@@ -234,6 +239,7 @@ class CompanionLoop:
 
     def _release(self, t: int, why: str) -> None:
         self._released = True
+        self._shaper = ReferenceShaper()  # a later override starts on the target again
         self.state = "monitoring"
         self._say(SEV_INFO, f"companion: override released ({why})")
 
@@ -356,7 +362,11 @@ class CompanionLoop:
             # touchdown_s here let the attitude loop answer the impact's jolt with full
             # thrust on two motors, and the vehicle left the ground again for a tick
             return self._touch_down("impact")
-        if vel_ref[2] > 0.2 and abs(vz) < 0.15:  # descent asked for, but stopped
+        if vel_ref[2] > 0.2 and abs(vz) < 0.15 and self._low_thrust():
+            # descent asked for, stopped, and the thrust well below hover: only the ground
+            # holds a vehicle up that asks for so little (in the air it would be falling at
+            # 0.4 g; a stopped-descent test alone fired 15 m up when a shaped reference
+            # started the descent more gently than the autopilot's setpoint)
             if self._ground_since is None:
                 self._ground_since = t
             if (t - self._ground_since) * 1e-6 >= self.cfg.touchdown_s:
@@ -364,6 +374,16 @@ class CompanionLoop:
         else:
             self._ground_since = None
         return False
+
+    def _low_thrust(self) -> bool:
+        """The collective thrust asked for last tick is below ``LOW_THRUST_SHARE`` of the
+        weight."""
+        out = self.last_output
+        if out is None or len(out.wrench_req) < 4:
+            return False
+        if not np.any(out.wrench_req):
+            return True  # a controller that reports no wrench (paper): the stop alone decides
+        return float(out.wrench_req[3]) < LOW_THRUST_SHARE * self.af.weight_N
 
     def _impact(self) -> bool:
         """A touchdown's jolt: specific force beyond what the rotors can give (``IMPACT_G``
@@ -386,6 +406,11 @@ class CompanionLoop:
             last = self._last_cmd if self._last_cmd is not None else np.zeros(self.af.n_rotors)
             return np.where(np.asarray(last) == MOTOR_STOP, MOTOR_STOP, 0.0)
         e = self.ekf
+        # the autopilot's setpoints (planned for six motors: 3 m/s² brakes, descents started
+        # mid-brake) through an acceleration- and jerk-limited filter; feedback keeps its
+        # full authority for wind
+        if self.cfg.shape_reference:
+            pos, vel = self._shaper.step(pos, vel, self._tick_s)
         x = ControlInput(pos_N_m=e.pos_N_m, vel_N_m_s=e.vel_N_m_s, R_NB=e.R_NB,
                          omega_B_rad_s=e.omega_B_rad_s, pos_ref_N_m=pos, vel_ref_N_m_s=vel,
                          yaw_ref_rad=yaw, omega_pred_rpm=self.detector.motor.omega_rpm)
