@@ -248,6 +248,9 @@ class DetectorConfig:
     # consecutive samples; the fraction covers the telemetry's latency during fast commands
     rpm_loss_fraction: float = 0.2
     rpm_loss_margin_rpm: float = 200.0
+    # steady test at the end of each arm window (an already-failed motor): the window's mean
+    # residual must fit one motor's column with at least this loss
+    steady_eta_min: float = 0.6
 
 
 @dataclass
@@ -259,7 +262,7 @@ class Detection:
     effectiveness: float  # 0 = complete failure
     kind: str  # "complete" | "partial"
     statistic: float
-    source: str = "imu"  # "imu" | "rpm"
+    source: str = "imu"  # "imu" | "rpm" | "steady" (a motor already dead when armed)
     first: bool = True  # False when this refines an earlier detection of the same motor
 
 
@@ -311,6 +314,11 @@ class FailureDetector:
         self._prev_omega: np.ndarray | None = None
         self._dist = np.zeros(4)
         self._armed_since_us = -1
+        self._steady_z = np.zeros(4)  # arm window: residual and signature sums (steady test)
+        self._steady_s = np.zeros((4, n))
+        self._steady_k = 0
+        self._steady_done = False
+        self.last_steady: tuple[int, float, float] | None = None  # (motor, g/threshold, η)
         self._tracking: dict[int, dict] = {}
         self._rpm_low = np.zeros(n, dtype=int)
         self.state = DetectorState()
@@ -368,15 +376,27 @@ class FailureDetector:
             return out
         if self._armed_since_us < 0:
             self._armed_since_us = time_us
+            self._steady_z[:] = 0.0
+            self._steady_s[:] = 0.0
+            self._steady_k = 0
+            self._steady_done = False
         h = self._head
         self._r[h] = r
         self._sig[h] = sig
         self._head = (h + 1) % self._Kmax
         self._filled = min(self._filled + 1, self._Kmax)
         if (time_us - self._armed_since_us) * 1e-6 < self.cfg.arm_delay_s:
+            self._steady_z += r
+            self._steady_s += sig
+            self._steady_k += 1
             self._adapt_disturbance(r, T_dt)
             self._adapt_level(r, T_dt)
             return out
+        if not self._steady_done:
+            self._steady_done = True
+            found = self._steady_test(time_us, T_dt)
+            if found:
+                return out + found
         out += self._test(time_us, T_dt)
         if not st.active:
             self._adapt_disturbance(r, T_dt)
@@ -398,6 +418,50 @@ class FailureDetector:
     def _adapt_disturbance(self, r: np.ndarray, dt: float) -> None:
         a = min(1.0, dt / self.cfg.disturbance_tau_s)
         self._dist += a * (r - self._dist)
+
+    def _steady_test(self, time_us: int, dt: float) -> list[Detection]:
+        """A motor that was already dead when the detector armed (the companion started, or
+        re-converged, after the failure): there is no change to see, and the disturbance
+        estimate would absorb the loss within ``disturbance_tau_s``. The arm window's summed
+        residual — taken against no disturbance at all — is tested once against every
+        motor's column: a loss of at least ``steady_eta_min`` on one motor, clearly ahead of
+        the others and explaining the residual (misfit, thrust row), is declared as any
+        isolation is. Healthy flight leaves the sum near zero (the model holds); wind torques
+        do not look like a motor's column in all four rows."""
+        c = self.cfg
+        K = self._steady_k
+        if K < 2:
+            return []
+        sd = self._sigma(K, dt)
+        zt = self._steady_z / sd
+        candidates = [i for i in range(self.n) if self.effectiveness[i] > 0]
+        fits = []
+        for i in candidates:
+            st_ = self._steady_s[:, i] / sd
+            den = float(st_ @ st_)
+            if den < 1e-12:
+                continue
+            eta = float(st_ @ zt) / den
+            g = float(st_ @ zt) ** 2 / den if eta > 0 else 0.0
+            mis = float(np.sum((zt - eta * st_) ** 2))
+            fits.append((g, eta, mis, i, st_, den))
+        if not fits:
+            return []
+        fits.sort(key=lambda f: -f[0])
+        g, eta, mis, i, st_, den = fits[0]
+        second = fits[1][0] if len(fits) > 1 else 0.0
+        self.last_steady = (i + 1, g / self.threshold_now, eta)  # for tests and logs
+        self.state.counters["steady_tests"] = self.state.counters.get("steady_tests", 0) + 1
+        if (g < self.threshold_now or not c.steady_eta_min <= eta <= c.eta_max
+                or second > c.isolation_ratio * g or mis > c.misfit_fraction * g):
+            return []
+        self.state.counters["alarms"] += 1
+        self.state.counters["steady_alarms"] = self.state.counters.get("steady_alarms", 0) + 1
+        e_new = self.effectiveness[i] * (1.0 - min(eta, 1.0))
+        d = self._declare(time_us, i + 1, e_new, g, "steady", first=True)
+        # the disturbance estimate learnt the loss during the arm window: forget it
+        self._dist[:] = 0.0
+        return [d]
 
     def _window(self, K: int):
         idx = [(self._head - 1 - j) % self._Kmax for j in range(K)]
