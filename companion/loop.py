@@ -409,7 +409,10 @@ class CompanionLoop:
         # the autopilot's setpoints (planned for six motors: 3 m/s² brakes, descents started
         # mid-brake) through an acceleration- and jerk-limited filter; feedback keeps its
         # full authority for wind
-        if self.cfg.shape_reference:
+        # (not in a controlled descent without hover: there the reference's lag only added
+        # 0.3 m/s to the touchdown)
+        descending = self.strategy is not None and self.strategy.descend
+        if self.cfg.shape_reference and not descending:
             pos, vel = self._shaper.step(pos, vel, self._tick_s)
         x = ControlInput(pos_N_m=e.pos_N_m, vel_N_m_s=e.vel_N_m_s, R_NB=e.R_NB,
                          omega_B_rad_s=e.omega_B_rad_s, pos_ref_N_m=pos, vel_ref_N_m_s=vel,
