@@ -41,6 +41,8 @@ ON_FAILURE_CHOICES = ("continue", "hold", "land")
 #: Touchdown by impact: the tick's mean specific force beyond this many g (and beyond
 #: 1.5 x the thrust-to-weight ratio), below IMPACT_MAX_HEIGHT_M over home, while descending.
 IMPACT_G = 4.0
+#: Path targets flown unshaped: offboard velocity and acceleration setpoint streams.
+UNSHAPED_KINDS = ("velocity", "acceleration")
 #: Touchdown by a stopped descent needs the thrust asked for below this share of the weight.
 LOW_THRUST_SHARE = 0.6
 IMPACT_MAX_HEIGHT_M = 3.0
@@ -409,11 +411,16 @@ class CompanionLoop:
         # the autopilot's setpoints (planned for six motors: 3 m/s² brakes, descents started
         # mid-brake) through an acceleration- and jerk-limited filter; feedback keeps its
         # full authority for wind
-        # (not in a controlled descent without hover: there the reference's lag only added
-        # 0.3 m/s to the touchdown)
+        # Not shaped: a controlled descent without hover (nothing to gain), and an offboard
+        # velocity/acceleration stream — an outside controller closing its own loop, which
+        # PX4 does not smooth either (the shaper's lag in that loop doubled the offboard
+        # follower's cross-track error). The shaper then restarts on the target.
         descending = self.strategy is not None and self.strategy.descend
-        if self.cfg.shape_reference and not descending:
+        stream = frame.target is not None and frame.target.kind in UNSHAPED_KINDS
+        if self.cfg.shape_reference and not descending and not stream:
             pos, vel = self._shaper.step(pos, vel, self._tick_s)
+        else:
+            self._shaper = ReferenceShaper()
         x = ControlInput(pos_N_m=e.pos_N_m, vel_N_m_s=e.vel_N_m_s, R_NB=e.R_NB,
                          omega_B_rad_s=e.omega_B_rad_s, pos_ref_N_m=pos, vel_ref_N_m_s=vel,
                          yaw_ref_rad=yaw, omega_pred_rpm=self.detector.motor.omega_rpm)
