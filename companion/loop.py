@@ -41,12 +41,21 @@ from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, Senso
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
 from .control.paper import PaperController
+from .control.reference import ReferenceShaper
 from .control.strategies import warm_up
 from .estimation import EkfConfig, ErrorStateEkf
 from .fdi import Detection, DetectorConfig, FailureDetector
 from .navhealth import NavHealth, NavHealthConfig
 
 ON_FAILURE_CHOICES = ("continue", "hold", "land")
+#: Touchdown by impact: the tick's mean specific force beyond this many g (and beyond
+#: 1.5 x the thrust-to-weight ratio), below IMPACT_MAX_HEIGHT_M over home, while descending.
+IMPACT_G = 4.0
+#: Path targets flown unshaped: offboard velocity and acceleration setpoint streams.
+UNSHAPED_KINDS = ("velocity", "acceleration")
+#: Touchdown by a stopped descent needs the thrust asked for below this share of the weight.
+LOW_THRUST_SHARE = 0.6
+IMPACT_MAX_HEIGHT_M = 3.0
 
 # Statustext severities (MAV_SEVERITY)
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
@@ -73,6 +82,7 @@ class CompanionConfig:
     enable_override: bool = True  # False: detect and report only (shadow mode)
     precompute_plans: bool = True  # analyse every 1- and 2-motor set at start-up (~1 s, once)
     nav: NavHealthConfig = field(default_factory=NavHealthConfig)  # GPS loss, land-on-loss
+    shape_reference: bool = True  # False: fly the autopilot's setpoints unshaped (A/B runs)
 
     def __post_init__(self):
         if self.strategy not in STRATEGY_CHOICES:
@@ -121,9 +131,12 @@ class CompanionLoop:
         self._reset_engagement()
         self._behind: list[int] = []  # frames behind the newest one, in order (time reset?)
         self._last_cmd: np.ndarray | None = None
+        self._shaper = ReferenceShaper()  # the path target made flyable (control/reference.py)
         self._ground_since: int | None = None  # land detector (see _on_ground)
         self._grounded = False
         self._landing_seen = False
+        self._impact_m_s2 = max(IMPACT_G, 1.5 * airframe.thrust_to_weight) * airframe.gravity_m_s2
+        self._vz_before_m_s = 0.0  # EKF down speed before this tick's prediction (impact test)
         self._tick_s = 0.004
         if self.cfg.precompute_plans:
             self._warm_controller()
@@ -294,6 +307,7 @@ class CompanionLoop:
             self.state = getattr(self, "_prev_state", "monitoring")
             self._say(SEV_NOTICE, "companion: link back")
         self._sync_engagement(frame)
+        self._vz_before_m_s = float(self.ekf.vel_N_m_s[2]) if self.ekf.initialised else 0.0
         if not self.ekf.process(frame):
             c["frames_no_imu"] += 1
             return self._answer(t, None)
@@ -364,6 +378,7 @@ class CompanionLoop:
 
     def _release(self, t: int, why: str) -> None:
         self._released = True
+        self._shaper = ReferenceShaper()  # a later override starts on the target again
         self.state = "monitoring"
         self._say(SEV_INFO, f"companion: override released ({why})")
 
@@ -481,7 +496,16 @@ class CompanionLoop:
             return False
         vz = float(self.ekf.vel_N_m_s[2])
         t = frame.time_us
-        if vel_ref[2] > 0.2 and abs(vz) < 0.15:  # descent asked for, but stopped
+        if vel_ref[2] > 0.2 and self._impact():
+            # the accelerometers felt the ground stop the descent: idle at once. Waiting
+            # touchdown_s here let the attitude loop answer the impact's jolt with full
+            # thrust on two motors, and the vehicle left the ground again for a tick
+            return self._touch_down("impact")
+        if vel_ref[2] > 0.2 and abs(vz) < 0.15 and self._low_thrust():
+            # descent asked for, stopped, and the thrust well below hover: only the ground
+            # holds a vehicle up that asks for so little (in the air it would be falling at
+            # 0.4 g; a stopped-descent test alone fired 15 m up when a shaped reference
+            # started the descent more gently than the autopilot's setpoint)
             if self._ground_since is None:
                 self._ground_since = t
             if (t - self._ground_since) * 1e-6 >= self.cfg.touchdown_s:
@@ -489,6 +513,25 @@ class CompanionLoop:
         else:
             self._ground_since = None
         return False
+
+    def _low_thrust(self) -> bool:
+        """The collective thrust asked for last tick is below ``LOW_THRUST_SHARE`` of the
+        weight."""
+        out = self.last_output
+        if out is None or len(out.wrench_req) < 4:
+            return False
+        if not np.any(out.wrench_req):
+            return True  # a controller that reports no wrench (paper): the stop alone decides
+        return float(out.wrench_req[3]) < LOW_THRUST_SHARE * self.af.weight_N
+
+    def _impact(self) -> bool:
+        """A touchdown's jolt: specific force beyond what the rotors can give (``IMPACT_G``
+        times the weight, above the thrust-to-weight ratio) while descending low over home."""
+        e = self.ekf
+        f = float(np.linalg.norm(e.accel_mean_B_m_s2))
+        limit = self._impact_m_s2
+        low = -float(e.pos_N_m[2]) < IMPACT_MAX_HEIGHT_M
+        return bool(low and self._vz_before_m_s > 0.1 and f > limit)
 
     def _touch_down(self, why: str) -> bool:
         self._grounded = True
@@ -502,6 +545,19 @@ class CompanionLoop:
             last = self._last_cmd if self._last_cmd is not None else np.zeros(self.af.n_rotors)
             return np.where(np.asarray(last) == MOTOR_STOP, MOTOR_STOP, 0.0)
         e = self.ekf
+        # the autopilot's setpoints (planned for six motors: 3 m/s² brakes, descents started
+        # mid-brake) through an acceleration- and jerk-limited filter; feedback keeps its
+        # full authority for wind
+        # Not shaped: a controlled descent without hover (nothing to gain), and an offboard
+        # velocity/acceleration stream — an outside controller closing its own loop, which
+        # PX4 does not smooth either (the shaper's lag in that loop doubled the offboard
+        # follower's cross-track error). The shaper then restarts on the target.
+        descending = self.strategy is not None and self.strategy.descend
+        stream = frame.target is not None and frame.target.kind in UNSHAPED_KINDS
+        if self.cfg.shape_reference and not descending and not stream:
+            pos, vel = self._shaper.step(pos, vel, self._tick_s)
+        else:
+            self._shaper = ReferenceShaper()
         x = ControlInput(pos_N_m=e.pos_N_m, vel_N_m_s=e.vel_N_m_s, R_NB=e.R_NB,
                          omega_B_rad_s=e.omega_B_rad_s, pos_ref_N_m=pos, vel_ref_N_m_s=vel,
                          yaw_ref_rad=yaw, omega_pred_rpm=self.detector.motor.omega_rpm)
