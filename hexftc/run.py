@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
+from hexcore import jsonout
 from hexcore.errors import ConfigError, HexftcError
 
 PLANT_READY = "hexftc plant ready"
@@ -317,6 +318,7 @@ def fly(flight: Flight, o: RunOptions, key: Path, display: Display) -> Flight:
     with_companion = flight.key == "companion"
     plant_cmd = [py, "-m", "hexftc.cli", "plant", "--airframe", o.airframe, "--seed", str(o.seed),
                  "--api-port", str(api), "--gcs-port", str(o.gcs_port),
+                 "--gcs-local-port", "0", "--api-local-port", "0",
                  "--companion-bind", "127.0.0.1", "--companion-port", str(comp),
                  "--signing-key", str(key), "--speed-factor", repr(o.speed_factor),
                  "--tlog", str(d / "flight.tlog"), "--truth-log", str(d),
@@ -527,7 +529,7 @@ def _finish(run_dir: Path, flights: list[Flight], o: RunOptions, display: Displa
                                 next(d for d in data if d.key == fl.key).scores.to_dict()),
                              **extras.get(fl.key, {})} for fl in flights},
     }
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    (run_dir / "summary.json").write_text(jsonout.dumps(summary, indent=2))  # NaN -> null
     if data:
         af_max = None
         try:
@@ -538,7 +540,12 @@ def _finish(run_dir: Path, flights: list[Flight], o: RunOptions, display: Displa
             pass
         files = {"summary.json": "scores of both flights"}
         for fl in flights:
-            for fname, what in (("flight.tlog", "MAVLink log of every link (signatures stripped)"),
+            for fname, what in (("flight.tlog", "MAVLink log of the GCS link (signatures "
+                                 "stripped)"),
+                                ("flight.api.tlog", "MAVLink log of the API link (the mission's "
+                                 "MAVSDK)"),
+                                ("flight.companion.tlog", "MAVLink log of the companion link "
+                                 "(signatures stripped)"),
                                 ("truth.csv", "plant truth at 100 Hz"),
                                 ("events.jsonl", "plant events"),
                                 ("mission.json", "mission timeline and telemetry scores"),

@@ -27,7 +27,6 @@ import argparse
 import asyncio
 import contextlib
 import csv
-import json
 import math
 import sys
 import time
@@ -36,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexcore import jsonout
 from hexcore.errors import ConfigError, HexftcError, OneLineArgumentParser, make_output_dir
 from mission.common import (
     DEFAULT_CONNECT,
@@ -715,16 +715,10 @@ def write_mission_report(out_dir: Path, opts: CircleOptions, mission: CircleMiss
         "telemetry_scores": scores,
         "wall_s": wall_s,
     }
-    (out_dir / "mission.json").write_text(json.dumps(doc, indent=2, default=_json_default))
+    # NaN scores (e.g. no convergence, no detection) as null: mission.json is JSON for every
+    # reader, not Python's NaN extension
+    (out_dir / "mission.json").write_text(jsonout.dumps(doc, indent=2))
     return doc
-
-
-def _json_default(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    raise TypeError(type(v).__name__)
 
 
 # --------------------------------------------------------------------------- entry points

@@ -77,8 +77,9 @@ def configure(name: str, parser) -> None:
                     help="stop after S seconds of simulation time (default: run until stopped)")
     lg = parser.add_argument_group("logs")
     lg.add_argument("--tlog", default=None, metavar="PATH",
-                    help="write every MAVLink frame on every link to a .tlog (signatures "
-                         "stripped)")
+                    help="write every MAVLink frame to one .tlog per link (signatures "
+                         "stripped): PATH for the GCS link, PATH's stem + .api.tlog and "
+                         ".companion.tlog for the others")
     lg.add_argument("--truth-log", default=None, metavar="DIR",
                     help="write DIR/truth.csv (100 Hz) and DIR/events.jsonl for scoring")
     lg.add_argument("--stats-json", default=None, metavar="PATH",

@@ -105,7 +105,8 @@ def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):
     plant, plant_lines, pf = _start(
         ["plant", "--signing-key", str(key), "--companion-port", str(comp_port),
          "--companion-bind", "127.0.0.1", "--api-port", str(api_port),
-         "--gcs-port", str(gcs_port), "--lockstep", "--truth-log", str(truth), "--seed", "5"],
+         "--gcs-port", str(gcs_port), "--gcs-local-port", "0", "--api-local-port", "0",
+         "--lockstep", "--truth-log", str(truth), "--seed", "5"],
         tmp_path / "plant.err")
     companion, comp_lines, cf = _start(
         ["companion", "--connect", f"udpout:127.0.0.1:{comp_port}", "--signing-key", str(key)],

@@ -13,6 +13,9 @@ from pathlib import Path
 from tests.conftest import free_udp_port
 
 HEXFTC = str(Path(sys.executable).with_name("hexftc"))
+# the ground links' local ports: any free one, never the derived fixed ones (peer + 4020 /
+# peer + 40, as PX4 SITL), which two plants started in parallel would both try to bind
+ANY_LOCAL_PORTS = ("--gcs-local-port", "0", "--api-local-port", "0")
 
 
 class PlantProcess:
@@ -22,7 +25,7 @@ class PlantProcess:
         self.companion_port = free_udp_port()
         cmd = [HEXFTC, "plant", "--api-port", str(self.api_port), "--gcs-port",
                str(self.gcs_port), "--companion-port", str(self.companion_port),
-               "--companion-bind", "127.0.0.1", *extra]
+               "--companion-bind", "127.0.0.1", *ANY_LOCAL_PORTS, *extra]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True, env=env)

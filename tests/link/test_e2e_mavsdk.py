@@ -20,7 +20,6 @@ import asyncio
 import contextlib
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -280,20 +279,16 @@ async def flights(plant: PlantProcess) -> dict:
 def test_mavsdk_flies_the_acceptance_sequence(tmp_path):
     tlog = tmp_path / "e2e.tlog"
     plant = PlantProcess("--no-signing", "--speed-factor", str(SPEED), "--tlog", str(tlog),
-                         "--truth-log", str(tmp_path / "truth"), "--stats-json",
-                         str(tmp_path / "stats.json"))
-    t_wall = time.monotonic()
+                         "--truth-log", str(tmp_path / "truth"))
     try:
-        out = asyncio.run(asyncio.wait_for(flights(plant), 600))
+        # a bound on waiting only (the flights take ~1 min on an idle machine): every
+        # judgement below is in simulation time; the plant's pace is benchmarks/pacing.py's
+        out = asyncio.run(asyncio.wait_for(flights(plant), 900))
     finally:
         status, err = plant.stop()
-    wall = time.monotonic() - t_wall
     print(json.dumps({k: v for k, v in out.items() if k != "texts"}, indent=1))
     print(err)
     assert status == 0, err
-    stats = json.loads((tmp_path / "stats.json").read_text())
-    # the plant kept (roughly) to its speed factor, so the flight was at the stated pace
-    assert stats["achieved_speed"] > 0.5 * SPEED, stats["achieved_speed"]
 
     assert out["takeoff_s"] <= 15.0
     assert out["orbit_lap_rad"] >= 2 * math.pi
@@ -308,9 +303,6 @@ def test_mavsdk_flies_the_acceptance_sequence(tmp_path):
     assert out["flight_mode_offboard"] == "OFFBOARD"
     assert out["landed_alt_m"] <= 0.2 and out["in_air_after_land"] is False
     assert out["crash_after_s"] <= 15.0 and out["armed_after_crash"] is False
-    assert out["refused_result"] in ("DENIED", "DISABLED")
-    if out["refused_result"] == "DENIED":
-        assert any("SYS_FAILURE_EN" in t for t in out["texts"])
     # the tlog holds the whole conversation and opens with pymavlink
     from pymavlink import mavutil
 
@@ -319,8 +311,21 @@ def test_mavsdk_flies_the_acceptance_sequence(tmp_path):
     # one tlog per link: MAVSDK's conversation is on the API link
     log = mavutil.mavlink_connection(str(link_tlog_path(tlog, "api")), dialect="common")
     kinds = set()
+    inject_acks = []
     while (m := log.recv_match()) is not None:
         kinds.add(m.get_type())
+        if m.get_type() == "COMMAND_ACK" and m.command == mavutil.mavlink.MAV_CMD_INJECT_FAILURE:
+            inject_acks.append(mavutil.mavlink.enums["MAV_RESULT"][m.result].name)
+    # The refusal while SYS_FAILURE_EN = 0 comes from the plant (DENIED and a STATUSTEXT
+    # saying why) unless MAVSDK's failure plugin had already read the parameter (0, as the
+    # plant served it) and refused without sending (DISABLED); the plant's answers to what
+    # was sent say which, and the enabled injection was the one accepted.
+    if out["refused_result"] == "DENIED":
+        assert any("SYS_FAILURE_EN" in t for t in out["texts"]), out["texts"]
+        assert inject_acks == ["MAV_RESULT_DENIED", "MAV_RESULT_ACCEPTED"], inject_acks
+    else:
+        assert out["refused_result"] == "DISABLED", out["refused_result"]
+        assert inject_acks == ["MAV_RESULT_ACCEPTED"], inject_acks
     for k in ("HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK", "MISSION_ITEM_INT",
               "MISSION_ITEM_REACHED", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE",
               "GLOBAL_POSITION_INT"):
@@ -328,4 +333,3 @@ def test_mavsdk_flies_the_acceptance_sequence(tmp_path):
     events = [json.loads(x) for x in (tmp_path / "truth" / "events.jsonl").read_text().splitlines()]
     assert [e["motor"] for e in events if e["kind"] == "fault"] == [1]
     assert any(e["kind"] == "crash" for e in events)
-    print(f"e2e wall time {wall:.1f} s")

@@ -38,7 +38,8 @@ def plant_and_companion(d: Path, companion: bool = True):
     display = Display(stream=open(d / "display.log", "w"))  # noqa: SIM115
     try:
         plant = Proc("plant", [PY, "-m", "hexftc.cli", "plant", "--api-port", str(api),
-                               "--gcs-port", str(free_udp_port()), "--companion-bind", "127.0.0.1",
+                               "--gcs-port", str(free_udp_port()), "--gcs-local-port", "0",
+                               "--api-local-port", "0", "--companion-bind", "127.0.0.1",
                                "--companion-port", str(comp), "--signing-key", str(key),
                                "--speed-factor", SPEED, "--truth-log", str(d),
                                "--tlog", str(d / "flight.tlog")]
@@ -82,8 +83,10 @@ def test_orbit_follower_survives_motor_1_with_the_companion(tmp_path):
     s, mission, _ = truth_scores(tmp_path, CircleOptions(follower="orbit"))
     assert mission["outcome"] == "completed" and mission["injected"]["accepted"]
     assert s.survived and s.failed_motor == 1
-    assert 1 in s.isolated_motors
-    assert 0.0 < s.detection_latency_s < 0.5
+    assert s.isolated_motors == [1]
+    # the companion's own FTC_DET_US (simulation time, as the fault in the truth log, and the
+    # flight is in lockstep): within the 60 ms isolation requirement whatever the machine's load
+    assert 0.0 < s.detection_latency_s <= 0.060, s.detection_latency_s
     # Acceptance: cross-track RMS ≤ 0.3 m before the failure, ≤ 1.0 m after; altitude ≤ 0.5 m.
     assert s.xtrack_rms_before_m <= 0.3
     assert s.xtrack_rms_after_m <= 1.0
