@@ -96,4 +96,12 @@ def test_reproduce_writes_plots_and_summary(hexa, tmp_path):
     # designed for 150-300 rad/s oscillates and grows
     assert ex["c_real"]["fraction_of_time_any_command_beyond_limits"] > 0.9
     assert ex["c_real_extended"]["max_abs_angle_rad"] > 100 * PSI0_RAD
-    assert math.isfinite(ex["c_limits_only_extended"]["max_abs_angle_rad"])
+    # limits without lag: bounded (no growth, unlike the lagged run), but the yaw error of
+    # this sign is never removed (zero margin: motor 4, clipped at 0, is asked for ω² < 0 the
+    # whole run, and the other four cannot act out of their plane), so a tilt is held
+    lo = ex["c_limits_only_extended"]
+    assert lo["max_abs_angle_rad"] < 10 * PSI0_RAD
+    assert lo["fraction_of_time_any_command_beyond_limits"] == 1.0 and lo["min_u_cmd_rpm2"] < 0
+    assert abs(lo["final_angles_rad"]["psi"]) > 0.2 * PSI0_RAD
+    assert abs(lo["final_angles_rad"]["theta"]) > PSI0_RAD
+    assert lo["max_abs_pos_dev_m"] > 0.01  # the held tilt tilts the thrust: it drifts

@@ -138,8 +138,10 @@ def test_override_moves_motors_only_when_engaged_signed_and_valid(rig):
     assert rig.vehicle.truth.override is False
     # engagement from the API link is refused
     ack, msgs = rig.command(rig.api, M.MAV_CMD_NAV_GUIDED_ENABLE, 1)
-    assert ack.result == M.MAV_RESULT_DENIED and not v.override_engaged
-    assert ack is not None
+    assert ack is not None and ack.result == M.MAV_RESULT_DENIED and not v.override_engaged
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("only from the companion" in t for t in texts), texts  # and says why
+    assert rig.vehicle.truth.override is False
     # from the companion it is accepted
     assert engage(rig).result == M.MAV_RESULT_ACCEPTED and v.override_engaged
     for _ in range(25):

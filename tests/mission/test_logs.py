@@ -21,10 +21,11 @@ from mission.logs import (
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from sitl_plant.link.truthlog import TruthLogWriter  # noqa: E402
+
 
 def test_truth_log_as_the_plant_writes_it(tmp_path):
-    truthlog = pytest.importorskip("sitl_plant.link.truthlog")
-    w = truthlog.TruthLogWriter(tmp_path, n_motors=6)
+    w = TruthLogWriter(tmp_path, n_motors=6)
     for k in range(0, 300):
         t_us = k * 4000  # 250 Hz ticks → 100 Hz rows
         truth = SimpleNamespace(time_us=t_us, pos_N_m=np.array([0.01 * k, 0.0, -1.0]),

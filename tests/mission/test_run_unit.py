@@ -50,7 +50,9 @@ def test_signing_key_is_fresh_and_private(tmp_path):
     ka, kb = R._write_key(a), R._write_key(b)
     assert stat.S_IMODE(ka.stat().st_mode) == 0o600
     ta, tb = ka.read_text().strip(), kb.read_text().strip()
-    assert len(ta) == 64 and int(ta, 16) >= 0 and ta != tb
+    # 32 random bytes as 64 lower-case hex digits (the form --signing-key reads), each run its own
+    assert len(ta) == 64 and set(ta) <= set("0123456789abcdef") and ta != tb
+    assert bytes.fromhex(ta) != bytes(32)
     with pytest.raises(FileExistsError):  # never overwrites a key
         R._write_key(a)
 

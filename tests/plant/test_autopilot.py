@@ -222,13 +222,15 @@ def test_failed_motor_baseline_without_companion():
     v = _airborne(10.0, seed=22)
     v.params.set("MC_MIXER_MODE", 1)
     v.inject_motor_failure(1, "off")
+    t_fault_s = v.time_us * 1e-6
     for _ in range(int(10 / v.tick_dt_s)):
         v.tick()
         if v.crashed and v.physics.on_ground:
             break
     assert v.crashed and not v.armed
     info = v.crash_info
-    assert info["t_s"] - 14.0 < 3.0 and info["tilt_deg"] > 90
+    # it departs at once and hits the ground from 10 m, upside down: within 3 s of the fault
+    assert 0.0 < info["t_s"] - t_fault_s < 3.0 and info["tilt_deg"] > 90
     assert info["touchdown_speed_m_s"] > v.config.crash_speed_m_s
     kinds = [e.kind for e in v.events]
     assert kinds.index("fault") < kinds.index("crash")

@@ -21,7 +21,9 @@ def test_hover_summary(capsys):
     assert r["scenario"] == "hover" and r["sim_time_s"] == pytest.approx(15.0)
     assert not r["crashed"] and r["crash"] is None
     assert r["final_position_error_m"] < 0.3 and r["max_tilt_deg"] < 10
-    assert r["wall_time_s"] > 0 and r["real_time_factor"] > 1
+    # the figures are consistent, whatever this machine's speed (benchmarks/physics.py has it)
+    rtf = r["sim_time_s"] / r["wall_time_s"]
+    assert r["real_time_factor"] == pytest.approx(rtf, abs=0.05 + 1e-3 * rtf)
     assert set(r) >= {"final_position_error_m", "max_tilt_deg", "crashed", "touchdown_speed_m_s",
                       "wall_time_s", "real_time_factor"}
 

@@ -297,14 +297,59 @@ def test_wheelhouse_refuses_to_build_for_another_python(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
-def test_wheelhouse_requirements_are_pyprojects():
+def test_wheelhouse_requirements_are_pyprojects(tmp_path):
+    """What ``pip install .[extras]`` resolves: dependencies, then each extra asked for."""
+    (tmp_path / "pyproject.toml").write_text(
+        '[project]\nname = "x"\ndependencies = ["numpy>=1.26", "scipy"]\n'
+        '[project.optional-dependencies]\ngcs = ["MAVProxy>=1.8"]\ndev = ["pytest"]\n')
+    r = _wheelhouse("requirements", str(tmp_path / "pyproject.toml"))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["numpy>=1.26", "scipy"]
+    r = _wheelhouse("requirements", str(tmp_path / "pyproject.toml"), "--extras", "dev,gcs")
+    assert r.stdout.split() == ["numpy>=1.26", "scipy", "pytest", "MAVProxy>=1.8"]
+    r = _wheelhouse("requirements", str(tmp_path / "pyproject.toml"), "--extras", "docs")
+    assert r.returncode != 0 and "no extra 'docs'" in r.stderr
+    # and the project's own: its run-time dependencies, not the dev extras
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
     r = _wheelhouse("requirements", str(ROOT / "pyproject.toml"))
-    assert r.returncode == 0
     assert r.stdout.split() == pyproject["project"]["dependencies"]
+    assert not set(r.stdout.split()) & set(pyproject["project"]["optional-dependencies"]["dev"])
+
+
+def _dockerignored(patterns: list[str], path: str) -> bool:
+    """Docker's rule: a path is left out of the context if it or a parent directory matches a
+    pattern (anchored at the context root; ``*``, ``?`` and ``[...]`` within one segment,
+    ``**`` any depth)."""
+    def rx(pat: str) -> re.Pattern:
+        out = ""
+        for part in re.split(r"(\*\*/?|\*|\?|\[[^]]*\])", pat.strip("/")):
+            out += {"**/": "(?:.*/)?", "**": ".*", "*": "[^/]*", "?": "[^/]"}.get(
+                part, part if part.startswith("[") else re.escape(part))
+        return re.compile(out + r"\Z")
+    parts = path.split("/")
+    prefixes = ["/".join(parts[:i]) for i in range(1, len(parts) + 1)]
+    return any(rx(p).match(q) for p in patterns for q in prefixes)
 
 
 def test_dockerignore_keeps_the_build_context_clean():
-    ignored = (ROOT / ".dockerignore").read_text().split()
-    for p in (".git", ".venv", "runs"):
-        assert p in ignored
+    patterns = [x.strip() for x in (ROOT / ".dockerignore").read_text().splitlines()
+                if x.strip() and not x.startswith("#")]
+    assert not any(p.startswith("!") for p in patterns)  # _dockerignored knows no exceptions
+    # local state, caches and logs never reach the daemon
+    for path in (".git/HEAD", ".venv/bin/python", "runs/20260101-000000/flight.tlog",
+                 "hexcore/__pycache__/x.cpython-311.pyc", "tests/link/__pycache__/a.pyc",
+                 "hexftc.egg-info/PKG-INFO", ".pytest_cache/v/x", "flight.tlog",
+                 "sitl_plant/x.pyc"):
+        assert _dockerignored(patterns, path), path
+    # everything the Dockerfile copies does
+    copied = [rest.split()[0] for op, rest in dockerfile_instructions()
+              if op == "COPY" and not rest.startswith("--from")]
+    assert "pyproject.toml" in copied and "hexcore" in copied
+    for src in copied:
+        files = [src] if (ROOT / src).is_file() else [
+            str(f.relative_to(ROOT)) for f in (ROOT / src).rglob("*")
+            if f.is_file() and "__pycache__" not in f.parts]
+        for f in files:
+            if (ROOT / src).name == "wheelhouse" and f.endswith(".whl"):
+                continue
+            assert not _dockerignored(patterns, f), f
