@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexcore.errors import HexftcError
+from hexcore.statustext import Assembler as StatusTextAssembler
 
 DEFAULT_CONNECT = "udpin://0.0.0.0:14540"
 
@@ -196,6 +197,7 @@ class VehicleWatch:
         self._heartbeat = asyncio.Event()
         self._listeners = []
         self._text_listeners = []
+        self._assembler = StatusTextAssembler()
 
     # -- lifecycle
     async def start(self) -> None:
@@ -313,12 +315,21 @@ class VehicleWatch:
             f = self._fields(msg)
             if not f:
                 continue
-            text = str(f.get("text", "")).rstrip("\x00")
+            try:
+                severity, msg_id, seq = (int(f.get(k, d)) for k, d in
+                                         (("severity", 6), ("id", 0), ("chunk_seq", 0)))
+            except (TypeError, ValueError):
+                self.rejected += 1
+                continue
+            # MAVLink 2 long texts arrive in chunks (same id): one text once its last came
+            done = self._assembler.add((msg.system_id, msg.component_id), severity,
+                                       str(f.get("text", "")), msg_id, seq)
             src = "companion" if msg.component_id == COMPANION_COMPID else "autopilot"
-            item = (self.t_s, int(f.get("severity", 6)), src, text)
-            self.texts.append(item)
-            for fn in self._text_listeners:
-                fn(item)
+            for sev, text in done:
+                item = (self.t_s, sev, src, text)
+                self.texts.append(item)
+                for fn in self._text_listeners:
+                    fn(item)
 
     async def _watch_named_int(self):
         async for msg in self._direct.subscribe_message("NAMED_VALUE_INT"):

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from hexcore.errors import HexftcError
+from hexcore.statustext import Assembler as StatusTextAssembler
 from mission.scoring import Event, Track
 
 COMPANION_COMPID = 191
@@ -205,18 +206,23 @@ def read_companion_status(tlog: str | Path) -> CompanionLog:
         start_s = raw[0][0] if raw else 0.0
         log.source += " (no SYSTEM_TIME: times relative to the first companion message)"
     seen_text = set()
+    asm = StatusTextAssembler()  # MAVLink 2 long texts: chunks joined, as receivers do
     for t, msg in raw:
         ts = t - start_s
         if msg.get_type() == "STATUSTEXT":
             text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else str(msg.text)
-            key = (round(ts, 3), text)
+            msg_id, seq = int(getattr(msg, "id", 0) or 0), int(getattr(msg, "chunk_seq", 0) or 0)
+            key = (round(ts, 3), msg_id, seq, text)
             if key in seen_text:  # the same frame logged once per link
                 continue
             seen_text.add(key)
-            log.statustexts.append((ts, int(msg.severity), text))
+            for sev, whole in asm.add(msg.get_srcSystem(), int(msg.severity), text, msg_id, seq):
+                log.statustexts.append((ts, sev, whole))
         else:
             name = msg.name.rstrip("\x00") if isinstance(msg.name, str) else str(msg.name)
             log.values.append((ts, name, float(msg.value)))
+    if raw:  # a long text cut short by the end of the log
+        log.statustexts += [(raw[-1][0] - start_s, sev, text) for sev, text in asm.flush()]
     return _finish(log)
 
 

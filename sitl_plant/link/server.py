@@ -33,6 +33,7 @@ import numpy as np
 from hexcore.errors import SimulationError
 from hexcore.frames import euler_from_quat
 from hexcore.mavframe import split_frames
+from hexcore.statustext import chunks as statustext_chunks
 from sitl_plant.geofence import Geofence, Zone
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
 from sitl_plant.link.companion import (
@@ -814,11 +815,9 @@ class PlantServer:
         self._statustext(severity, text, links)
 
     def _statustext(self, severity: int, text: str, links) -> None:
-        """STATUSTEXT, split into chunks of at most 50 bytes with a shared id when longer.
-
-        Chunks end at a space where there is one (a reader that shows chunks as separate
-        lines never sees a word cut in two), otherwise at a UTF-8 character boundary."""
-        chunks = _chunks(text)
+        """STATUSTEXT, in MAVLink 2 chunks with a shared id when longer than 50 bytes
+        (:mod:`hexcore.statustext`: full chunks, the last one shorter, as receivers expect)."""
+        chunks = statustext_chunks(text)
         if len(chunks) > 1:
             self._statustext_id = (self._statustext_id % 0xFFFF) + 1
             sid = self._statustext_id
@@ -829,8 +828,6 @@ class PlantServer:
                 continue
             for i, c in enumerate(chunks):
                 link.queue_msg(M.MAVLink_statustext_message(severity, c, sid, i))
-            if sid and len(chunks[-1]) == 50:
-                link.queue_msg(M.MAVLink_statustext_message(severity, b"", sid, len(chunks)))
 
     def rejections(self) -> dict[str, dict[str, int]]:
         out = {}
@@ -902,25 +899,6 @@ def _vehicle_item(it: WireItem):
         param3=f(it.param3), param4=float(it.param4), x=it.lat_deg if positional else 0.0,
         y=it.lon_deg if positional else 0.0, z=f(it.z), autocontinue=bool(it.autocontinue),
         current=bool(it.current))
-
-
-def _chunks(text: str, size: int = 50) -> list[bytes]:
-    raw = text.encode("utf-8", "replace")
-    out = []
-    while len(raw) > size:
-        cut = raw.rfind(b" ", 0, size + 1)
-        if cut <= 0:
-            cut = size
-            while cut > 0 and (raw[cut] & 0xC0) == 0x80:  # not inside a UTF-8 character
-                cut -= 1
-            cut = cut or size
-            out.append(raw[:cut])
-            raw = raw[cut:]
-        else:
-            out.append(raw[:cut + 1])  # the space ends the chunk: joined text is unchanged
-            raw = raw[cut + 1:]
-    out.append(raw)
-    return out
 
 
 def _geofence(items: list[WireItem], proj) -> Geofence:

@@ -2,7 +2,6 @@
 real-motor runs against the limits they must respect."""
 
 import json
-import math
 
 import numpy as np
 import pytest

@@ -11,6 +11,7 @@ import socket
 import time
 
 from hexcore.mavframe import sign_frame, split_frames
+from hexcore.statustext import Assembler as StatusTextAssembler
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.server import PlantServer, ServerConfig
@@ -171,20 +172,16 @@ class Rig:
 
 
 def texts(msgs) -> list[str]:
-    """STATUSTEXT texts, chunked ones (same non-zero id) joined as MAVLink 2 receivers do."""
+    """STATUSTEXT texts, chunked ones (same non-zero id) joined as MAVLink 2 receivers do
+    (a text ends at its first chunk shorter than the field; lost chunks are marked)."""
+    asm = StatusTextAssembler()
     out: list[str] = []
-    open_id = None
     for m in msgs:
         if m.get_type() != "STATUSTEXT":
             continue
-        t = m.text
-        t = t.decode() if isinstance(t, bytes) else t
-        if m.id and m.id == open_id:
-            out[-1] += t
-        else:
-            out.append(t)
-        open_id = m.id if m.id else None
-    return out
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        out += [t for _, t in asm.add(src, m.severity, m.text, m.id, m.chunk_seq)]
+    return out + [t for _, t in asm.flush()]
 
 
 def mission_item(seq: int, *, command=M.MAV_CMD_NAV_WAYPOINT,

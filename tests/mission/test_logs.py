@@ -104,3 +104,34 @@ def test_mission_telemetry(tmp_path):
     (tmp_path / "telemetry.csv").write_text("\n".join(rows) + "\n")
     tr = read_mission_telemetry(tmp_path)
     assert len(tr) == 5 and tr.euler_deg[0].tolist() == [1, 2, 3]
+
+
+def test_the_mission_watch_joins_long_statustexts_per_sender():
+    """VehicleWatch reassembles MAVLink 2 chunks (id/chunk_seq) as MAVSDK's own handler does."""
+    import asyncio
+    import json
+
+    from hexcore.statustext import chunks
+    from mission.common import VehicleWatch
+
+    long_text = "INJECT_FAILURE: motor 9 out of range 1..6 (this airframe has six motors)"
+    frames = [(1, 1, {"severity": 4, "text": c.decode(), "id": 5, "chunk_seq": i})
+              for i, c in enumerate(chunks(long_text))]
+    frames.insert(1, (1, 191, {"severity": 6, "text": "FTC: motor 1 failed", "id": 0,
+                               "chunk_seq": 0}))
+
+    class Direct:
+        async def subscribe_message(self, name):
+            assert name == "STATUSTEXT"
+            for sysid, compid, f in frames:
+                yield SimpleNamespace(system_id=sysid, component_id=compid,
+                                      fields_json=json.dumps(f))
+
+    w = VehicleWatch(system=None)
+    w._direct = Direct()
+    heard = []
+    w.on_text(heard.append)
+    asyncio.run(w._watch_texts())
+    assert [(src, text) for _, _, src, text in w.texts] == [
+        ("companion", "FTC: motor 1 failed"), ("autopilot", long_text)]
+    assert heard == w.texts and w.texts[1][1] == 4
