@@ -67,6 +67,7 @@ def fly(extra: list[str], key: bytes | None, tmp: Path, same_core: bool = False)
 def start_plant(*extra: str, companion_port: int) -> subprocess.Popen:
     cmd = [HEXFTC, "plant", "--api-port", str(free_port()), "--gcs-port", str(free_port()),
            "--companion-bind", "127.0.0.1", "--companion-port", str(companion_port),
+           "--gcs-local-port", "0", "--api-local-port", "0",  # never a fixed derived port
            "--initial-altitude", "10", "-q", *extra]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = p.stdout.readline()

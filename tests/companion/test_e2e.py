@@ -16,12 +16,12 @@ import secrets
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from tests.conftest import free_udp_port
+from tests.link.test_e2e_mavsdk import Track
 
 pytestmark = pytest.mark.e2e
 
@@ -65,8 +65,12 @@ async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
         system = await mavsdk.first_autopilot(timeout_s=20.0)
         assert system is not None, "no autopilot heard"
         action, telemetry = ActionAsync(system), TelemetryAsync(system)
+        track = Track(system)  # LOCAL_POSITION_NED in simulation time
+        await track.start()
         await ParamAsync(system).set_param_int("SYS_FAILURE_EN", 1)
-        async with asyncio.timeout(40):
+        # bounds on waiting only (a loaded machine starts the companion slowly: numba's
+        # cache, the EKF's warm-up); what is judged below is in simulation time
+        async with asyncio.timeout(180):
             async for h in telemetry.subscribe_health():
                 if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
                     break
@@ -75,24 +79,16 @@ async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
         await action.set_takeoff_altitude(5.0)
         await action.arm()
         await action.takeoff()
-        alt = []
-
-        async def watch():
-            async for pos in telemetry.subscribe_position():
-                alt.append((time.monotonic(), pos.relative_altitude_m))
-
-        task = asyncio.create_task(watch())
-        async with asyncio.timeout(40):
-            while not alt or alt[-1][1] < 4.7:
-                await asyncio.sleep(0.1)
-        await asyncio.sleep(4.0)
-        result["alt_before"] = alt[-1][1]
+        await track.until(lambda t, p: -p[2] >= 4.7, 40.0, "take-off to 5 m")
+        await track.sleep_sim(4.0)
+        result["alt_before"] = float(-track.pos[2])
         await FailureAsync(system).inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
-        t_inj = time.monotonic()
-        await asyncio.sleep(8.0)
-        after = [a for t, a in alt if t > t_inj]
-        result["alt_min"], result["alt_max"] = min(after), max(after)
-        task.cancel()
+        t_inj = track.t
+        await track.sleep_sim(8.0)
+        after = [-p[2] for t, p in track.samples if t > t_inj]
+        result["alt_min"], result["alt_max"] = float(min(after)), float(max(after))
+        result["after_s"] = track.t - t_inj
+        await track.stop()
     finally:
         mavsdk.destroy()
 
@@ -113,13 +109,14 @@ def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):
         tmp_path / "companion.err")
     result: dict = {}
     try:
-        asyncio.run(asyncio.wait_for(_fly(api_port, comp_lines, result), timeout=150))
+        asyncio.run(asyncio.wait_for(_fly(api_port, comp_lines, result), timeout=600))
     finally:
         _stop(companion)
         _stop(plant)
         pf.close()
         cf.close()
-    # MAVSDK's view: kept hovering within a metre of where it was
+    # MAVSDK's view: kept hovering within a metre of where it was, 8 s of simulation on
+    assert result["after_s"] >= 8.0
     assert abs(result["alt_min"] - result["alt_before"]) < 1.0, result
     assert abs(result["alt_max"] - result["alt_before"]) < 1.0, result
     # the plant's truth: the fault, the override, the companion's statustext, no crash

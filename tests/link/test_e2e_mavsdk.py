@@ -75,8 +75,9 @@ class Track:
     def pos(self) -> np.ndarray:
         return self.samples[-1][1]
 
-    async def until(self, pred, sim_s: float, what: str, stall_wall_s: float = 20.0):
-        """Wait until pred(t, pos) holds; fail after sim_s of simulation time."""
+    async def until(self, pred, sim_s: float, what: str, stall_wall_s: float = 60.0):
+        """Wait until pred(t, pos) holds; fail after sim_s of simulation time (or when no
+        sample came for ``stall_wall_s`` of wall time: a bound on waiting, generous)."""
         t_end = self.t + sim_s
         while True:
             if self.samples and pred(self.t, self.pos):
