@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-fast compose-test lint bench analyze reproduce clean distclean
+.PHONY: run test test-fast compose-test lint bench analyze reproduce clean distclean mavproxy
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,13 @@ test-fast: $(STAMP)
 COMPOSE_TEST_ARGS ?=
 compose-test: $(STAMP)
 	$(BIN)/python -m pytest tests/stack -m docker --docker --timeout=3000 $(COMPOSE_TEST_ARGS)
+
+## make mavproxy: MAVProxy for tests/link/test_e2e_mavproxy.py without the GUI and map stack
+## its metadata pulls (opencv, vtk, matplotlib): the text console needs only pymavlink (a
+## dependency already) and pyserial. Seconds, not minutes; '.[gcs]' is the full install.
+MAVPROXY_REQ := MAVProxy>=1.8.75
+mavproxy: $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-deps '$(MAVPROXY_REQ)' 'pyserial>=3'
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
