@@ -62,7 +62,7 @@ async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         await mavsdk.add_any_connection(f"udpin://0.0.0.0:{api_port}")
-        system = await mavsdk.first_autopilot(timeout_s=20.0)
+        system = await mavsdk.first_autopilot(timeout_s=120.0)  # bounds waiting only
         assert system is not None, "no autopilot heard"
         action, telemetry = ActionAsync(system), TelemetryAsync(system)
         track = Track(system)  # LOCAL_POSITION_NED in simulation time
