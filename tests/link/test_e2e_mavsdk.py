@@ -143,11 +143,12 @@ async def flights(plant: PlantProcess) -> dict:
         assert await par.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(10.0)
         # this test streams offboard setpoints at 20 Hz of wall clock = 2.5 Hz of simulation
         # at 8x; a loaded machine (a busy neighbour on one core and other test processes)
-        # stalls the stream for up to a second of wall time: allow 10 s of simulation
-        # (1.25 s wall) between setpoints. A property of the client's machine, not of the
-        # plant, whose loss failsafe tests/plant/test_autopilot.py covers at the default 0.5 s
+        # stalls the stream: gaps of 0.4 s wall (3.4 s of simulation) are common there and
+        # 10 s of simulation once tripped the failsafe. Allow 30 s of simulation (3.75 s
+        # wall) between setpoints: a property of the client's machine, not of the plant,
+        # whose loss failsafe tests/plant/test_autopilot.py covers at the default 0.5 s
         # (PX4 SITL at a speed factor needs the same)
-        await par.set_param_float("COM_OF_LOSS_T", 10.0)
+        await par.set_param_float("COM_OF_LOSS_T", 30.0)
 
         # ---------------------------------------------------------------- take-off
         await act.arm()
