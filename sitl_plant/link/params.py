@@ -171,7 +171,7 @@ class ParamProtocol:
     def _refuse(self, msg, link, p: ParamInfo, why: str) -> None:
         self.send(link, self._error(msg, p.name, mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE))
         self.send(link, self.value_msg(p))
-        self.statustext(mavlink.MAV_SEVERITY_WARNING, why, link)  # chunked whole, never cut
+        self.statustext(mavlink.MAV_SEVERITY_WARNING, why, link)  # chunked whole (MAVLink 2 id/chunk_seq)
 
     def _error(self, msg, name: str, code: int):
         idx = self.by_name[name].index if name in self.by_name else -1
