@@ -148,7 +148,7 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
                      "--companion-timeout", "1.0", "--truth-log", str(tmp_path / "truth"))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
-    sock.settimeout(5.0)
+    sock.settimeout(30.0)  # bounds waiting only
     dest = ("127.0.0.1", p.companion_port)
     mav = new_codec(1, 191)
     dec = new_codec(250, 0)
@@ -181,14 +181,21 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
         acked = False
         n_override = 0
         active = []
-        t_end = time.monotonic() + 2.0
-        while time.monotonic() < t_end:
+        # 3 s of simulation (the plant's clock, in its IMU stamps), however long the machine
+        # takes; the wall-clock bound only stops a wait that would never end
+        t_end = time.monotonic() + 120.0
+        t_first_us = t_last_us = None
+        while time.monotonic() < t_end and (t_first_us is None
+                                            or t_last_us - t_first_us < 3_000_000):
             msgs = recv_msgs()
             for m in msgs:
                 if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_NAV_GUIDED_ENABLE:
                     assert m.result == M.MAV_RESULT_ACCEPTED
                     acked = True
             imu = [m for m in msgs if m.get_type() == "HIGHRES_IMU"]
+            if imu:
+                t_last_us = imu[-1].time_usec
+                t_first_us = t_last_us if t_first_us is None else t_first_us
             if imu and acked:
                 send(M.MAVLink_set_actuator_control_target_message(
                     imu[-1].time_usec, 0, 1, 1, [c_hover] * 6 + [0, 0]))

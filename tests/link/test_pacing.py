@@ -107,7 +107,7 @@ def test_lockstep_over_udp_waits_for_each_answer():
     try:
         t.start()
         comp.sock.setblocking(True)
-        comp.sock.settimeout(2.0)
+        comp.sock.settimeout(20.0)  # bounds waiting only
         withheld = False
         while len(seen) < 300:
             data, _ = comp.sock.recvfrom(65535)
@@ -123,7 +123,7 @@ def test_lockstep_over_udp_waits_for_each_answer():
                 comp.sock.settimeout(0.2)
                 with pytest.raises(TimeoutError):
                     comp.sock.recvfrom(65535)
-                comp.sock.settimeout(2.0)
+                comp.sock.settimeout(20.0)  # bounds waiting only
             comp.send(M.MAVLink_set_actuator_control_target_message(tick_us, 0, 1, 1, [0.0] * 8))
             if len(seen) % 50 == 0:
                 comp.send(hb)
