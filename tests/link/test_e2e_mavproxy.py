@@ -90,8 +90,8 @@ def test_plant_tlogs_read_cleanly_with_mavloss_mavflightmodes_mavlogdump(tmp_pat
 
 
 @pytest.mark.e2e
-@pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy not installed (pip install '.[gcs]' "
-                                             "installs MAVProxy 1.8.75)")
+@pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy not installed (make mavproxy: the "
+                                             "console alone, seconds; or pip install '.[gcs]')")
 @pytest.mark.skipif(TMUX is None, reason="tmux not installed (apt-get install tmux)")
 def test_mavproxy_session_under_tmux(tmp_path):
     wpl = tmp_path / "mission.txt"

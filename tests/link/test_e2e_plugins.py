@@ -134,6 +134,7 @@ def test_action_arm_takeoff_goto_land_disarm(plant):
         out["disarm_in_air"] = e.value.result.name
         await drone.track.sleep_sim(1.0)
         out["alt_after_refusal"] = float(-drone.track.pos[2])
+        out["texts_after_refusal"] = list(drone.track.texts)
         await land(drone)
         # arm on the ground and disarm again: MAVSDK sends param2 = NaN ("unset")
         await drone.action.arm()
@@ -143,8 +144,12 @@ def test_action_arm_takeoff_goto_land_disarm(plant):
         return out
 
     out = run(plant, body)
-    assert out["disarm_in_air"] in ("COMMAND_DENIED", "TEMPORARILY_REJECTED",
-                                    "COMMAND_DENIED_NOT_LANDED")
+    # refused by the plant (DENIED, saying why), or by MAVSDK itself, which reads the landed
+    # state the plant reports (EXTENDED_SYS_STATE: in air) and does not send the command
+    if out["disarm_in_air"] == "COMMAND_DENIED":
+        assert any("disarm needs force" in t for t in out["texts_after_refusal"]), out
+    else:
+        assert out["disarm_in_air"] == "COMMAND_DENIED_NOT_LANDED", out["disarm_in_air"]
     assert out["alt_after_refusal"] > 5.0
     assert out["armed_after_disarm"] is False
 
@@ -360,5 +365,5 @@ def test_failure_injection_and_repair(plant):
 
     out = run(plant, body)
     assert out["alt_partial"] > 4.5  # a 50 % motor is flown through
-    assert out["refused"] in ("UNSUPPORTED", "DENIED")
+    assert out["refused"] == "UNSUPPORTED"  # a GPS failure: not a unit the plant injects
     assert any("Failure injected: motor 2 partial" in t for t in out["texts"])
