@@ -408,7 +408,11 @@ def score(flight: Flight, o: RunOptions):
         mission = {}
     extra["mission_outcome"] = mission.get("outcome")
     extra["mission_reason"] = mission.get("reason")
-    tl = mission.get("timeline_s") or {}
+    # mission.json writes a time it does not have (NaN) as null: read it back as NaN, and a
+    # phase never reached as absent
+    tl = {k: (math.nan if v is None else v) for k, v in (mission.get("timeline_s") or {}).items()}
+    if not math.isfinite(tl.get("circle_start_s", math.nan)):
+        tl.pop("circle_start_s", None)
     track, skipped = read_truth(d)
     events, bad = read_events(d)
     extra["truth_rows_skipped"] = skipped

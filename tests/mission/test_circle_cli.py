@@ -66,3 +66,26 @@ def test_force_turns_the_bound_into_a_warning():
     assert len(o.warnings) == 1 and "--force" in o.warnings[0]
     with pytest.raises(ConfigError):
         validate(CircleOptions(start_offset_m=-9.5))
+
+
+def test_mission_json_is_strict_json_without_nan(tmp_path):
+    """A time or score the flight does not have is null in mission.json, never a bare NaN."""
+    import json
+    from types import SimpleNamespace
+
+    from mission.circle import MissionResult, write_mission_report
+
+    r = MissionResult(outcome="aborted", reason="no telemetry",
+                      timeline={"connect_s": math.nan, "takeoff_s": 1.5},
+                      companion={"detection_s": math.inf})
+    doc = write_mission_report(tmp_path, validate(CircleOptions()),
+                               SimpleNamespace(result=r, watch=None), wall_s=math.nan)
+    text = (tmp_path / "mission.json").read_text()
+
+    def no_constants(name):
+        raise AssertionError(f"mission.json holds {name}")
+
+    back = json.loads(text, parse_constant=no_constants)
+    assert back["timeline_s"] == {"connect_s": None, "takeoff_s": 1.5}
+    assert back["companion"]["detection_s"] is None and back["wall_s"] is None
+    assert back["outcome"] == doc["outcome"] == "aborted"
