@@ -163,8 +163,19 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
         sock.sendto(out, dest)
 
     def recv_msgs():
-        data = sock.recv(65535)
-        frames = split_frames(data)
+        """Everything the plant has sent since the last call, oldest first: a client that
+        fell behind answers the newest tick only (as a real companion would), so a loaded
+        machine delays its answers but never lets them lag further and further behind."""
+        data = [sock.recv(65535)]
+        sock.setblocking(False)
+        try:
+            while True:
+                data.append(sock.recv(65535))
+        except BlockingIOError:
+            pass
+        finally:
+            sock.settimeout(30.0)
+        frames = [f for d in data for f in split_frames(d)]
         assert all(f.signed for f in frames)
         return [dec.decode(bytearray(f.buf)) for f in frames]
 
@@ -203,7 +214,7 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
             aos = [m for m in msgs if m.get_type() == "ACTUATOR_OUTPUT_STATUS"]
             if aos and n_override > 20:
                 active.append(aos[-1].active)
-        assert acked and n_override > 100
+        assert acked and n_override > 40
         # the motors followed the override (all six driven by it) on nearly every tick
         assert active.count(0b111111) >= 0.9 * len(active), active
         time.sleep(2.5)  # silence: 5 s of simulation at 2x, COM_OVR_LOSS_T (1 s) passes
