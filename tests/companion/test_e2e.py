@@ -116,7 +116,7 @@ def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):
         pf.close()
         cf.close()
     # MAVSDK's view: kept hovering within a metre of where it was, 8 s of simulation on
-    assert result["after_s"] >= 8.0
+    assert result["after_s"] >= 8.0 - 1e-6
     assert abs(result["alt_min"] - result["alt_before"]) < 1.0, result
     assert abs(result["alt_max"] - result["alt_before"]) < 1.0, result
     # the plant's truth: the fault, the override, the companion's statustext, no crash

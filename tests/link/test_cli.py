@@ -141,11 +141,12 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
     k = tmp_path / "k.key"
     k.write_text(KEY_HEX)
     key = bytes.fromhex(KEY_HEX)
-    # 1 s of simulation (0.5 s wall at 2x) of override loss tolerance, not the default 0.1 s:
+    # 3 s of simulation (1.5 s wall at 2x) of override loss tolerance, not the default 0.1 s:
     # this client is Python in the test process, and a loaded machine (a busy neighbour on
-    # one core) stalls it past 0.15 s; the plant's own timeout is tested in process
+    # one core, other sessions' tests) stalls it past 0.5 s; the plant's own timeout is
+    # tested in process
     p = PlantProcess("--signing-key", str(k), "--initial-altitude", "8", "--speed-factor", "2",
-                     "--companion-timeout", "1.0", "--truth-log", str(tmp_path / "truth"))
+                     "--companion-timeout", "3.0", "--truth-log", str(tmp_path / "truth"))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(30.0)  # bounds waiting only
@@ -217,7 +218,11 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
         assert acked and n_override > 40
         # the motors followed the override (all six driven by it) on nearly every tick
         assert active.count(0b111111) >= 0.9 * len(active), active
-        time.sleep(2.5)  # silence: 5 s of simulation at 2x, COM_OVR_LOSS_T (1 s) passes
+        # silence for 6 s of simulation: COM_OVR_LOSS_T (3 s) passes
+        t_quiet_us = t_last_us
+        while time.monotonic() < t_end and t_last_us - t_quiet_us < 6_000_000:
+            imu = [m for m in recv_msgs() if m.get_type() == "HIGHRES_IMU"]
+            t_last_us = imu[-1].time_usec if imu else t_last_us
         status, err = p.stop()
     finally:
         sock.close()
