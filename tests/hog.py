@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -44,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--core {args.core}: this machine has CPUs 0..{(os.cpu_count() or 1) - 1}")
     if not args.max_s > 0:
         ap.error("--max-s must be > 0")
+    # SIGTERM (kill PID) ends this process through the finally below, spinner included
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     hog = mp.get_context("spawn").Process(target=spin, args=(args.core, args.max_s),
                                           daemon=True)
     hog.start()
