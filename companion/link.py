@@ -45,6 +45,7 @@ from hexcore.px4 import (
     PLANT_SYSID,
     px4_mode_from_custom,
 )
+from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
 from hexcore.wire.ftc_status import CLASS_CODES, NAV_CODES, STATE_CODES, STRATEGY_CODES
@@ -177,6 +178,7 @@ class CompanionLink:
         self.enc = make_encoder(SYSID, COMPID)
         self.signer = Signer(signing_key) if signing_key is not None else None
         self.reject_watch = RejectionWatch("plant")
+        self._statustext_chunker = StatusTextChunker()
         self.frames = FrameDecoder(af.n_rotors)
         self.counters: Counter = Counter()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -253,7 +255,7 @@ class CompanionLink:
                 out.append(self._command(M.MAV_CMD_DO_SET_MODE,
                                          float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 4.0, 3.0))
         for sev, text in self.loop.pop_statustexts():
-            out.append(M.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0))
+            out += self._statustext_msgs(sev, text)
         if self.loop.status_due(frame.time_us):
             out += status_messages(self.loop.status, frame.time_us,
                                    self.loop.counters.get("reengagements", 0))
@@ -345,7 +347,13 @@ class CompanionLink:
         self.counters["signing_warnings" if sev == M.MAV_SEVERITY_WARNING else
                       "signing_recovered"] += 1
         print(f"hexftc companion: {text}", file=sys.stderr, flush=True)
-        self._send([M.MAVLink_statustext_message(sev, f"companion: {text}".encode()[:50], 0, 0)])
+        self._send(self._statustext_msgs(sev, f"companion: {text}"))
+
+    def _statustext_msgs(self, severity: int, text: str) -> list:
+        """One text as STATUSTEXT messages: chunks sharing an id when longer than 50 bytes
+        (:mod:`hexcore.statustext`, the contract the plant's texts follow too)."""
+        return [M.MAVLink_statustext_message(severity, c, sid, i)
+                for c, sid, i in self._statustext_chunker.fields(text)]
 
     def poll(self, timeout_s: float = 0.02) -> None:
         now = self.clock()
@@ -379,8 +387,8 @@ class CompanionLink:
             self.loop.on_link_timeout()
             self.log("hexftc companion: no sensor frames for "
                      f"{self.loop.cfg.link_loss_s * 1000:.0f} ms: link lost, override stopped")
-            self._send([M.MAVLink_statustext_message(sev, t.encode()[:50], 0, 0)
-                        for sev, t in self.loop.pop_statustexts()])
+            self._send([m for sev, t in self.loop.pop_statustexts()
+                        for m in self._statustext_msgs(sev, t)])
 
     def run(self, duration_s: float | None = None) -> None:
         t0 = self.clock()

@@ -33,6 +33,7 @@ import numpy as np
 from hexcore.errors import SimulationError
 from hexcore.frames import euler_from_quat
 from hexcore.mavframe import split_frames
+from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire.engagement import NAME as _OVR_NAME
 from hexcore.wire.engagement import encode_since
 from hexcore.wire.signing import RejectionWatch
@@ -201,7 +202,7 @@ class PlantServer:
         self.latencies_s: list[float] = []
         self._last_report_us = 0
         self._reported_rejects: Counter = Counter()
-        self._statustext_id = 0
+        self._statustext_chunker = StatusTextChunker()
         self._warned: dict[tuple[str, str], int] = {}
         self._cpu0 = time.process_time()
         self.ticks = 0
@@ -898,23 +899,15 @@ class PlantServer:
         self._statustext(severity, text, links)
 
     def _statustext(self, severity: int, text: str, links) -> None:
-        """STATUSTEXT, split into chunks of at most 50 bytes with a shared id when longer.
-
-        Chunks end at a space where there is one (a reader that shows chunks as separate
-        lines never sees a word cut in two), otherwise at a UTF-8 character boundary."""
-        chunks = _chunks(text)
-        if len(chunks) > 1:
-            self._statustext_id = (self._statustext_id % 0xFFFF) + 1
-            sid = self._statustext_id
-        else:
-            sid = 0
+        """STATUSTEXT, in MAVLink 2 chunks with a shared id when longer than 50 bytes
+        (:mod:`hexcore.statustext`: full chunks, the last one shorter, as receivers expect)."""
+        msgs = [M.MAVLink_statustext_message(severity, c, sid, i)
+                for c, sid, i in self._statustext_chunker.fields(text)]
         for link in links:
             if link is self.companion and link.peer is None:
                 continue
-            for i, c in enumerate(chunks):
-                link.queue_msg(M.MAVLink_statustext_message(severity, c, sid, i))
-            if sid and len(chunks[-1]) == 50:
-                link.queue_msg(M.MAVLink_statustext_message(severity, b"", sid, len(chunks)))
+            for msg in msgs:
+                link.queue_msg(msg)
 
     def rejections(self) -> dict[str, dict[str, int]]:
         out = {}
@@ -986,25 +979,6 @@ def _vehicle_item(it: WireItem):
         param3=f(it.param3), param4=float(it.param4), x=it.lat_deg if positional else 0.0,
         y=it.lon_deg if positional else 0.0, z=f(it.z), autocontinue=bool(it.autocontinue),
         current=bool(it.current))
-
-
-def _chunks(text: str, size: int = 50) -> list[bytes]:
-    raw = text.encode("utf-8", "replace")
-    out = []
-    while len(raw) > size:
-        cut = raw.rfind(b" ", 0, size + 1)
-        if cut <= 0:
-            cut = size
-            while cut > 0 and (raw[cut] & 0xC0) == 0x80:  # not inside a UTF-8 character
-                cut -= 1
-            cut = cut or size
-            out.append(raw[:cut])
-            raw = raw[cut:]
-        else:
-            out.append(raw[:cut + 1])  # the space ends the chunk: joined text is unchanged
-            raw = raw[cut + 1:]
-    out.append(raw)
-    return out
 
 
 def _geofence(items: list[WireItem], proj) -> Geofence:

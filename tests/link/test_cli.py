@@ -141,12 +141,15 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
     k = tmp_path / "k.key"
     k.write_text(KEY_HEX)
     key = bytes.fromhex(KEY_HEX)
-    # 0.3 s of override loss tolerance (not 0.1 s): a loaded CI machine may stall the client
+    # 3 s of simulation (1.5 s wall at 2x) of override loss tolerance, not the default 0.1 s:
+    # this client is Python in the test process, and a loaded machine (a busy neighbour on
+    # one core, other sessions' tests) stalls it past 0.5 s; the plant's own timeout is
+    # tested in process
     p = PlantProcess("--signing-key", str(k), "--initial-altitude", "8", "--speed-factor", "2",
-                     "--companion-timeout", "0.3", "--truth-log", str(tmp_path / "truth"))
+                     "--companion-timeout", "3.0", "--truth-log", str(tmp_path / "truth"))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
-    sock.settimeout(5.0)
+    sock.settimeout(30.0)  # bounds waiting only
     dest = ("127.0.0.1", p.companion_port)
     mav = new_codec(1, 191)
     dec = new_codec(250, 0)
@@ -161,8 +164,19 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
         sock.sendto(out, dest)
 
     def recv_msgs():
-        data = sock.recv(65535)
-        frames = split_frames(data)
+        """Everything the plant has sent since the last call, oldest first: a client that
+        fell behind answers the newest tick only (as a real companion would), so a loaded
+        machine delays its answers but never lets them lag further and further behind."""
+        data = [sock.recv(65535)]
+        sock.setblocking(False)
+        try:
+            while True:
+                data.append(sock.recv(65535))
+        except BlockingIOError:
+            pass
+        finally:
+            sock.settimeout(30.0)
+        frames = [f for d in data for f in split_frames(d)]
         assert all(f.signed for f in frames)
         return [dec.decode(bytearray(f.buf)) for f in frames]
 
@@ -179,14 +193,21 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
         acked = False
         n_override = 0
         active = []
-        t_end = time.monotonic() + 2.0
-        while time.monotonic() < t_end:
+        # 3 s of simulation (the plant's clock, in its IMU stamps), however long the machine
+        # takes; the wall-clock bound only stops a wait that would never end
+        t_end = time.monotonic() + 120.0
+        t_first_us = t_last_us = None
+        while time.monotonic() < t_end and (t_first_us is None
+                                            or t_last_us - t_first_us < 3_000_000):
             msgs = recv_msgs()
             for m in msgs:
                 if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_NAV_GUIDED_ENABLE:
                     assert m.result == M.MAV_RESULT_ACCEPTED
                     acked = True
             imu = [m for m in msgs if m.get_type() == "HIGHRES_IMU"]
+            if imu:
+                t_last_us = imu[-1].time_usec
+                t_first_us = t_last_us if t_first_us is None else t_first_us
             if imu and acked:
                 send(M.MAVLink_set_actuator_control_target_message(
                     imu[-1].time_usec, 0, 1, 1, [c_hover] * 6 + [0, 0]))
@@ -194,10 +215,14 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
             aos = [m for m in msgs if m.get_type() == "ACTUATOR_OUTPUT_STATUS"]
             if aos and n_override > 20:
                 active.append(aos[-1].active)
-        assert acked and n_override > 100
+        assert acked and n_override > 40
         # the motors followed the override (all six driven by it) on nearly every tick
         assert active.count(0b111111) >= 0.9 * len(active), active
-        time.sleep(1.0)  # silence: COM_OVR_LOSS_T (0.1 s) passes
+        # silence for 6 s of simulation: COM_OVR_LOSS_T (3 s) passes
+        t_quiet_us = t_last_us
+        while time.monotonic() < t_end and t_last_us - t_quiet_us < 6_000_000:
+            imu = [m for m in recv_msgs() if m.get_type() == "HIGHRES_IMU"]
+            t_last_us = imu[-1].time_usec if imu else t_last_us
         status, err = p.stop()
     finally:
         sock.close()

@@ -13,6 +13,7 @@ from companion.link import CompanionLink
 from companion.loop import CompanionConfig, CompanionLoop
 from hexcore.errors import ConfigError
 from hexcore.mavframe import sign_frame, split_frames
+from hexcore.statustext import Assembler
 from hexcore.wire import signing as ws
 from sitl_plant.link import signing as plant_signing
 from sitl_plant.link.mav import mavlink as M
@@ -126,7 +127,9 @@ def test_companion_warns_when_the_plants_frames_are_rejected_for_a_second(hexa, 
         assert "plant frames rejected" in err and "bad_signature" in err
         assert err.count("rejected") == 1
         st = [m for msgs in sent for m in msgs if m.get_type() == "STATUSTEXT"]
-        assert len(st) == 1 and "rejected" in str(st[0].text)
+        asm = Assembler()  # one text, in MAVLink 2 chunks sharing an id (it exceeds 50 bytes)
+        joined = [t for m in st for t in asm.add(1, m.severity, m.text, m.id, m.chunk_seq)]
+        assert len(joined) == 1 and "plant frames rejected" in joined[0][1], joined
     finally:
         lk.close()
 
