@@ -36,6 +36,9 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                         help="also write the converged line to PATH (container health checks)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="exit after S seconds of wall time (default: run until stopped)")
+    from hexcore.realtime import add_priority_argument
+
+    add_priority_argument(parser)
 
 
 def parse_land_on_gps_loss(text):
@@ -99,8 +102,9 @@ def run(name: str, args: argparse.Namespace) -> int:
           f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
           f"on failure {args.on_failure}, "
           f"land on GPS loss {'off' if land is None else f'after {land:g} s'}", flush=True)
-    from hexcore.realtime import settle
+    from hexcore.realtime import raise_priority, settle
 
+    print(f"hexftc companion: {raise_priority(args.priority)}", flush=True)
     settle()  # a full garbage collection of the set-up's objects took 0.1-0.5 s mid-flight
     try:
         link.run(args.duration)

@@ -8,13 +8,32 @@ seconds of a 250 Hz loop. A companion stopped that long misses ``COM_OVR_LOSS_T`
 and the plant takes the motors back (issue 10). :func:`settle` runs one collection and
 freezes what survives (``gc.freeze``, as the Python docs advise for long-running servers),
 so later collections only look at objects made since.
+
+:func:`raise_priority` asks the kernel to run the process ahead of ordinary work, as PX4's
+POSIX build does (its tasks are spawned ``SCHED_FIFO``; where that is not permitted it
+carries on with the default scheduler). On a busy 2-core machine a plant or companion at
+the default priority waits behind every other runnable process: the companion's answers
+then reach the plant tens to hundreds of milliseconds late, and a vehicle flying on five
+motors does not survive that delay in its inner loop (issue 10's stress flights).
 """
 
 from __future__ import annotations
 
 import gc
+import os
 
-__all__ = ["settle"]
+__all__ = ["settle", "raise_priority", "add_priority_argument", "PRIORITY_MODES", "HIGH_NICE", "RT_PRIORITY"]
+
+#: ``--priority`` choices: ``auto`` (= ``high``), ``realtime`` (SCHED_FIFO), ``high`` (nice
+#: :data:`HIGH_NICE`), ``normal`` (leave the scheduler alone)
+PRIORITY_MODES = ("auto", "realtime", "high", "normal")
+#: nice value of ``high``: a weight ~9x that of a nice-0 process, so the loop runs whenever it
+#: is ready, yet it can never starve the machine (the scheduler stays fair, only weighted)
+HIGH_NICE = -10
+#: SCHED_FIFO priority of ``realtime``: low among real-time priorities (kernel threads that
+#: must preempt it sit at 50 and above). Opt-in only: a FIFO process that cannot keep up (a
+#: plant asked for a speed factor the machine cannot give) never yields its core
+RT_PRIORITY = 10
 
 
 def settle() -> int:
@@ -24,3 +43,47 @@ def settle() -> int:
     gc.collect()
     gc.freeze()
     return gc.get_freeze_count()
+
+
+def raise_priority(mode: str = "auto", *, paced: bool = True) -> str:
+    """Raise this process's scheduling priority; returns what it got, in words for the
+    start-up line (e.g. ``"priority high (nice -10)"``).
+
+    ``auto`` is ``high`` for a process with a wall-clock deadline (``paced``) and ``normal``
+    for one that runs as fast as it can (a plant at ``--speed-factor 0``): raised, that one
+    would only take the CPU from everything else, the MAVSDK client included.
+
+    Never raises for lack of permission (no root, no ``CAP_SYS_NICE``, a container): it then
+    falls back (``realtime`` → ``high`` → ``normal``) and says why. Threads started later
+    inherit the setting."""
+    if mode not in PRIORITY_MODES:
+        raise ValueError(f"priority must be one of {', '.join(PRIORITY_MODES)} (got {mode!r})")
+    if mode == "normal" or (mode == "auto" and not paced):
+        return "priority normal (not changed" + (", unpaced)" if mode == "auto" else ")")
+    notes = []
+    if mode == "realtime":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+            return f"priority realtime (SCHED_FIFO {RT_PRIORITY})"
+        except (OSError, AttributeError) as e:
+            notes.append(f"SCHED_FIFO refused: {getattr(e, 'strerror', None) or e}")
+    try:
+        current = os.getpriority(os.PRIO_PROCESS, 0)
+        if current > HIGH_NICE:
+            os.setpriority(os.PRIO_PROCESS, 0, HIGH_NICE)
+        got = f"priority high (nice {min(current, HIGH_NICE)})"
+    except (OSError, AttributeError) as e:
+        notes.append(f"nice {HIGH_NICE} refused: {getattr(e, 'strerror', None) or e}")
+        got = "priority normal"
+    return got + (f"; {'; '.join(notes)}" if notes else "")
+
+
+def add_priority_argument(parser) -> None:
+    """The ``--priority`` option of the plant and the companion (one spelling for both)."""
+    parser.add_argument(
+        "--priority", default="auto", choices=PRIORITY_MODES,
+        help=f"scheduling priority of this process (default auto: high = nice {HIGH_NICE} "
+             "while paced to the wall clock, normal when unpaced; "
+             f"realtime: SCHED_FIFO {RT_PRIORITY}, as PX4 runs its tasks, for a machine that "
+             "can keep up; normal: unchanged). Without the permission (root or CAP_SYS_NICE) "
+             "it falls back and says so")

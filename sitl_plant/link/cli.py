@@ -77,6 +77,9 @@ def configure(name: str, parser) -> None:
                     help="wall seconds to wait for a lockstep answer before going on (0.5)")
     tm.add_argument("--duration", default=None, metavar="S",
                     help="stop after S seconds of simulation time (default: run until stopped)")
+    from hexcore.realtime import add_priority_argument
+
+    add_priority_argument(tm)
     lg = parser.add_argument_group("logs")
     lg.add_argument("--tlog", default=None, metavar="PATH",
                     help="write every MAVLink frame to one .tlog per link (signatures "
@@ -353,8 +356,10 @@ def run(name: str, args) -> int:
         print(line, flush=True)
         if args.ready_file:
             _write_ready_file(args.ready_file, line)
-        from hexcore.realtime import settle
+        from hexcore.realtime import raise_priority, settle
 
+        print(f"hexftc plant: {raise_priority(args.priority, paced=cfg.speed_factor > 0)}",
+              flush=True)
         settle()  # no full garbage collection of the set-up's objects mid-flight
         summary = server.run()
         _print_summary(summary, cfg)
