@@ -95,8 +95,8 @@ def configure(name: str, parser) -> None:
 
 
 # --------------------------------------------------------------------------- parsing
-def _port(text, what: str) -> int:
-    return int(parse_number(text, what, 0, 65535, integer=True))
+def _port(text, what: str, lo: int = 0) -> int:
+    return int(parse_number(text, what, lo, 65535, integer=True))
 
 
 #: PX4 SITL binds each link to a fixed local port (ROMFS init.d-posix/px4-rc.mavlink): the GCS
@@ -301,8 +301,10 @@ def build(args):
     # no key and no --no-signing: no companion link at all (never accept unsigned overrides
     # by default); the ready line says how to turn it on
     companion = key is not None or bool(args.no_signing)
-    gcs_port = _port(args.gcs_port, "--gcs-port")
-    api_port = _port(args.api_port, "--api-port")
+    # the ground links' peer ports are destinations: port 0 cannot be sent to (the kernel
+    # refuses every datagram); 0 = "any" exists only for the local ports
+    gcs_port = _port(args.gcs_port, "--gcs-port", 1)
+    api_port = _port(args.api_port, "--api-port", 1)
     gcs_peer = try_resolve(args.gcs_host, gcs_port)
     api_peer = try_resolve(args.api_host, api_port)
     gcs_local = local_port(args.gcs_local_port, gcs_port, "gcs")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import errno
 import socket
+import sys
 import threading
 import time
 from collections import Counter
@@ -218,10 +219,18 @@ class UdpLink:
             self.counters["tx_refused"] += 1
             return 0
         except OSError as e:
-            if e.errno in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM, errno.ENOBUFS):
-                self.counters["tx_error"] += 1
-                return 0
-            raise
+            # unreachable network, a firewall, a full buffer, or any other refusal of this
+            # datagram: counted (and the first of each kind said on stderr), never the end of
+            # the plant; the link keeps sending as PX4's UDP links do
+            self.counters["tx_error"] += 1
+            if e.errno not in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM,
+                               errno.ENOBUFS):
+                key = f"tx_error_{errno.errorcode.get(e.errno, e.errno)}"
+                if not self.counters[key]:
+                    print(f"hexftc plant: {self.name} link: cannot send to {self.peer}: "
+                          f"{e.strerror or e} (counted as {key})", file=sys.stderr, flush=True)
+                self.counters[key] += 1
+            return 0
         self.counters["tx_datagrams"] += 1
         return 1
 

@@ -253,3 +253,11 @@ def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
     # every tick after the client's first heartbeat waited for, and got, its answer
     assert s["lockstep"]["answered"] >= 495 and answers >= 495
     assert s["lockstep"].get("answer_timeouts", 0) == 0 and not s["rejected"]
+
+
+@pytest.mark.parametrize("opt", ["--api-port", "--gcs-port"])
+def test_a_ground_peer_port_of_0_is_a_user_error(opt):
+    # port 0 is "any" for a local port, but nothing can be sent to it: the kernel refuses
+    # every datagram (EINVAL), which once ended the plant with a traceback at its first tick
+    r = run_plant("--no-signing", opt, "0", "--duration", "0.1", *ANY_LOCAL_PORTS)
+    assert r.returncode == 2 and opt in r.stderr and "Traceback" not in r.stderr

@@ -74,3 +74,16 @@ def test_a_look_up_that_hangs_does_not_block_flush(monkeypatch):
         release.set()
         _settle(link)
         link.close()
+
+
+def test_a_refused_send_is_counted_and_said_once_never_raised(capsys):
+    link = UdpLink("gcs", ("127.0.0.1", 0), ("127.0.0.1", 0))  # port 0: EINVAL on every send
+    try:
+        for _ in range(3):
+            link.queue_frame(FRAME)
+            assert link.flush() == 0
+        assert link.counters["tx_error"] == 3 and link.counters["tx_error_EINVAL"] == 3
+        err = capsys.readouterr().err
+        assert err.count("cannot send to") == 1 and "tx_error_EINVAL" in err
+    finally:
+        link.close()
