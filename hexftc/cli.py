@@ -18,9 +18,9 @@ from hexftc import __version__
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "analyze": ("hexcore.cli", "operating points and classes of every 1- and 2-motor failure set"),
-    "gains": ("hexcore.cli", "state-feedback gains (pole placement or LQR) for a failure set"),
-    "reproduce": ("hexcore.cli", "reproduce a seed paper's examples and plots (seed000)"),
+    "analyze": ("hexftc.corecli", "operating points and classes of every 1- and 2-motor failure set"),
+    "gains": ("hexftc.corecli", "state-feedback gains (pole placement or LQR) for a failure set"),
+    "reproduce": ("hexftc.corecli", "reproduce a seed paper's examples and plots (seed000)"),
     "sim": ("sitl_plant.simcli", "headless in-process simulation with a JSON summary"),
     "plant": ("sitl_plant.link.cli", "the SITL vehicle: physics + autopilot speaking MAVLink over UDP"),
     "companion": ("companion.cli", "the companion computer: EKF, failure detection, reconfiguration"),

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from hexcore.gains import place_seed000
-from hexcore.seed000 import PSI0_RAD, Actuator, reproduce, simulate, write_outputs
 from hexcore.trim import theorem3
+from hexftc.seed000 import PSI0_RAD, Actuator, reproduce, simulate, write_outputs
 
 
 def _setup(af):

@@ -1,6 +1,7 @@
 """``hexftc analyze``, ``hexftc gains`` and ``hexftc reproduce``: the reconfiguration core's CLI.
 
-Each subcommand is ``configure(name, parser)`` + ``run(name, args) -> int`` (see
+It lives in ``hexftc`` because it prints and writes files; the maths it drives is ``hexcore``'s
+(pure: no I/O). Each subcommand is ``configure(name, parser)`` + ``run(name, args) -> int`` (see
 docs/ARCHITECTURE.md "The CLI"). Values a user can get wrong are parsed here, not by argparse,
 so that every mistake is one line naming what is wrong and exit status 2
 (:class:`hexcore.errors.ConfigError` / :class:`~hexcore.errors.AirframeError`, printed by
@@ -124,13 +125,13 @@ def configure(name: str, parser) -> None:
                             help="output directory for PNGs and summary.json "
                                  "(default runs/seed000)")
     else:  # pragma: no cover - hexftc.cli only routes the three names above
-        raise ValueError(f"hexcore.cli does not provide {name!r}")
+        raise ValueError(f"hexftc.corecli does not provide {name!r}")
 
 
 def run(name: str, args) -> int:
     handlers = {"analyze": _run_analyze, "gains": _run_gains, "reproduce": _run_reproduce}
     if name not in handlers:  # pragma: no cover
-        raise ValueError(f"hexcore.cli does not provide {name!r}")
+        raise ValueError(f"hexftc.corecli does not provide {name!r}")
     try:
         return handlers[name](args)
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early: not an error
@@ -411,7 +412,7 @@ def _run_reproduce(args) -> int:
     if af.n_rotors != 6:
         raise ConfigError(f"seed 000's examples are for a hexarotor; {af.name!r} has "
                           f"{af.n_rotors} rotors")
-    from hexcore.seed000 import reproduce, write_outputs
+    from hexftc.seed000 import reproduce, write_outputs
 
     make_output_dir(args.out, "--out")  # now, not after the minutes of simulation
     print("hexftc reproduce seed000: simulating examples (a)-(c), ideal actuator and real "
