@@ -7,6 +7,7 @@ import os
 import signal
 import sys
 
+from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, check_output_file
 
 
@@ -14,8 +15,7 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", default="udpout:127.0.0.1:14560",
                         help="plant companion link: udpout:HOST:PORT (default %(default)s) "
                              "or udpin:HOST:PORT")
-    parser.add_argument("--airframe", default=None,
-                        help="airframe file or built-in name (default hex-seed000)")
+    add_airframe_argument(parser)
     g = parser.add_mutually_exclusive_group()
     g.add_argument("--signing-key", metavar="PATH",
                    help="file with the link's 32-byte MAVLink 2 signing key as 64 hex characters")

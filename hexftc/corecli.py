@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, make_output_dir, parse_number
 from hexcore.jsonout import dumps
 
@@ -77,8 +78,7 @@ def _rpm_list(a):
 
 # --------------------------------------------------------------------------- configure
 def configure(name: str, parser) -> None:
-    parser.add_argument("--airframe", metavar="PATH",
-                        help="airframe TOML file or built-in name (default hex-seed000)")
+    add_airframe_argument(parser)
     if name == "analyze":
         parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
         parser.add_argument("--omega-min", metavar="RPM",

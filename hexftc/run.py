@@ -70,7 +70,8 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                    help="home this far outside the circle (default 0)")
     m.add_argument("--force", action="store_true", help="fly a circle that breaks the speed bound")
     p = parser.add_argument_group("plant and run")
-    p.add_argument("--airframe", default="hex-seed000", help="airframe (default hex-seed000)")
+    from hexcore.cliargs import add_airframe_argument  # the one --airframe
+    add_airframe_argument(p)
     p.add_argument("--seed", type=int, default=0, help="plant random seed (default 0)")
     p.add_argument("--wind", default=None, metavar="SPEC", help="wind, as hexftc plant --wind")
     p.add_argument("--speed-factor", type=float, default=4.0,

@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from hexcore.airframe import CONTROL_RATE_HZ
+from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, make_output_dir
 from hexcore.jsonout import dumps
 
@@ -844,7 +845,7 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                         help="plant speed factors, drawn in equal shares (default 1,2)")
     parser.add_argument("--altitude", default="3,20", metavar="LO,HI",
                         help="take-off altitude range, m (default 3,20)")
-    parser.add_argument("--airframe", default="hex-seed000", help="airframe (default hex-seed000)")
+    add_airframe_argument(parser)
     parser.add_argument("--lockstep", action="store_true",
                         help="run the plant in lockstep with the companion (default: real time)")
     parser.add_argument("--flight-timeout", type=float, default=400.0, metavar="S",

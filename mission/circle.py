@@ -227,8 +227,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--laps", type=float, default=1.0, help="laps of the circle (default 1)")
     parser.add_argument("--start-offset", type=float, default=0.0, metavar="M",
                         help="place home this far outside the circle (default 0: on it)")
-    parser.add_argument("--airframe", default="hex-seed000",
-                        help="airframe name or file, for checking motor numbers (default hex-seed000)")
+    from hexcore.cliargs import add_airframe_argument  # the one --airframe
+    add_airframe_argument(parser, help="airframe, for checking motor numbers")
     parser.add_argument("--report", default=None, metavar="DIR",
                         help="write mission.json and the telemetry (CSV) to DIR")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",

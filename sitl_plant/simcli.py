@@ -57,7 +57,8 @@ def configure(name: str, parser) -> None:
                         help="nominal mixer: bounded allocation with desaturation (default) or "
                              "pseudo-inverse with clipping")
     parser.add_argument("--no-noise", action="store_true", help="sensors and estimate without noise")
-    parser.add_argument("--airframe", default=None, help="built-in airframe name or TOML path")
+    from hexcore.cliargs import add_airframe_argument  # the one --airframe
+    add_airframe_argument(parser)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--truth-log", default=None, metavar="DIR",
                         help="write DIR/truth.csv and DIR/events.jsonl")

@@ -15,6 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
+from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, parse_number
 
 __all__ = ["configure", "run"]
@@ -88,7 +89,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
                    help="campaign file (docs/campaign.md); without it the flags below and the "
                         "defaults make the campaign")
     g = p.add_argument_group("grid (override the file's keys)")
-    g.add_argument("--airframe", metavar="NAME[,NAME]", help="airframes: built-in names or TOML files")
+    add_airframe_argument(g, multiple=True)
     g.add_argument("--strategies", metavar="S[,S]",
                    help="auto, yaw-relaxed, yaw-held, paper (companion); none (no companion, "
                         "desaturating mixer), plain (no companion, MC_MIXER_MODE 1)")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import signal
 import sys
 
+from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, check_output_file, parse_number
 from hexcore.jsonout import dumps
 
@@ -27,8 +28,7 @@ def configure(name: str, parser) -> None:
         "The SITL vehicle: truth physics, sensors and a PX4-like autopilot, speaking MAVLink "
         "on a GCS, an API (MAVSDK) and a signed companion link.")
     g = parser.add_argument_group("vehicle")
-    g.add_argument("--airframe", default=None, metavar="PATH",
-                   help="airframe TOML file or built-in name (default hex-seed000)")
+    add_airframe_argument(g)
     g.add_argument("--seed", default="0", metavar="N", help="random seed (default 0)")
     g.add_argument("--home", default=None, metavar="LAT,LON,ALT",
                    help="home position, degrees and metres AMSL (default PX4 SITL's Zurich)")
