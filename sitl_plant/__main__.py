@@ -1,8 +1,9 @@
-"""``python -m sitl_plant`` is ``hexftc plant`` (same options, same error handling)."""
+"""``python -m sitl_plant`` is ``hexftc plant`` (same options, same error handling): the plant
+package's own CLI, :func:`sitl_plant.link.cli.main` (``hexftc sim`` has no ``python -m``)."""
 
 import sys
 
-from hexftc.cli import main
+from sitl_plant.link.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["plant", *sys.argv[1:]]))
+    sys.exit(main())

@@ -19,7 +19,7 @@ from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, check_output_file, parse_number
 from hexcore.jsonout import dumps
 
-__all__ = ["configure", "run", "parse_wind", "parse_fail", "parse_fault", "parse_faults",
+__all__ = ["configure", "run", "main", "parse_wind", "parse_fail", "parse_fault", "parse_faults",
            "parse_home", "local_port", "FAIL_SYNTAX"]
 
 
@@ -368,6 +368,25 @@ def run(name: str, args) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def main(argv=None) -> int:
+    """``python -m sitl_plant``: ``hexftc plant`` without the ``hexftc`` dispatcher (same
+    prog, options, one-line errors and exit statuses as ``hexftc plant``), so the plant
+    package never imports ``hexftc``."""
+    from hexcore.errors import HexftcError, OneLineArgumentParser
+
+    p = OneLineArgumentParser(prog="hexftc plant")
+    configure("plant", p)
+    args = p.parse_args(argv)
+    try:
+        return int(run("plant", args) or 0)
+    except HexftcError as e:
+        print(f"hexftc plant: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hexftc plant: interrupted", file=sys.stderr)
+        return 130
 
 
 def _write_ready_file(path: str, line: str) -> None:
