@@ -15,10 +15,11 @@ from __future__ import annotations
 import signal
 import sys
 
+from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, check_output_file, parse_number
 from hexcore.jsonout import dumps
 
-__all__ = ["configure", "run", "parse_wind", "parse_fail", "parse_fault", "parse_faults",
+__all__ = ["configure", "run", "main", "parse_wind", "parse_fail", "parse_fault", "parse_faults",
            "parse_home", "local_port", "FAIL_SYNTAX"]
 
 
@@ -27,8 +28,7 @@ def configure(name: str, parser) -> None:
         "The SITL vehicle: truth physics, sensors and a PX4-like autopilot, speaking MAVLink "
         "on a GCS, an API (MAVSDK) and a signed companion link.")
     g = parser.add_argument_group("vehicle")
-    g.add_argument("--airframe", default=None, metavar="PATH",
-                   help="airframe TOML file or built-in name (default hex-seed000)")
+    add_airframe_argument(g)
     g.add_argument("--seed", default="0", metavar="N", help="random seed (default 0)")
     g.add_argument("--home", default=None, metavar="LAT,LON,ALT",
                    help="home position, degrees and metres AMSL (default PX4 SITL's Zurich)")
@@ -375,6 +375,25 @@ def run(name: str, args) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def main(argv=None) -> int:
+    """``python -m sitl_plant``: ``hexftc plant`` without the ``hexftc`` dispatcher (same
+    prog, options, one-line errors and exit statuses as ``hexftc plant``), so the plant
+    package never imports ``hexftc``."""
+    from hexcore.errors import HexftcError, OneLineArgumentParser
+
+    p = OneLineArgumentParser(prog="hexftc plant")
+    configure("plant", p)
+    args = p.parse_args(argv)
+    try:
+        return int(run("plant", args) or 0)
+    except HexftcError as e:
+        print(f"hexftc plant: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hexftc plant: interrupted", file=sys.stderr)
+        return 130
 
 
 def _write_ready_file(path: str, line: str) -> None:
