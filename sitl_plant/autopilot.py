@@ -26,7 +26,7 @@ from hexcore.frames import LocalProjection
 from hexcore.messages import MOTOR_STOP, PathTarget
 from hexcore.px4 import MODE, MODE_NAMES, PX4_MAIN
 
-from .controller import ATTITUDE, CASCADE, RATES, CascadeController, Estimate, Setpoint
+from .controller import ATTITUDE, CASCADE, RATES, AutopilotCascade, Estimate, Setpoint
 from .follow_target import FollowConfig, FollowTarget, TargetEstimate
 from .geofence import Geofence
 from .land_detector import LandDetector, LandDetectorInput
@@ -169,7 +169,7 @@ class Autopilot:
         self.params = params
         self.proj = projection
         self.dt = dt_s
-        self.controller = CascadeController(af, params)
+        self.controller = AutopilotCascade(af, params)
         self.n = af.n_rotors
         self.armed = False
         self.mode = MODE.AUTO_LOITER

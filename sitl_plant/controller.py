@@ -39,7 +39,7 @@ from hexcore.effectiveness import hover_effectiveness
 from hexcore.jit import njit
 from sitl_plant.physics import _KernelCall
 
-__all__ = ["Setpoint", "Estimate", "CascadeController", "CASCADE", "ATTITUDE", "RATES"]
+__all__ = ["Setpoint", "Estimate", "AutopilotCascade", "CASCADE", "ATTITUDE", "RATES"]
 
 NAN = float("nan")
 
@@ -101,8 +101,11 @@ class Estimate:
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-class CascadeController:
-    """Cascaded multirotor controller plus mixer for one airframe (all motors assumed OK)."""
+class AutopilotCascade:
+    """Cascaded multirotor controller plus mixer for one airframe (all motors assumed OK).
+
+    The plant autopilot's controller; the companion's fault-tolerant one is
+    :class:`companion.control.controller.CascadeController`, a different thing."""
 
     def __init__(self, af: Airframe, params):
         self.af = af
@@ -309,7 +312,7 @@ def _cascade_core(e, s, k, st, dt, out, M):
     out[10:14]. Same algorithm as tests/plant/cascade_reference.py.
 
     Then the mixer's fast path: ``u = u0 + J (w − v0)`` (the allocator's exact answer while
-    no motor is at a limit, see CascadeController._identify_mixer). If every ``u`` lies
+    no motor is at a limit, see AutopilotCascade._identify_mixer). If every ``u`` lies
     strictly inside its bounds, it also updates the rate integrator, writes the normalised
     commands to out[16:16+n] and returns 1; otherwise (or with MC_MIXER_MODE = 1) it
     returns 0 and the caller runs the full allocator.

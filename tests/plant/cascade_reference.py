@@ -16,7 +16,7 @@ from hexcore.frames import dcm_to_quat, quat_conjugate, quat_multiply, quat_rota
 
 
 class ReferenceCascade:
-    """Step-by-step twin of ``CascadeController.update`` for one controller ``ctrl``."""
+    """Step-by-step twin of ``AutopilotCascade.update`` for one controller ``ctrl``."""
 
     def __init__(self, ctrl):
         self.ctrl = ctrl

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from hexcore.effectiveness import hover_effectiveness
-from sitl_plant.controller import CascadeController
+from sitl_plant.controller import AutopilotCascade
 from sitl_plant.params import ParamStore
 from sitl_plant.trajectory import Descent, Orbit, Segment, trapezoid
 
 
 def test_mixer_fast_path_is_the_allocators_answer(hexa):
-    c = CascadeController(hexa, ParamStore())
+    c = AutopilotCascade(hexa, ParamStore())
     rng = np.random.default_rng(0)
     B = hover_effectiveness(hexa)
     for _ in range(500):
@@ -31,7 +31,7 @@ def test_mixer_fast_path_is_the_allocators_answer(hexa):
 def test_clip_mixer_is_pseudo_inverse_and_clipping(hexa):
     p = ParamStore()
     p.set("MC_MIXER_MODE", 1)
-    c = CascadeController(hexa, p)
+    c = AutopilotCascade(hexa, p)
     w = np.array([0.0, 0.0, 0.0, hexa.weight_N])
     u, sat = c.mix(w)
     assert not sat and np.allclose(u, hexa.weight_N / (6 * 1.79e-7))
@@ -93,7 +93,7 @@ def test_compiled_cascade_equals_the_reference_implementation(hexa):
     from tests.plant.cascade_reference import ReferenceCascade
 
     p = ParamStore()
-    a, b = CascadeController(hexa, p), CascadeController(hexa, p)
+    a, b = AutopilotCascade(hexa, p), AutopilotCascade(hexa, p)
     ref = ReferenceCascade(b)
     rng = np.random.default_rng(3)
     nan3 = (math.nan,) * 3
