@@ -20,12 +20,27 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 
 from hexcore.airframe import Airframe
 from hexcore.frames import LocalProjection
 from hexcore.messages import MOTOR_STOP, PathTarget
 from hexcore.px4 import MODE, MODE_NAMES, PX4_MAIN
 
+from .autopilot_state import (
+    MAV_CMD,
+    MAV_LANDED_STATE,
+    MAV_RESULT,
+    NAN,
+    SEV_CRITICAL,
+    SEV_INFO,
+    SEV_NOTICE,
+    SEV_WARNING,
+    CommandResult,
+    deny,
+    mode_name,
+    ok,
+)
 from .controller import ATTITUDE, CASCADE, RATES, AutopilotCascade, Estimate, Setpoint
 from .follow_target import FollowConfig, FollowTarget, TargetEstimate
 from .geofence import Geofence
@@ -36,64 +51,25 @@ from .trajectory import Brake, Descent, Hold, Orbit, Segment, YawRamp
 __all__ = [
     "Autopilot", "CommandResult", "MissionItem", "MAV_RESULT", "MODE", "MODE_NAMES",
     "MAV_LANDED_STATE", "MAV_CMD", "mode_name",
+    "SEV_INFO", "SEV_NOTICE", "SEV_WARNING", "SEV_CRITICAL",
 ]
-
-NAN = float("nan")
-
-
-class MAV_RESULT:  # noqa: N801 - MAVLink enum names
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-
-
-class MAV_LANDED_STATE:  # noqa: N801
-    UNDEFINED = 0
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-class MAV_CMD:  # noqa: N801 - mission commands this autopilot flies or acts on
-    NAV_WAYPOINT = 16
-    NAV_LOITER_UNLIM = 17
-    NAV_LOITER_TIME = 19
-    NAV_RETURN_TO_LAUNCH = 20
-    NAV_LAND = 21
-    NAV_TAKEOFF = 22
-    NAV_DELAY = 93
-    DO_JUMP = 177
-    DO_CHANGE_SPEED = 178
-    DO_SET_HOME = 179
-    DO_LAND_START = 189
-    DO_SET_ROI_LOCATION = 195
-    DO_SET_ROI_NONE = 197
-    DO_SET_ROI = 201
-
 
 _NAV_FLOWN = (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_UNLIM, MAV_CMD.NAV_LOITER_TIME,
               MAV_CMD.NAV_RETURN_TO_LAUNCH, MAV_CMD.NAV_LAND, MAV_CMD.NAV_TAKEOFF)
-_DO_ACTED = (MAV_CMD.NAV_DELAY, MAV_CMD.DO_JUMP, MAV_CMD.DO_CHANGE_SPEED, MAV_CMD.DO_SET_HOME,
-             MAV_CMD.DO_LAND_START, MAV_CMD.DO_SET_ROI_LOCATION, MAV_CMD.DO_SET_ROI_NONE,
-             MAV_CMD.DO_SET_ROI)
 
 
 _NON_AUTO_MAIN = frozenset(PX4_MAIN.values()) - {PX4_MAIN["AUTO"]}
 _STICK_MODES = (MODE.MANUAL, MODE.ALTCTL, MODE.ACRO, MODE.STABILIZED)
 
 # MAVLink frames accepted in mission items
-FRAME_GLOBAL = 0  # alt AMSL
-FRAME_LOCAL_NED = 1
-FRAME_MISSION = 2
-FRAME_GLOBAL_RELATIVE_ALT = 3
-FRAME_GLOBAL_INT = 5
-FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-FRAME_GLOBAL_TERRAIN_ALT = 10
-FRAME_GLOBAL_TERRAIN_ALT_INT = 11
+FRAME_GLOBAL = mavlink.MAV_FRAME_GLOBAL  # alt AMSL
+FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+FRAME_MISSION = mavlink.MAV_FRAME_MISSION
+FRAME_GLOBAL_RELATIVE_ALT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+FRAME_GLOBAL_INT = mavlink.MAV_FRAME_GLOBAL_INT
+FRAME_GLOBAL_RELATIVE_ALT_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+FRAME_GLOBAL_TERRAIN_ALT = mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT
+FRAME_GLOBAL_TERRAIN_ALT_INT = mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
 _GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_INT)
 _REL_FRAMES = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
 _TERRAIN_FRAMES = (FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT)
@@ -105,33 +81,6 @@ MAX_RANGE_M = 100_000.0
 ALT_ABOVE_HOME_MAX_M = 10_000.0
 #: How far (m) above or below the flat ground a home set with DO_SET_HOME may be (a roof).
 HOME_ALT_RANGE_M = 500.0
-
-SEV_INFO, SEV_NOTICE, SEV_WARNING, SEV_CRITICAL = 6, 5, 4, 2
-
-
-def mode_name(mode) -> str:
-    return MODE_NAMES.get(tuple(mode), f"MODE{tuple(mode)}")
-
-
-@dataclass(frozen=True)
-class CommandResult:
-    result: int  # MAV_RESULT
-    reason: str = ""
-
-    @property
-    def ok(self) -> bool:
-        return self.result == MAV_RESULT.ACCEPTED
-
-    def __bool__(self) -> bool:
-        return self.ok
-
-
-def _ok(reason: str = "") -> CommandResult:
-    return CommandResult(MAV_RESULT.ACCEPTED, reason)
-
-
-def _deny(reason: str, code: int = MAV_RESULT.DENIED) -> CommandResult:
-    return CommandResult(code, reason)
 
 
 @dataclass
@@ -250,7 +199,7 @@ class Autopilot:
 
     def _denied(self, reason: str, code: int = MAV_RESULT.DENIED) -> CommandResult:
         self.counters["commands_denied"] += 1
-        return _deny(reason, code)
+        return deny(reason, code)
 
     # ------------------------------------------------------------------ helpers
     def _p(self, name: str) -> float:
@@ -270,6 +219,13 @@ class Autopilot:
     def _est_yaw(self) -> float:
         return self.est.yaw if self.est is not None else 0.0
 
+    def _yaw_now(self) -> float:
+        """The yaw to carry on from: the last setpoint's, else the estimate's (0 without one)."""
+        sp = self.last_sp
+        if sp is not None and sp.yaw == sp.yaw:  # NaN: no yaw in the setpoint
+            return sp.yaw
+        return self._est_yaw()
+
     def _set_mode(self, mode) -> None:
         mode = tuple(mode)
         if mode != self.mode:
@@ -287,7 +243,7 @@ class Autopilot:
                                                                                "position"):
             # a region of interest turns the nose towards it (PX4 multicopter ROI)
             yaw_target = math.atan2(self.roi_ned[1] - b[1], self.roi_ned[0] - b[0])
-        yaw0 = self.last_sp.yaw if (self.last_sp is not None and self.last_sp.yaw == self.last_sp.yaw) else self._est_yaw()
+        yaw0 = self._yaw_now()
         yr = YawRamp(self.t, yaw0, yaw_target if yaw_target == yaw_target else yaw0,
                      math.radians(p("MPC_YAWRAUTO_MAX")))
         return Segment(self.t, a, b, v, p("MPC_Z_VEL_MAX_UP"), p("MPC_Z_VEL_MAX_DN"),
@@ -298,7 +254,7 @@ class Autopilot:
         """Hold trajectory that brakes from the current motion (PX4 Hold on entry)."""
         if self.est is None:
             return Hold((0.0, 0.0, 0.0))
-        yaw = self.last_sp.yaw if (self.last_sp is not None and self.last_sp.yaw == self.last_sp.yaw) else self._est_yaw()
+        yaw = self._yaw_now()
         sp = self.last_sp
         if sp is not None and all(v == v for v in sp.pos) and all(v == v for v in sp.vel):
             p0, v0 = sp.pos, sp.vel
@@ -310,7 +266,7 @@ class Autopilot:
         p = self._p
         xy = self._cur_pos()
         h = -self.est.pos[2] if self.est is not None else 0.0
-        yaw = self.last_sp.yaw if (self.last_sp is not None and self.last_sp.yaw == self.last_sp.yaw) else self._est_yaw()
+        yaw = self._yaw_now()
         return Descent(self.t, xy, h, p("MPC_Z_VEL_MAX_DN"), p("MPC_LAND_SPEED"),
                        p("MPC_LAND_ALT2"), p("MPC_ACC_DOWN_MAX"), yaw, kind=kind)
 
@@ -319,7 +275,7 @@ class Autopilot:
         if self.crashed:
             return self._denied("vehicle crashed: arming refused")
         if self.armed:
-            return _ok("already armed")
+            return ok("already armed")
         if not self.landed:
             return self._denied("not on the ground")
         self.armed = True
@@ -330,11 +286,11 @@ class Autopilot:
         self.last_sp = None
         self._event("arm")
         self._say(SEV_INFO, "Armed by external command")
-        return _ok()
+        return ok()
 
     def disarm(self, force: bool = False, reason: str = "external command") -> CommandResult:
         if not self.armed:
-            return _ok("already disarmed")
+            return ok("already disarmed")
         if not self.landed and not force:
             return self._denied("in air: disarm needs force (motors stop, the vehicle falls)")
         self.armed = False
@@ -342,7 +298,7 @@ class Autopilot:
         self.landing = False
         self._event("disarm", reason=reason, forced=bool(force and not self.landed))
         self._say(SEV_INFO, f"Disarmed by {reason}")
-        return _ok()
+        return ok()
 
     def takeoff(self, altitude_m=None) -> CommandResult:
         alt = self._p("MIS_TAKEOFF_ALT") if altitude_m is None or altitude_m != altitude_m else altitude_m
@@ -358,7 +314,7 @@ class Autopilot:
             return self._denied("already in the air")
         self._start_takeoff(alt)
         self._set_mode(MODE.AUTO_TAKEOFF)
-        return _ok()
+        return ok()
 
     def _start_takeoff(self, alt_m: float) -> None:
         """Climb to ``alt_m`` above home (home may have been moved up or down)."""
@@ -380,12 +336,12 @@ class Autopilot:
             return self._denied("not armed")
         if self.landed:
             self._set_mode(MODE.AUTO_LAND)
-            return _ok("already landed")
+            return ok("already landed")
         self.traj = self._descent()
         self.landing = True
         self._set_mode(MODE.AUTO_LAND)
         self._say(SEV_INFO, "Landing at current position")
-        return _ok()
+        return ok()
 
     def take_back(self) -> None:
         """The motors come back from the companion's override: brake to a hold from the
@@ -406,7 +362,7 @@ class Autopilot:
             self.traj = self._brake()
         else:
             self.traj = None
-        return _ok()
+        return ok()
 
     def goto(self, pos_N_m, yaw_rad: float = NAN, speed_m_s: float | None = None) -> CommandResult:
         try:
@@ -427,7 +383,7 @@ class Autopilot:
         self.landing = False
         self.traj = self._segment(cur, tgt, yaw_rad, speed=speed_m_s)
         self._set_mode(MODE.AUTO_LOITER)
-        return _ok()
+        return ok()
 
     def _check_target(self, tgt, what: str) -> str:
         """'' if a NED target is one the vehicle may fly to, else the reason."""
@@ -441,11 +397,11 @@ class Autopilot:
             return f"{what}: altitude {-tgt[2]:.1f} m is below the ground"
         if h_home > ALT_ABOVE_HOME_MAX_M:
             return f"{what}: altitude {h_home:.3g} m above home (limit {ALT_ABOVE_HOME_MAX_M:g} m)"
-        if self.fence_enabled and not self._fence_ok(tgt):
+        if self.fence_enabled and not self._fenceok(tgt):
             return f"{what}: target outside the geofence"
         return ""
 
-    def _fence_ok(self, pos) -> bool:
+    def _fenceok(self, pos) -> bool:
         p = self._p
         return self.geofence.inside(pos, self.home_ned, p("GF_MAX_HOR_DIST"), p("GF_MAX_VER_DIST"))
 
@@ -522,7 +478,7 @@ class Autopilot:
             self.traj = orbit
         self._orbit = orbit
         self._set_mode(MODE.ORBIT)
-        return _ok()
+        return ok()
 
     def return_to_launch(self) -> CommandResult:
         if not self.armed:
@@ -532,7 +488,7 @@ class Autopilot:
         self._start_rtl()
         self._set_mode(MODE.AUTO_RTL)
         self._say(SEV_INFO, "RTL: returning to launch")
-        return _ok()
+        return ok()
 
     def _rtl_destination(self):
         """Home or the closest rally point (PX4 RTL_TYPE 0), horizontally from here."""
@@ -718,8 +674,7 @@ class Autopilot:
                                 MAV_RESULT.TEMPORARILY_REJECTED)
         est = self.est
         vel = tuple(est.vel) if est is not None else (0.0, 0.0, 0.0)
-        yaw = self.last_sp.yaw if (self.last_sp is not None and self.last_sp.yaw == self.last_sp.yaw) \
-            else self._est_yaw()
+        yaw = self._yaw_now()
         self.landing = False
         self._set_mode(MODE.AUTO_FOLLOW_TARGET)
         self.traj = FollowTarget(self.t, self._cur_pos(), vel, yaw, self.home_ned,
@@ -728,7 +683,7 @@ class Autopilot:
         if self.follow_target_est.lost(self.t):
             self._follow_lost_said = True
             self._say(SEV_INFO, "Follow target: waiting for the target's position, holding")
-        return _ok()
+        return ok()
 
     def _follow_step(self) -> None:
         lost = self.follow_target_est.lost(self.t)
@@ -746,10 +701,10 @@ class Autopilot:
         if not self._offboard_fresh():
             return self._denied("no offboard setpoint received within COM_OF_LOSS_T",
                                 MAV_RESULT.TEMPORARILY_REJECTED)
-        self._ob_yaw_hold = self.last_sp.yaw if (self.last_sp is not None and self.last_sp.yaw == self.last_sp.yaw) else self._est_yaw()
+        self._ob_yaw_hold = self._yaw_now()
         self.landing = False
         self._set_mode(MODE.OFFBOARD)
-        return _ok()
+        return ok()
 
     # ------------------------------------------------------------------ missions
     def set_mission(self, items) -> CommandResult:
@@ -791,20 +746,20 @@ class Autopilot:
         self._jumps_done = {}
         if self.mode == MODE.AUTO_MISSION and self.armed and not self.landed:
             self.traj = self._brake()
-        return _ok()
+        return ok()
 
     def set_geofence(self, fence: Geofence) -> CommandResult:
         """Replace the geofence (zones already in local NED metres)."""
         self.geofence = fence
         self.fence_breached = False
-        return _ok()
+        return ok()
 
     def set_rally_points(self, points_N_m) -> CommandResult:
         pts = [tuple(float(v) for v in p) for p in points_N_m]
         if any(len(p) != 3 or not all(map(math.isfinite, p)) for p in pts):
             return self._denied("rally points must be finite NED positions")
         self.rally_ned = pts
-        return _ok()
+        return ok()
 
     def set_home(self, ned=None) -> CommandResult:
         """DO_SET_HOME: home here (``ned`` None) or at a NED point on the ground or above."""
@@ -828,7 +783,7 @@ class Autopilot:
         self.home_geo = (float(lat), float(lon), float(alt))
         self._event("home", north_m=pos[0], east_m=pos[1], down_m=pos[2])
         self._say(SEV_INFO, "Home position set")
-        return _ok()
+        return ok()
 
     def change_speed(self, speed_m_s: float) -> CommandResult:
         """DO_CHANGE_SPEED: horizontal speed of auto modes (-1 no change, -2 default)."""
@@ -837,11 +792,11 @@ class Autopilot:
         except (TypeError, ValueError):
             return self._denied("speed must be a number")
         if v == -1.0:
-            return _ok("speed unchanged")
+            return ok("speed unchanged")
         if v == -2.0:
             self._cruise_override = None
             self._mission_speed = None
-            return _ok()
+            return ok()
         vmax = self._p("MPC_XY_VEL_MAX")
         if not (math.isfinite(v) and 0.0 < v <= 1000.0):
             return self._denied(f"speed {v:g} m/s outside (0, 1000] (-1 no change, -2 default)")
@@ -851,19 +806,19 @@ class Autopilot:
         self._cruise_override = v
         if self.mode == MODE.AUTO_MISSION:
             self._mission_speed = v
-        return _ok()
+        return ok()
 
     def set_roi(self, ned=None) -> CommandResult:
         """Point the nose at a location in auto modes (None clears it)."""
         if ned is None:
             self.roi_ned = None
-            return _ok()
+            return ok()
         pos = tuple(float(v) for v in ned)
         if len(pos) != 3 or not all(map(math.isfinite, pos)) or \
                 math.hypot(pos[0], pos[1]) > MAX_RANGE_M:
             return self._denied("ROI must be a finite position within range")
         self.roi_ned = pos
-        return _ok()
+        return ok()
 
     def land_start(self) -> CommandResult:
         """DO_LAND_START: fly the mission's landing sequence (from its DO_LAND_START item)."""
@@ -892,7 +847,7 @@ class Autopilot:
         self.mission_current = int(seq)
         self.mission_finished = False
         self._mission_phase = None
-        return _ok()
+        return ok()
 
     def start_mission(self) -> CommandResult:
         if not self.mission:
@@ -906,7 +861,7 @@ class Autopilot:
         self._mission_speed = None
         self.landing = False
         self._set_mode(MODE.AUTO_MISSION)
-        return _ok()
+        return ok()
 
     def _item_target(self, it: MissionItem, default_pos):
         """Target position (NED from the origin) of a nav item."""
@@ -1095,7 +1050,7 @@ class Autopilot:
         if mode[0] in _NON_AUTO_MAIN and mode != MODE.ORBIT:
             mode = (mode[0], 0)  # sub-mode only meaningful for AUTO (and POSCTL orbit)
         if mode == self.mode and mode not in (MODE.AUTO_MISSION,):
-            return _ok("already in that mode")
+            return ok("already in that mode")
         if mode == MODE.AUTO_LOITER:
             return self.hold()
         if mode == MODE.POSCTL:
@@ -1119,7 +1074,7 @@ class Autopilot:
                 return self._denied(f"{mode_name(mode)} needs RC sticks; there are none in SITL")
             self._set_mode(mode)
             self.traj = None
-            return _ok()
+            return ok()
         return self._denied(f"mode {mode} unsupported", MAV_RESULT.UNSUPPORTED)
 
     def _fence_breach(self) -> None:
@@ -1184,7 +1139,7 @@ class Autopilot:
                 return self.step(t_s, est, drive, motor_cmd)
         # --- geofence
         if not self.landed and self.fence_active:
-            inside = self._fence_ok(est.pos)
+            inside = self._fenceok(est.pos)
             if not inside and not self.fence_breached:
                 self._fence_breach()
             self.fence_breached = not inside
