@@ -1,0 +1,1072 @@
+"""The plant autopilot's navigator (PX4's navigator and flight tasks): what to fly.
+
+Take-off, land, hold, goto/reposition, orbit, RTL, missions, offboard setpoints and follow
+target each turn into a time-based trajectory of :mod:`sitl_plant.trajectory` in
+``AutopilotState.traj``; :meth:`Navigator.setpoint` samples it once per tick for the
+controller. Home, the geofence's zones, rally points, the region of interest and speed
+changes live here because the trajectories are built from them. Whether the vehicle may be
+armed, which mode it is in when things go wrong, and when it has landed are the
+:mod:`sitl_plant.commander`'s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from hexcore.messages import PathTarget
+from hexcore.px4 import MODE
+
+from .autopilot_state import (
+    MAV_CMD,
+    MAV_RESULT,
+    NAN,
+    SEV_INFO,
+    SEV_WARNING,
+    AutopilotState,
+    CommandResult,
+    ok,
+)
+from .controller import ATTITUDE, CASCADE, RATES, Setpoint
+from .follow_target import FollowConfig, FollowTarget, TargetEstimate
+from .geofence import Geofence
+from .trajectory import Brake, Descent, Hold, Orbit, Segment, YawRamp
+
+__all__ = ["Navigator", "MissionItem", "MAX_RANGE_M", "ALT_ABOVE_HOME_MAX_M", "HOME_ALT_RANGE_M"]
+
+_NAV_FLOWN = (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_UNLIM, MAV_CMD.NAV_LOITER_TIME,
+              MAV_CMD.NAV_RETURN_TO_LAUNCH, MAV_CMD.NAV_LAND, MAV_CMD.NAV_TAKEOFF)
+_DO_ACTED = (MAV_CMD.NAV_DELAY, MAV_CMD.DO_JUMP, MAV_CMD.DO_CHANGE_SPEED, MAV_CMD.DO_SET_HOME,
+             MAV_CMD.DO_LAND_START, MAV_CMD.DO_SET_ROI_LOCATION, MAV_CMD.DO_SET_ROI_NONE,
+             MAV_CMD.DO_SET_ROI)
+#: Mission commands below this are positional NAV_* items (NAV_ROI, 80, and above: DO_*,
+#: CONDITION_*, NAV_DELAY, which carry no position to fly to).
+_NAV_POSITIONAL_END = 80
+
+# MAVLink frames accepted in mission items
+FRAME_GLOBAL = mavlink.MAV_FRAME_GLOBAL  # alt AMSL
+FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+FRAME_MISSION = mavlink.MAV_FRAME_MISSION
+FRAME_GLOBAL_RELATIVE_ALT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+FRAME_GLOBAL_INT = mavlink.MAV_FRAME_GLOBAL_INT
+FRAME_GLOBAL_RELATIVE_ALT_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+FRAME_GLOBAL_TERRAIN_ALT = mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT
+FRAME_GLOBAL_TERRAIN_ALT_INT = mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+_GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_INT)
+_REL_FRAMES = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
+_TERRAIN_FRAMES = (FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT)
+_POSITION_FRAMES = _GLOBAL_FRAMES + _REL_FRAMES + _TERRAIN_FRAMES
+
+# MAV_CMD_DO_ORBIT's yaw behaviours (param3)
+_YAW_TO_CENTER = mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER
+_YAW_UNCONTROLLED = mavlink.ORBIT_YAW_BEHAVIOUR_UNCONTROLLED
+_YAW_TANGENT = mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE
+_YAW_RC = mavlink.ORBIT_YAW_BEHAVIOUR_RC_CONTROLLED  # no sticks in SITL: flown uncontrolled
+_YAW_BEHAVIOURS = range(mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER, _YAW_RC + 1)
+
+#: How far (m) a commanded position may be from the local-frame origin: the plant's world is
+#: a flat local tangent plane (docs/plant.md), and a target beyond this is refused.
+MAX_RANGE_M = 100_000.0
+#: Heights above home (m) a command may ask for.
+ALT_ABOVE_HOME_MAX_M = 10_000.0
+#: How far (m) above or below the flat ground a home set with DO_SET_HOME may be (a roof).
+HOME_ALT_RANGE_M = 500.0
+
+
+@dataclass
+class MissionItem:
+    """One mission item as MISSION_ITEM_INT carries it, with x/y already in degrees.
+
+    For global frames ``x``/``y`` are latitude/longitude in degrees (the link layer divides
+    the INT fields by 1e7) and ``z`` is metres AMSL (frame 0/5), above home (3/6) or above
+    the terrain (10/11: the plant's ground is flat at the origin's altitude); for
+    MAV_FRAME_LOCAL_NED (1) they are north/east/down metres from the origin; MAV_FRAME_MISSION
+    (2) items carry no position. Payload items (camera, gimbal, servo, ...) are kept and
+    skipped when reached.
+    """
+
+    seq: int
+    command: int
+    frame: int = FRAME_GLOBAL_RELATIVE_ALT_INT
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = NAN
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    autocontinue: bool = True
+    current: bool = False
+
+
+class Navigator:
+    """Trajectories for the flying modes; :meth:`update` once per tick, then :meth:`setpoint`."""
+
+    def __init__(self, state: AutopilotState):
+        self.s = state
+        proj = state.proj
+        # home: where RTL returns and what relative altitudes refer to. The local frame's
+        # origin (projection) stays where the vehicle started; DO_SET_HOME moves home only.
+        self.home_ned = (0.0, 0.0, 0.0)
+        self.home_geo = (proj.lat0_deg, proj.lon0_deg, proj.alt0_m)
+        self.ground_alt_m = proj.alt0_m  # flat terrain at the origin's altitude
+        # geofence, rally points, region of interest, speed changes
+        self.geofence = Geofence()
+        self.fence_enabled = True
+        self.rally_ned: list[tuple[float, float, float]] = []
+        self.roi_ned = None
+        self._cruise_override = None  # DO_CHANGE_SPEED (m/s) for auto modes, None = param
+        self._jumps_done: dict[int, int] = {}
+        # mission
+        self.mission: list[MissionItem] = []
+        self.mission_current = 0
+        self._mission_reached: list[int] = []
+        self.mission_finished = False
+        self._mission_phase = None
+        self._mission_speed = None
+        self._hold_until = None
+        # offboard
+        self._ob_sp = None
+        self._ob_time = -math.inf
+        self._ob_yaw_hold = NAN
+        # follow target: the target estimate runs whatever the mode (as PX4's estimator)
+        self.follow_target_est = TargetEstimate()
+        self._follow_lost_said = False
+        # RTL / takeoff phases
+        self._rtl_phase = None
+        self._rtl_dest = (0.0, 0.0, 0.0)
+        self._rtl_loiter_until = None
+        self._takeoff_target = None
+
+    def pop_mission_reached(self) -> list[int]:
+        out, self._mission_reached = self._mission_reached, []
+        return out
+
+    # ------------------------------------------------------------------ helpers
+    def _cur_pos(self):
+        """Where the setpoint is now (continuity), else the estimate."""
+        s = self.s
+        sp = s.last_sp
+        if sp is not None and all(v == v for v in sp.pos):
+            return sp.pos
+        if s.est is None:
+            return (0.0, 0.0, 0.0)
+        if sp is not None:
+            return tuple(sp.pos[i] if sp.pos[i] == sp.pos[i] else s.est.pos[i] for i in range(3))
+        return s.est.pos
+
+    def _segment(self, a, b, yaw_target=NAN, kind="position", speed=None) -> Segment:
+        s, p = self.s, self.s.p
+        if speed is None:
+            speed = self._cruise_override
+        v = min(speed, p("MPC_XY_VEL_MAX")) if speed is not None else p("MPC_XY_CRUISE")
+        if yaw_target != yaw_target and self.roi_ned is not None and kind in ("mission",
+                                                                               "position"):
+            # a region of interest turns the nose towards it (PX4 multicopter ROI)
+            yaw_target = math.atan2(self.roi_ned[1] - b[1], self.roi_ned[0] - b[0])
+        yaw0 = s.yaw_now()
+        yr = YawRamp(s.t, yaw0, yaw_target if yaw_target == yaw_target else yaw0,
+                     math.radians(p("MPC_YAWRAUTO_MAX")))
+        return Segment(s.t, a, b, v, p("MPC_Z_VEL_MAX_UP"), p("MPC_Z_VEL_MAX_DN"),
+                       p("MPC_ACC_HOR"), min(p("MPC_ACC_UP_MAX"), p("MPC_ACC_DOWN_MAX")),
+                       yaw=yr, kind=kind)
+
+    def _brake(self):
+        """Hold trajectory that brakes from the current motion (PX4 Hold on entry)."""
+        s = self.s
+        if s.est is None:
+            return Hold((0.0, 0.0, 0.0))
+        yaw = s.yaw_now()
+        sp = s.last_sp
+        if sp is not None and all(v == v for v in sp.pos) and all(v == v for v in sp.vel):
+            p0, v0 = sp.pos, sp.vel
+        else:
+            p0, v0 = s.est.pos, s.est.vel
+        return Brake(s.t, p0, v0, s.p("MPC_ACC_HOR"), yaw, jerk=s.p("MPC_JERK_AUTO"))
+
+    def _descent(self, kind="land") -> Descent:
+        s, p = self.s, self.s.p
+        xy = self._cur_pos()
+        h = -s.est.pos[2] if s.est is not None else 0.0
+        return Descent(s.t, xy, h, p("MPC_Z_VEL_MAX_DN"), p("MPC_LAND_SPEED"),
+                       p("MPC_LAND_ALT2"), p("MPC_ACC_DOWN_MAX"), s.yaw_now(), kind=kind)
+
+    def _check_target(self, tgt, what: str) -> str:
+        """'' if a NED target is one the vehicle may fly to, else the reason."""
+        if not all(math.isfinite(v) for v in tgt):
+            return f"{what}: target not finite"
+        if math.hypot(tgt[0], tgt[1]) > MAX_RANGE_M:
+            return (f"{what}: target {math.hypot(tgt[0], tgt[1]) / 1000:.3g} km away "
+                    f"(limit {MAX_RANGE_M / 1000:g} km)")
+        h_home = -(tgt[2] - self.home_ned[2])
+        if tgt[2] > 0.0:
+            return f"{what}: altitude {-tgt[2]:.1f} m is below the ground"
+        if h_home > ALT_ABOVE_HOME_MAX_M:
+            return f"{what}: altitude {h_home:.3g} m above home (limit {ALT_ABOVE_HOME_MAX_M:g} m)"
+        if self.fence_enabled and not self.fence_ok(tgt):
+            return f"{what}: target outside the geofence"
+        return ""
+
+    # ------------------------------------------------------------------ geofence
+    def fence_ok(self, pos) -> bool:
+        """Whether ``pos`` (NED) is inside the geofence (zones and GF_MAX_* around home)."""
+        p = self.s.p
+        return self.geofence.inside(pos, self.home_ned, p("GF_MAX_HOR_DIST"), p("GF_MAX_VER_DIST"))
+
+    @property
+    def fence_active(self) -> bool:
+        p = self.s.p
+        return self.fence_enabled and (self.geofence.has_zones or p("GF_MAX_HOR_DIST") > 0
+                                       or p("GF_MAX_VER_DIST") > 0)
+
+    def set_geofence(self, fence: Geofence) -> CommandResult:
+        """Replace the geofence (zones already in local NED metres)."""
+        self.geofence = fence
+        return ok()
+
+    # ------------------------------------------------------------------ take-off, land, hold
+    def takeoff(self, altitude_m=None) -> CommandResult:
+        s = self.s
+        alt = s.p("MIS_TAKEOFF_ALT") if altitude_m is None or altitude_m != altitude_m else altitude_m
+        try:
+            alt = float(alt)
+        except (TypeError, ValueError):
+            return s.denied(f"takeoff altitude {altitude_m!r} is not a number")
+        if not math.isfinite(alt) or not 0.5 <= alt <= 1000.0:
+            return s.denied(f"takeoff altitude {alt} m outside [0.5, 1000] m")
+        if not s.armed:
+            return s.denied("not armed")
+        if not s.landed:
+            return s.denied("already in the air")
+        self._start_takeoff(alt)
+        s.set_mode(MODE.AUTO_TAKEOFF)
+        return ok()
+
+    def _start_takeoff(self, alt_m: float) -> None:
+        """Climb to ``alt_m`` above home (home may have been moved up or down)."""
+        s, p = self.s, self.s.p
+        e = s.est.pos if s.est is not None else (0.0, 0.0, 0.0)
+        a = (e[0], e[1], e[2])
+        b = (e[0], e[1], self.home_ned[2] - alt_m)
+        yaw = s.est_yaw()
+        s.traj = Segment(s.t, a, b, 1.0, p("MPC_TKO_SPEED"), p("MPC_Z_VEL_MAX_DN"),
+                         1.0, p("MPC_ACC_UP_MAX") * 0.5, yaw=YawRamp(s.t, yaw, yaw, 1.0),
+                         kind="takeoff")
+        self._takeoff_target = alt_m
+        s.last_sp = None
+        s.controller.reset()
+        s.say(SEV_INFO, f"Takeoff to {alt_m:.1f} m")
+
+    def land(self) -> CommandResult:
+        s = self.s
+        if not s.armed:
+            return s.denied("not armed")
+        if s.landed:
+            s.set_mode(MODE.AUTO_LAND)
+            return ok("already landed")
+        s.traj = self._descent()
+        s.landing = True
+        s.set_mode(MODE.AUTO_LAND)
+        s.say(SEV_INFO, "Landing at current position")
+        return ok()
+
+    def take_back(self) -> None:
+        """The motors come back from the companion's override: brake to a hold from the
+        current motion, except in a landing, which goes on descending from where the vehicle
+        is (a hold there hovered a metre up in AUTO_LAND for good, issue 10)."""
+        s = self.s
+        if not s.armed or s.traj is None:
+            return
+        if s.landing or s.traj.kind == "land":
+            s.traj = self._descent(kind=s.traj.kind)
+            s.landing = True
+        else:
+            s.traj = self._brake()
+
+    def hold(self, mode=MODE.AUTO_LOITER) -> CommandResult:
+        s = self.s
+        s.set_mode(mode)
+        s.landing = False
+        if s.armed and not s.landed:
+            s.traj = self._brake()
+        else:
+            s.traj = None
+        return ok()
+
+    def goto(self, pos_N_m, yaw_rad: float = NAN, speed_m_s: float | None = None) -> CommandResult:
+        s = self.s
+        try:
+            pos = tuple(float(v) for v in pos_N_m)
+        except (TypeError, ValueError):
+            return s.denied("goto position must be 3 numbers")
+        if len(pos) != 3 or any(math.isinf(v) for v in pos) or (yaw_rad == yaw_rad and math.isinf(yaw_rad)):
+            return s.denied("goto position must be 3 finite numbers (NaN keeps an axis)")
+        if not s.armed or s.landed:
+            return s.denied("not flying: take off first")
+        cur = self._cur_pos()
+        tgt = tuple(pos[i] if pos[i] == pos[i] else cur[i] for i in range(3))
+        why = self._check_target(tgt, "goto")
+        if why:
+            return s.denied(why)
+        if speed_m_s is not None and not (math.isfinite(speed_m_s) and speed_m_s > 0):
+            return s.denied("goto speed must be > 0 m/s")
+        s.landing = False
+        s.traj = self._segment(cur, tgt, yaw_rad, speed=speed_m_s)
+        s.set_mode(MODE.AUTO_LOITER)
+        return ok()
+
+    # ------------------------------------------------------------------ orbit
+    def orbit(self, center_N_m, radius_m: float, speed_m_s: float, yaw_behaviour: int = 0) -> CommandResult:
+        s, p = self.s, self.s.p
+        if not s.armed or s.landed:
+            return s.denied("not flying: take off first")
+        try:
+            c = [float(v) for v in center_N_m]
+            radius_m = float(radius_m)
+            speed_m_s = float(speed_m_s)
+            yb = int(yaw_behaviour)
+        except (TypeError, ValueError):
+            return s.denied("orbit parameters must be numbers")
+        if len(c) != 3 or any(math.isinf(v) for v in c):
+            return s.denied("orbit centre must be 3 numbers (NaN: current position)")
+        cur_orbit = s.traj if (s.mode == MODE.ORBIT and isinstance(s.traj, Orbit)) else None
+        if radius_m != radius_m or radius_m == 0.0:
+            if cur_orbit is None:
+                return s.denied("orbit radius missing")
+            radius_m = cur_orbit.radius
+        if not 1.0 <= abs(radius_m) <= p("MC_ORBIT_RAD_MAX"):
+            return s.denied(f"orbit radius {abs(radius_m):g} m outside [1, {p('MC_ORBIT_RAD_MAX'):g}] m")
+        if speed_m_s != speed_m_s:
+            speed_m_s = cur_orbit.speed if cur_orbit is not None else 1.0
+        speed = abs(speed_m_s)
+        if math.isinf(speed):
+            return s.denied("orbit speed must be finite")
+        vmax = p("MPC_XY_VEL_MAX")
+        # centripetal limit: the tilt the controller may use, with margin
+        a_max = 0.7 * s.af.gravity_m_s2 * math.tan(math.radians(p("MPC_TILTMAX_AIR")))
+        v_lim = min(vmax, math.sqrt(a_max * abs(radius_m)))
+        if speed > v_lim:
+            s.say(SEV_WARNING, f"orbit speed limited to {v_lim:.1f} m/s")
+            speed = v_lim
+        if yb not in _YAW_BEHAVIOURS:
+            return s.denied(f"orbit yaw behaviour {yb} unknown (0..4)")
+        est = s.est.pos
+        ref = cur_orbit.center if cur_orbit is not None else (est[0], est[1], self._cur_pos()[2])
+        center = tuple(c[i] if c[i] == c[i] else ref[i] for i in range(3))
+        why = self._check_target(center, "orbit")
+        if why:
+            return s.denied(why)
+        r = abs(radius_m)
+        dn, de = est[0] - center[0], est[1] - center[1]
+        theta0 = math.atan2(de, dn) if math.hypot(dn, de) > 1e-3 else 0.0
+        if cur_orbit is not None:
+            theta0 = cur_orbit.angle(s.t)
+        on_circle = (center[0] + r * math.cos(theta0), center[1] + r * math.sin(theta0), center[2])
+        init_yaw = s.est_yaw()
+        orbit = Orbit(s.t, center, math.copysign(r, radius_m), speed, theta0,
+                      0.5 * p("MPC_ACC_HOR"), _YAW_UNCONTROLLED if yb == _YAW_RC else yb, init_yaw)
+        cur = self._cur_pos()
+        dist = math.dist(cur, on_circle)
+        s.landing = False
+        if dist > 0.3 and cur_orbit is None:
+            if yb == _YAW_TO_CENTER:
+                yaw_t = math.atan2(center[1] - on_circle[1], center[0] - on_circle[0])
+            elif yb == _YAW_TANGENT:
+                yaw_t = theta0 + math.copysign(math.pi / 2, radius_m)
+            else:
+                yaw_t = NAN
+            seg = self._segment(cur, on_circle, yaw_t, kind="orbit")
+            orbit.t0 = s.t + seg.T
+            orbit.t0 = max(orbit.t0, seg.yaw.t0 + seg.yaw.T if seg.yaw else orbit.t0)
+            s.traj = _Chain(seg, orbit)
+        else:
+            s.traj = orbit
+        self._orbit = orbit
+        s.set_mode(MODE.ORBIT)
+        return ok()
+
+    @property
+    def orbit_params(self):
+        traj = self.s.traj
+        orb = traj.second if isinstance(traj, _Chain) else traj
+        return orb if isinstance(orb, Orbit) else None
+
+    # ------------------------------------------------------------------ RTL
+    def return_to_launch(self) -> CommandResult:
+        s = self.s
+        if not s.armed:
+            return s.denied("not armed")
+        if s.landed:
+            return s.denied("landed: nothing to return from")
+        self._start_rtl()
+        s.set_mode(MODE.AUTO_RTL)
+        s.say(SEV_INFO, "RTL: returning to launch")
+        return ok()
+
+    def _rtl_destination(self):
+        """Home or the closest rally point (PX4 RTL_TYPE 0), horizontally from here."""
+        cur = self._cur_pos()
+        best = self.home_ned
+        d_best = math.hypot(cur[0] - best[0], cur[1] - best[1])
+        for r in self.rally_ned:
+            d = math.hypot(cur[0] - r[0], cur[1] - r[1])
+            if d < d_best:
+                best, d_best = r, d
+        return best, d_best
+
+    def rtl_return_altitude(self, dist_m: float, dest, cur_h_m: float) -> float:
+        """Return height above the destination (m), as PX4 computes it.
+
+        Far away (beyond ``RTL_MIN_DIST``): ``RTL_RETURN_ALT``. Closer: the height of the
+        cone of half-angle ``RTL_CONE_ANG`` above the destination, at least twice
+        ``NAV_ACC_RAD`` (inside the acceptance radius: twice the distance), at most
+        ``RTL_RETURN_ALT``. Never lower than the vehicle already is.
+        """
+        p = self.s.p
+        ret = p("RTL_RETURN_ALT")
+        acc = p("NAV_ACC_RAD")
+        cone = p("RTL_CONE_ANG")
+        if dist_m <= acc:
+            h = 2.0 * dist_m
+        else:
+            h = ret
+            if dist_m <= p("RTL_MIN_DIST") and cone > 0:
+                ang = math.radians(min(max(cone, 1.0), 89.0))
+                h = min(max(dist_m / math.tan(ang), 2.0 * acc), ret)
+            h = max(h, 2.0 * acc)
+        return max(h, cur_h_m)
+
+    def _start_rtl(self) -> None:
+        s = self.s
+        cur = self._cur_pos()
+        dest, dist = self._rtl_destination()
+        self._rtl_dest = dest
+        cur_h = -(cur[2] - dest[2])
+        h = self.rtl_return_altitude(dist, dest, cur_h)
+        self._rtl_phase = "climb"
+        self._rtl_loiter_until = None
+        s.landing = False
+        s.traj = self._segment(cur, (cur[0], cur[1], dest[2] - h), kind="rtl")
+
+    def _rtl_step(self) -> None:
+        s, p = self.s, self.s.p
+        dest = self._rtl_dest
+        if self._rtl_phase == "climb" and s.traj.done(s.t):
+            e = s.traj.end
+            self._rtl_phase = "return"
+            s.traj = self._segment(e, (dest[0], dest[1], e[2]), kind="rtl")
+        elif self._rtl_phase == "return" and s.traj.done(s.t):
+            e = s.traj.end
+            d_alt = p("RTL_DESCEND_ALT")
+            self._rtl_phase = "descend"
+            if -(e[2] - dest[2]) > d_alt:
+                s.traj = self._segment(e, (dest[0], dest[1], dest[2] - d_alt), kind="rtl")
+        elif self._rtl_phase == "descend" and s.traj.done(s.t):
+            delay = p("RTL_LAND_DELAY")
+            if self._rtl_loiter_until is None:
+                self._rtl_loiter_until = s.t + delay if delay >= 0 else math.inf
+                if delay < 0:
+                    s.say(SEV_INFO, "RTL: loitering (RTL_LAND_DELAY -1)")
+            if s.t >= self._rtl_loiter_until:
+                self._rtl_phase = "land"
+                s.traj = self._descent(kind="rtl")
+                s.landing = True
+
+    def set_rally_points(self, points_N_m) -> CommandResult:
+        pts = [tuple(float(v) for v in p) for p in points_N_m]
+        if any(len(p) != 3 or not all(map(math.isfinite, p)) for p in pts):
+            return self.s.denied("rally points must be finite NED positions")
+        self.rally_ned = pts
+        return ok()
+
+    # ------------------------------------------------------------------ offboard
+    def set_offboard_setpoint(self, pos_N_m=None, vel_N_m_s=None, yaw_rad=NAN,
+                              yaw_rate_rad_s=NAN, acc_N_m_s2=None) -> bool:
+        """A position/velocity/acceleration setpoint (NaN components: not set).
+
+        PX4's rules (PositionControl's input check): every axis needs a position, a velocity
+        or an acceleration; north and east are set together; an axis with neither position
+        nor velocity flies its acceleration alone. Infinite values are refused.
+        """
+        def vec(v):
+            if v is None:
+                return (NAN, NAN, NAN)
+            a = tuple(float(x) for x in v)
+            if len(a) != 3:
+                raise ValueError
+            return a
+
+        try:
+            pos = vec(pos_N_m)
+            vel = vec(vel_N_m_s)
+            acc = vec(acc_N_m_s2)
+            yaw = float(yaw_rad)
+            yr = float(yaw_rate_rad_s)
+        except (TypeError, ValueError):
+            return self._offboard_rejected()
+        vals = pos + vel + acc + (yaw, yr)
+        good = not any(math.isinf(v) for v in vals)
+        for part in (pos, vel, acc):
+            if (part[0] == part[0]) != (part[1] == part[1]):
+                good = False  # north without east (or the reverse)
+        acc_only = 0
+        for i in range(3):
+            has_pv = pos[i] == pos[i] or vel[i] == vel[i]
+            if not has_pv:
+                if acc[i] != acc[i]:
+                    good = False
+                else:
+                    acc_only |= 1 << i
+        if not good:
+            return self._offboard_rejected()
+        return self._offboard_accepted(("cascade", pos, vel, acc, yaw, yr, acc_only))
+
+    def set_offboard_attitude(self, q_NB, thrust: float, yaw_rate_rad_s: float = NAN) -> bool:
+        """PX4 offboard attitude: a unit quaternion (w, x, y, z) and thrust in [0, 1]."""
+        try:
+            q = tuple(float(v) for v in q_NB)
+            th = float(thrust)
+            yr = float(yaw_rate_rad_s)
+        except (TypeError, ValueError):
+            q, th, yr = (), NAN, NAN
+        nq = math.sqrt(sum(v * v for v in q)) if len(q) == 4 and all(map(math.isfinite, q)) \
+            else NAN
+        if not (abs(nq - 1.0) <= 0.1 and math.isfinite(th) and 0.0 <= th <= 1.0
+                and not math.isinf(yr)):
+            return self._offboard_rejected()
+        return self._offboard_accepted(("attitude", tuple(v / nq for v in q), th, yr))
+
+    def set_offboard_rates(self, rates_B_rad_s, thrust: float) -> bool:
+        """PX4 offboard body rates (rad/s, FRD) and thrust in [0, 1]."""
+        try:
+            r = tuple(float(v) for v in rates_B_rad_s)
+            th = float(thrust)
+        except (TypeError, ValueError):
+            r, th = (), NAN
+        lim = math.radians(1800.0)
+        if not (len(r) == 3 and all(math.isfinite(v) and abs(v) <= lim for v in r)
+                and math.isfinite(th) and 0.0 <= th <= 1.0):
+            return self._offboard_rejected()
+        return self._offboard_accepted(("rates", r, th))
+
+    def _offboard_rejected(self) -> bool:
+        self.s.counters["offboard_rejected"] += 1
+        return False
+
+    def _offboard_accepted(self, ob) -> bool:
+        self._ob_sp = ob
+        self._ob_time = self.s.t
+        self.s.counters["offboard_setpoints"] += 1
+        return True
+
+    def offboard_fresh(self) -> bool:
+        """Whether an offboard setpoint came within COM_OF_LOSS_T."""
+        return self._ob_sp is not None and self.s.t - self._ob_time <= self.s.p("COM_OF_LOSS_T")
+
+    def drop_offboard(self) -> None:
+        self._ob_sp = None
+
+    def start_offboard(self) -> CommandResult:
+        s = self.s
+        if not self.offboard_fresh():
+            return s.denied("no offboard setpoint received within COM_OF_LOSS_T",
+                            MAV_RESULT.TEMPORARILY_REJECTED)
+        self._ob_yaw_hold = s.yaw_now()
+        s.landing = False
+        s.set_mode(MODE.OFFBOARD)
+        return ok()
+
+    # ------------------------------------------------------------------ follow target
+    def follow_target_update(self, pos_N_m, vel_N_m_s=None) -> None:
+        """One FOLLOW_TARGET (local NED position, velocity if the sender knows it)."""
+        self.follow_target_est.update(self.s.t, pos_N_m, vel_N_m_s, self.s.p("FLW_TGT_RS"))
+
+    def start_follow_target(self) -> CommandResult:
+        """AUTO_FOLLOW_TARGET: fly FLW_TGT_DST from the target at FLW_TGT_FA, FLW_TGT_HT up."""
+        s = self.s
+        if not s.armed or s.landed:
+            return s.denied("follow target needs the vehicle in the air: take off first",
+                            MAV_RESULT.TEMPORARILY_REJECTED)
+        est = s.est
+        vel = tuple(est.vel) if est is not None else (0.0, 0.0, 0.0)
+        yaw = s.yaw_now()
+        s.landing = False
+        s.set_mode(MODE.AUTO_FOLLOW_TARGET)
+        s.traj = FollowTarget(s.t, self._cur_pos(), vel, yaw, self.home_ned,
+                              self.follow_target_est, lambda: FollowConfig.from_params(s.p))
+        self._follow_lost_said = False
+        if self.follow_target_est.lost(s.t):
+            self._follow_lost_said = True
+            s.say(SEV_INFO, "Follow target: waiting for the target's position, holding")
+        return ok()
+
+    def _follow_step(self) -> None:
+        s = self.s
+        lost = self.follow_target_est.lost(s.t)
+        if lost and not self._follow_lost_said:
+            s.say(SEV_WARNING, "Follow target lost: holding the last follow point")
+            s.event("follow_target_lost")
+        elif not lost and self._follow_lost_said:
+            s.say(SEV_INFO, "Follow target acquired")
+        self._follow_lost_said = lost
+
+    # ------------------------------------------------------------------ home, ROI, speed
+    def set_home(self, ned=None) -> CommandResult:
+        """DO_SET_HOME: home here (``ned`` None) or at a NED point on the ground or above."""
+        s = self.s
+        if ned is None:
+            if s.est is None:
+                return s.denied("no position estimate yet")
+            ned = s.est.pos
+        try:
+            pos = tuple(float(v) for v in ned)
+        except (TypeError, ValueError):
+            return s.denied("home must be 3 numbers")
+        if len(pos) != 3 or not all(map(math.isfinite, pos)):
+            return s.denied("home must be 3 finite numbers")
+        if math.hypot(pos[0], pos[1]) > MAX_RANGE_M:
+            return s.denied(f"home more than {MAX_RANGE_M / 1000:g} km from the origin")
+        if abs(pos[2]) > HOME_ALT_RANGE_M:
+            return s.denied(f"home altitude {-pos[2]:.4g} m from the ground outside "
+                            f"±{HOME_ALT_RANGE_M:g} m")
+        self.home_ned = pos
+        lat, lon, alt = s.proj.to_geodetic(*pos)
+        self.home_geo = (float(lat), float(lon), float(alt))
+        s.event("home", north_m=pos[0], east_m=pos[1], down_m=pos[2])
+        s.say(SEV_INFO, "Home position set")
+        return ok()
+
+    def change_speed(self, speed_m_s: float) -> CommandResult:
+        """DO_CHANGE_SPEED: horizontal speed of auto modes (-1 no change, -2 default)."""
+        s = self.s
+        try:
+            v = float(speed_m_s)
+        except (TypeError, ValueError):
+            return s.denied("speed must be a number")
+        if v == -1.0:
+            return ok("speed unchanged")
+        if v == -2.0:
+            self._cruise_override = None
+            self._mission_speed = None
+            return ok()
+        vmax = s.p("MPC_XY_VEL_MAX")
+        if not (math.isfinite(v) and 0.0 < v <= 1000.0):
+            return s.denied(f"speed {v:g} m/s outside (0, 1000] (-1 no change, -2 default)")
+        if v > vmax:
+            s.say(SEV_WARNING, f"speed limited to MPC_XY_VEL_MAX {vmax:g} m/s")
+            v = vmax
+        self._cruise_override = v
+        if s.mode == MODE.AUTO_MISSION:
+            self._mission_speed = v
+        return ok()
+
+    def set_roi(self, ned=None) -> CommandResult:
+        """Point the nose at a location in auto modes (None clears it)."""
+        if ned is None:
+            self.roi_ned = None
+            return ok()
+        pos = tuple(float(v) for v in ned)
+        if len(pos) != 3 or not all(map(math.isfinite, pos)) or \
+                math.hypot(pos[0], pos[1]) > MAX_RANGE_M:
+            return self.s.denied("ROI must be a finite position within range")
+        self.roi_ned = pos
+        return ok()
+
+    # ------------------------------------------------------------------ missions
+    def set_mission(self, items) -> CommandResult:
+        """Replace the mission (checked whole; the link layer checked each field first)."""
+        s = self.s
+        items = list(items)
+        n = len(items)
+        for i, it in enumerate(items):
+            if not isinstance(it, MissionItem):
+                return s.denied(f"mission item {i} is not a MissionItem")
+            if it.seq != i:
+                return s.denied(f"mission item {i} has seq {it.seq}")
+            c = it.command
+            if c < _NAV_POSITIONAL_END and c not in _NAV_FLOWN:
+                return s.denied(f"mission item {i}: command {c} unsupported", MAV_RESULT.UNSUPPORTED)
+            vals = (it.param1, it.param2, it.param3, it.x, it.y, it.z)
+            if any(not math.isfinite(float(v)) for v in vals) or math.isinf(float(it.param4)):
+                return s.denied(f"mission item {i}: non-finite value")
+            positional = c in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_UNLIM,
+                               MAV_CMD.NAV_LOITER_TIME, MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_LAND,
+                               MAV_CMD.DO_SET_ROI_LOCATION)
+            if positional and it.frame not in (*_POSITION_FRAMES, FRAME_LOCAL_NED):
+                if not (c == MAV_CMD.NAV_LAND and it.frame == FRAME_MISSION):
+                    return s.denied(f"mission item {i}: frame {it.frame} unsupported",
+                                    MAV_RESULT.UNSUPPORTED)
+            if positional and it.frame in _POSITION_FRAMES:
+                if not (-90 <= it.x <= 90 and -180 <= it.y <= 180):
+                    return s.denied(f"mission item {i}: latitude/longitude out of range")
+                if (it.x, it.y) != (0.0, 0.0):
+                    ned = s.proj.to_ned(it.x, it.y, s.proj.alt0_m)
+                    if not math.hypot(float(ned[0]), float(ned[1])) <= MAX_RANGE_M:
+                        return s.denied(f"mission item {i}: more than "
+                                        f"{MAX_RANGE_M / 1000:g} km from home")
+            if c == MAV_CMD.DO_JUMP and not 0 <= int(it.param1) < n:
+                return s.denied(f"mission item {i}: jump target {it.param1:g} does not exist")
+        self.mission = items
+        self.mission_current = 0
+        self.mission_finished = False
+        self._mission_phase = None
+        self._jumps_done = {}
+        if s.mode == MODE.AUTO_MISSION and s.armed and not s.landed:
+            s.traj = self._brake()
+        return ok()
+
+    def land_start(self) -> CommandResult:
+        """DO_LAND_START: fly the mission's landing sequence (from its DO_LAND_START item)."""
+        s = self.s
+        idx = next((i for i, it in enumerate(self.mission)
+                    if it.command == MAV_CMD.DO_LAND_START), None)
+        if idx is None:
+            return s.denied("no DO_LAND_START item in the mission", MAV_RESULT.FAILED)
+        if not s.armed or s.landed:
+            return s.denied("not flying")
+        self.set_mission_current(idx)
+        return self.start_mission()
+
+    def pause_continue(self, resume: bool) -> CommandResult:
+        """DO_PAUSE_CONTINUE: 0 holds where it is, 1 continues the mission."""
+        s = self.s
+        if resume:
+            if not self.mission:
+                return s.denied("no mission to continue")
+            return self.start_mission()
+        if not s.armed or s.landed:
+            return s.denied("not flying")
+        return self.hold()
+
+    def set_mission_current(self, seq: int) -> CommandResult:
+        if not 0 <= int(seq) < max(len(self.mission), 1):
+            return self.s.denied(f"mission item {seq} does not exist")
+        self.mission_current = int(seq)
+        self.mission_finished = False
+        self._mission_phase = None
+        return ok()
+
+    def start_mission(self) -> CommandResult:
+        s = self.s
+        if not self.mission:
+            return s.denied("no mission uploaded")
+        if not s.armed:
+            return s.denied("not armed")
+        if self.mission_finished:
+            self.mission_current = 0
+            self.mission_finished = False
+        self._mission_phase = None
+        self._mission_speed = None
+        s.landing = False
+        s.set_mode(MODE.AUTO_MISSION)
+        return ok()
+
+    def _item_target(self, it: MissionItem, default_pos):
+        """Target position (NED from the origin) of a nav item."""
+        if it.frame == FRAME_LOCAL_NED:
+            return (it.x, it.y, it.z)
+        if it.frame not in _POSITION_FRAMES:  # MAV_FRAME_MISSION: here, at this height
+            return tuple(default_pos)
+        if it.frame in _GLOBAL_FRAMES:
+            alt = it.z
+        elif it.frame in _TERRAIN_FRAMES:
+            alt = self.ground_alt_m + it.z
+        else:
+            alt = self.home_geo[2] + it.z
+        ned = self.s.proj.to_ned(it.x, it.y, alt)
+        if it.x == 0.0 and it.y == 0.0:  # no position: stay where we are horizontally
+            return (default_pos[0], default_pos[1], float(ned[2]))
+        return (float(ned[0]), float(ned[1]), float(ned[2]))
+
+    def _mission_step(self) -> None:
+        s, p = self.s, self.s.p
+        if self.mission_finished:
+            return
+        if self.mission_current >= len(self.mission):
+            self._finish_mission()
+            return
+        it = self.mission[self.mission_current]
+        cur = self._cur_pos()
+        if self._mission_phase is None:
+            # start the current item
+            if s.landed and it.command not in (MAV_CMD.NAV_TAKEOFF,) and it.command < _NAV_POSITIONAL_END:
+                # PX4 takes off before flying a mission from the ground
+                tgt = self._item_target(it, cur)
+                alt = max(self.home_ned[2] - tgt[2], p("MIS_TAKEOFF_ALT"))
+                self._start_takeoff(alt)
+                self._mission_phase = "pre_takeoff"
+                return
+            self._begin_item(it, cur)
+            return
+        ph = self._mission_phase
+        if ph == "pre_takeoff":
+            if s.traj.done(s.t) and self._near(s.traj.end, 1.0):
+                self._begin_item(it, s.traj.end)
+            return
+        if ph == "fly":
+            if s.traj.done(s.t) and self._near(s.traj.end, self._acc_rad(it)):
+                hold = it.param1 if it.command in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_TIME) else 0.0
+                if it.command == MAV_CMD.NAV_LOITER_UNLIM:
+                    self._mission_phase = "loiter_unlim"
+                    self._reached()
+                    return
+                self._hold_until = s.t + max(hold, 0.0)
+                self._mission_phase = "hold"
+            return
+        if ph == "hold":
+            if s.t >= self._hold_until:
+                self._reached()
+                self._next_item()
+            return
+        if ph == "land_approach":
+            if s.traj.done(s.t):
+                s.traj = self._descent(kind="land")
+                s.landing = True
+                self._mission_phase = "land"
+            return
+        if ph in ("land", "rtl"):
+            if ph == "rtl":
+                self._rtl_step()
+            if s.landed:
+                self._reached()
+                self._next_item()
+            return
+
+    def _begin_item(self, it: MissionItem, cur) -> None:
+        c = it.command
+        if c >= _NAV_POSITIONAL_END:
+            self._act_on_item(it, cur)
+            return
+        s, p = self.s, self.s.p
+        yaw = it.param4 if (it.param4 == it.param4 and c in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_TAKEOFF)) else NAN
+        if yaw == yaw:
+            yaw = math.radians(yaw)
+        if c == MAV_CMD.NAV_TAKEOFF:
+            tgt = self._item_target(it, cur)
+            tgt = (cur[0], cur[1], tgt[2])
+            if s.landed:
+                self._start_takeoff(self.home_ned[2] - tgt[2])
+            else:
+                s.traj = self._segment(cur, tgt, yaw, kind="mission")
+            self._mission_phase = "fly"
+        elif c in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_TIME, MAV_CMD.NAV_LOITER_UNLIM):
+            tgt = self._item_target(it, cur)
+            s.traj = self._segment(cur, tgt, yaw, kind="mission", speed=self._mission_speed)
+            self._mission_phase = "fly"
+        elif c == MAV_CMD.NAV_LAND:
+            if it.frame in _POSITION_FRAMES and (it.x, it.y) != (0.0, 0.0):
+                tgt = self._item_target(it, cur)
+                if math.hypot(tgt[0] - cur[0], tgt[1] - cur[1]) > p("NAV_ACC_RAD"):
+                    # fly to the landing point at the current height, then land
+                    s.traj = self._segment(cur, (tgt[0], tgt[1], cur[2]), kind="mission",
+                                           speed=self._mission_speed)
+                    self._mission_phase = "land_approach"
+                    return
+            s.traj = self._descent(kind="land")
+            s.landing = True
+            self._mission_phase = "land"
+        elif c == MAV_CMD.NAV_RETURN_TO_LAUNCH:
+            self._start_rtl()
+            self._mission_phase = "rtl"
+
+    def _act_on_item(self, it: MissionItem, cur) -> None:
+        """DO_* / CONDITION_* items (and NAV_DELAY, which has no position)."""
+        s, p = self.s, self.s.p
+        c = it.command
+        if c == MAV_CMD.NAV_DELAY:
+            # hold where the last item left the vehicle for param1 seconds (PX4)
+            if s.traj is None or not s.traj.done(s.t):
+                s.traj = self._brake()
+            self._hold_until = s.t + max(it.param1, 0.0)
+            self._mission_phase = "hold"
+            return
+        if c == MAV_CMD.DO_JUMP:
+            self._reached()
+            tgt, repeat = int(it.param1), int(it.param2)
+            done = self._jumps_done.get(it.seq, 0)
+            if repeat < 0 or done < repeat:
+                self._jumps_done[it.seq] = done + 1
+                self.mission_current = tgt
+                self._mission_phase = None
+            else:
+                self._next_item()
+            return
+        if c == MAV_CMD.DO_CHANGE_SPEED:
+            if it.param2 > 0:
+                self._mission_speed = min(it.param2, p("MPC_XY_VEL_MAX"))
+            elif it.param2 == -2.0:
+                self._mission_speed = None
+        elif c == MAV_CMD.DO_SET_HOME:
+            if round(it.param1) == 1:
+                self.set_home(None)
+            else:
+                self.set_home(self._item_target(it, cur))
+        elif c in (MAV_CMD.DO_SET_ROI_LOCATION, MAV_CMD.DO_SET_ROI):
+            if c == MAV_CMD.DO_SET_ROI and round(it.param1) != mavlink.MAV_ROI_LOCATION:
+                self.set_roi(None)
+            else:
+                self.set_roi(self._item_target(it, cur))
+        elif c == MAV_CMD.DO_SET_ROI_NONE:
+            self.set_roi(None)
+        elif c == MAV_CMD.DO_LAND_START:
+            pass  # a marker: where DO_LAND_START (the command) starts the mission
+        else:
+            # payload items (camera, gimbal, servo, ...): this vehicle has none
+            s.counters["mission_items_ignored"] += 1
+            s.event("mission_item_skipped", seq=it.seq, command=c)
+            s.say(SEV_INFO, f"Mission item {it.seq}: command {c} skipped (no payload)")
+        self._reached()
+        self._next_item()
+
+    def _acc_rad(self, it: MissionItem) -> float:
+        if it.command == MAV_CMD.NAV_WAYPOINT and it.param2 > 0:
+            return it.param2
+        if it.command == MAV_CMD.NAV_TAKEOFF:
+            return 1.0
+        return self.s.p("NAV_ACC_RAD")
+
+    def _near(self, target, radius: float) -> bool:
+        e = self.s.est.pos
+        return math.dist(e, target) <= radius
+
+    def _reached(self) -> None:
+        seq = self.mission_current
+        self._mission_reached.append(seq)
+        self.s.event("mission_item", seq=seq)
+
+    def _next_item(self) -> None:
+        self.mission_current += 1
+        self._mission_phase = None
+        if self.mission_current >= len(self.mission):
+            self._finish_mission()
+
+    def _finish_mission(self) -> None:
+        s = self.s
+        self.mission_finished = True
+        self.mission_current = max(len(self.mission) - 1, 0)
+        s.say(SEV_INFO, "Mission finished")
+        s.event("mission_finished", items=len(self.mission))
+        if s.armed and not s.landed:
+            s.traj = Hold(self._cur_pos(), s.last_sp.yaw if s.last_sp else NAN)
+
+    # ------------------------------------------------------------------ per tick
+    def update(self, t_s: float, est) -> None:
+        """Advance the current mode's trajectory (phases, mission items, offboard).
+
+        In OFFBOARD the setpoint is fresh: the commander has handled a stale one first."""
+        s = self.s
+        mode = s.mode
+        if mode == MODE.AUTO_TAKEOFF:
+            if s.traj is not None and s.traj.kind == "takeoff" and s.traj.done(t_s):
+                end = s.traj.end
+                if abs(est.pos[2] - end[2]) < 0.5:
+                    s.set_mode(MODE.AUTO_LOITER)
+                    s.traj = Hold(end, s.last_sp.yaw if s.last_sp else NAN)
+                    s.event("takeoff_complete", altitude_m=-end[2])
+        elif mode == MODE.AUTO_MISSION:
+            self._mission_step()
+        elif mode == MODE.AUTO_RTL:
+            if s.traj is not None:
+                self._rtl_step()
+        elif mode == MODE.AUTO_FOLLOW_TARGET:
+            self._follow_step()
+        elif mode == MODE.OFFBOARD:
+            s.traj = _OffboardTarget(self._ob_sp, self._ob_yaw_hold)
+
+    def setpoint(self, t_s: float, mode) -> Setpoint | None:
+        """This tick's setpoint, or None when armed on the ground with nothing to fly.
+
+        ``mode`` is the mode this tick's logic started in (before :meth:`update`)."""
+        s = self.s
+        if s.landed and (s.traj is None or s.traj.kind not in ("takeoff",)) and not (
+                mode == MODE.OFFBOARD and s.traj is not None):
+            return None
+        if s.traj is None:
+            if mode == MODE.AUTO_LAND or (mode == MODE.AUTO_RTL and self._rtl_phase == "land"):
+                # in the air in a landing mode (lifted off again after a landing was detected,
+                # or the land trajectory was dropped): keep descending, never hold (PX4's land
+                # task descends until the land detector says landed)
+                s.traj = self._descent()
+                s.landing = True
+            else:
+                s.traj = self._brake()
+        if isinstance(s.traj, _OffboardTarget):
+            return s.traj.setpoint()
+        pos, vel, acc, yaw, yr = s.traj.sample(t_s)
+        return Setpoint(pos, vel, acc, yaw, yr)
+
+    def path_target(self, time_us: int) -> PathTarget:
+        """The current trajectory setpoint for the SensorFrame (no truth in it)."""
+        s = self.s
+        sp = s.last_sp
+        if sp is None or s.traj is None:
+            kind = "idle"
+            return PathTarget(time_us, kind)
+        kind = s.traj.kind
+        if s.mode == MODE.AUTO_MISSION and kind not in ("takeoff", "land", "rtl"):
+            kind = "mission"
+        tgt = PathTarget(time_us, kind, np.array(sp.pos), np.array(sp.vel), sp.yaw,
+                         mission_seq=self.mission_current if s.mode == MODE.AUTO_MISSION else -1)
+        orb = self.orbit_params
+        if orb is not None:
+            tgt.kind = "orbit"
+            tgt.orbit_center_N_m = np.array(orb.center)
+            tgt.orbit_radius_m = orb.radius
+            tgt.orbit_speed_m_s = orb.speed
+        return tgt
+
+
+class _OffboardTarget:
+    """The latest offboard setpoint as this tick's controller setpoint (see set_offboard_*)."""
+
+    def __init__(self, ob, yaw_hold: float):
+        self.ob = ob
+        self.end = None
+        if ob[0] == "cascade":
+            _, pos, vel, acc, yaw, yr, acc_only = ob
+            if yaw != yaw:
+                yaw = yaw_hold if yr != yr else NAN
+            self.kind = ("position" if any(v == v for v in pos) else
+                         "velocity" if any(v == v for v in vel) else "acceleration")
+            self._sp = Setpoint(pos, vel, tuple(0.0 if a != a else a for a in acc), yaw,
+                                0.0 if yr != yr else yr, CASCADE, acc_only)
+            self.end = pos
+        elif ob[0] == "attitude":
+            _, q, th, yr = ob
+            self.kind = "attitude"
+            self._sp = Setpoint(yaw_rate=0.0 if yr != yr else yr, mode=ATTITUDE, q=q, thrust=th)
+        else:
+            _, r, th = ob
+            self.kind = "rates"
+            self._sp = Setpoint(mode=RATES, rates=r, thrust=th)
+
+    def setpoint(self) -> Setpoint:
+        return self._sp
+
+    def sample(self, t: float):
+        sp = self._sp
+        return sp.pos, sp.vel, sp.acc, sp.yaw, sp.yaw_rate
+
+    def done(self, t: float) -> bool:
+        return True
+
+
+class _Chain:
+    """A transfer segment followed by a second trajectory (e.g. onto an orbit)."""
+
+    def __init__(self, first, second):
+        self.first = first
+        self.second = second
+        self.kind = second.kind
+        self.end = None
+
+    def sample(self, t: float):
+        if t < self.second.t0:
+            return self.first.sample(t)
+        return self.second.sample(t)
+
+    def done(self, t: float) -> bool:
+        return t >= self.second.t0 and self.second.done(t)
