@@ -48,7 +48,8 @@ from .autopilot_state import (
 from .commander import Commander
 from .controller import AutopilotCascade, Estimate
 from .geofence import Geofence
-from .navigator import MissionItem, Navigator
+from .nav_mission import MissionItem, MissionRunner
+from .navigator import Navigator
 from .params import ParamStore
 
 __all__ = [
@@ -84,6 +85,7 @@ class Autopilot:
         self.state = AutopilotState(af, params, projection, AutopilotCascade(af, params))
         self.navigator = Navigator(self.state)
         self.commander = Commander(self.state, self.navigator)
+        self.missions = self.navigator.missions
         self._last_cmd = np.full(self.n, MOTOR_STOP)
         self._idle_controller = False  # True while the companion's override drives the motors
         self._thrust_N = 0.0  # collective thrust the controller commanded last tick
@@ -117,9 +119,6 @@ class Autopilot:
     set_mode = _call("commander", Commander.set_mode)
 
     # ------------------------------------------------------------------ navigator
-    mission = _attr("navigator", "mission")
-    mission_current = _attr("navigator", "mission_current")
-    mission_finished = _attr("navigator", "mission_finished")
     home_ned = _attr("navigator", "home_ned")
     home_geo = _attr("navigator", "home_geo")
     ground_alt_m = _attr("navigator", "ground_alt_m")
@@ -131,7 +130,6 @@ class Autopilot:
     follow_target_est = _attr("navigator", "follow_target_est")
     orbit_params = property(lambda self: self.navigator.orbit_params)
     _cruise_override = _attr("navigator", "_cruise_override")
-    _mission_speed = _attr("navigator", "_mission_speed")
     _ob_sp = _attr("navigator", "_ob_sp")
     _rtl_phase = _attr("navigator", "_rtl_phase")
     takeoff = _call("navigator", Navigator.takeoff)
@@ -147,18 +145,25 @@ class Autopilot:
     set_offboard_rates = _call("navigator", Navigator.set_offboard_rates)
     follow_target_update = _call("navigator", Navigator.follow_target_update)
     start_follow_target = _call("navigator", Navigator.start_follow_target)
-    set_mission = _call("navigator", Navigator.set_mission)
-    set_mission_current = _call("navigator", Navigator.set_mission_current)
-    start_mission = _call("navigator", Navigator.start_mission)
-    land_start = _call("navigator", Navigator.land_start)
-    pause_continue = _call("navigator", Navigator.pause_continue)
-    pop_mission_reached = _call("navigator", Navigator.pop_mission_reached)
     set_rally_points = _call("navigator", Navigator.set_rally_points)
     set_home = _call("navigator", Navigator.set_home)
     change_speed = _call("navigator", Navigator.change_speed)
     set_roi = _call("navigator", Navigator.set_roi)
     path_target = _call("navigator", Navigator.path_target)
 
+    # ------------------------------------------------------------------ navigator: missions
+    mission = _attr("missions", "mission")
+    mission_current = _attr("missions", "mission_current")
+    mission_finished = _attr("missions", "mission_finished")
+    _mission_speed = _attr("missions", "speed_m_s")
+    set_mission = _call("missions", MissionRunner.set_mission)
+    set_mission_current = _call("missions", MissionRunner.set_mission_current)
+    start_mission = _call("missions", MissionRunner.start_mission)
+    land_start = _call("missions", MissionRunner.land_start)
+    pause_continue = _call("missions", MissionRunner.pause_continue)
+    pop_mission_reached = _call("missions", MissionRunner.pop_mission_reached)
+
+    # ------------------------------------------------------------------ both
     def set_geofence(self, fence: Geofence) -> CommandResult:
         """Replace the geofence (zones already in local NED metres); no breach yet."""
         res = self.navigator.set_geofence(fence)

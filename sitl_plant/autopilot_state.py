@@ -34,9 +34,13 @@ from .params import ParamStore
 __all__ = [
     "AutopilotState", "CommandResult", "MAV_RESULT", "MAV_LANDED_STATE", "MAV_CMD",
     "SEV_INFO", "SEV_NOTICE", "SEV_WARNING", "SEV_CRITICAL", "mode_name", "ok", "deny", "NAN",
+    "MAX_RANGE_M",
 ]
 
 NAN = float("nan")
+#: How far (m) a commanded position may be from the local-frame origin: the plant's world is
+#: a flat local tangent plane (docs/plant.md), and a target beyond this is refused.
+MAX_RANGE_M = 100_000.0
 
 
 class MAV_RESULT:  # noqa: N801 - MAVLink enum names

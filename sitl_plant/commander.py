@@ -128,7 +128,7 @@ class Commander:
         if mode == MODE.AUTO_TAKEOFF:
             return nav.takeoff(None)
         if mode == MODE.AUTO_MISSION:
-            return nav.start_mission()
+            return nav.missions.start_mission()
         if mode == MODE.AUTO_RTL:
             return nav.return_to_launch()
         if mode == MODE.AUTO_LAND:

@@ -1,8 +1,8 @@
 """The plant autopilot's navigator (PX4's navigator and flight tasks): what to fly.
 
-Take-off, land, hold, goto/reposition, orbit, RTL, missions, offboard setpoints and follow
-target each turn into a time-based trajectory of :mod:`sitl_plant.trajectory` in
-``AutopilotState.traj``; :meth:`Navigator.setpoint` samples it once per tick for the
+Take-off, land, hold, goto/reposition, orbit, RTL, missions (:mod:`sitl_plant.nav_mission`),
+offboard setpoints and follow target each turn into a time-based trajectory of
+:mod:`sitl_plant.trajectory` in ``AutopilotState.traj``; :meth:`Navigator.setpoint` samples it once per tick for the
 controller. Home, the geofence's zones, rally points, the region of interest and speed
 changes live here because the trajectories are built from them. Whether the vehicle may be
 armed, which mode it is in when things go wrong, and when it has landed are the
@@ -12,7 +12,6 @@ armed, which mode it is in when things go wrong, and when it has landed are the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -21,8 +20,8 @@ from hexcore.messages import PathTarget
 from hexcore.px4 import MODE
 
 from .autopilot_state import (
-    MAV_CMD,
     MAV_RESULT,
+    MAX_RANGE_M,
     NAN,
     SEV_INFO,
     SEV_WARNING,
@@ -33,32 +32,10 @@ from .autopilot_state import (
 from .controller import ATTITUDE, CASCADE, RATES, Setpoint
 from .follow_target import FollowConfig, FollowTarget, TargetEstimate
 from .geofence import Geofence
+from .nav_mission import MissionRunner
 from .trajectory import Brake, Descent, Hold, Orbit, Segment, YawRamp
 
-__all__ = ["Navigator", "MissionItem", "MAX_RANGE_M", "ALT_ABOVE_HOME_MAX_M", "HOME_ALT_RANGE_M"]
-
-_NAV_FLOWN = (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_UNLIM, MAV_CMD.NAV_LOITER_TIME,
-              MAV_CMD.NAV_RETURN_TO_LAUNCH, MAV_CMD.NAV_LAND, MAV_CMD.NAV_TAKEOFF)
-_DO_ACTED = (MAV_CMD.NAV_DELAY, MAV_CMD.DO_JUMP, MAV_CMD.DO_CHANGE_SPEED, MAV_CMD.DO_SET_HOME,
-             MAV_CMD.DO_LAND_START, MAV_CMD.DO_SET_ROI_LOCATION, MAV_CMD.DO_SET_ROI_NONE,
-             MAV_CMD.DO_SET_ROI)
-#: Mission commands below this are positional NAV_* items (NAV_ROI, 80, and above: DO_*,
-#: CONDITION_*, NAV_DELAY, which carry no position to fly to).
-_NAV_POSITIONAL_END = 80
-
-# MAVLink frames accepted in mission items
-FRAME_GLOBAL = mavlink.MAV_FRAME_GLOBAL  # alt AMSL
-FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
-FRAME_MISSION = mavlink.MAV_FRAME_MISSION
-FRAME_GLOBAL_RELATIVE_ALT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
-FRAME_GLOBAL_INT = mavlink.MAV_FRAME_GLOBAL_INT
-FRAME_GLOBAL_RELATIVE_ALT_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-FRAME_GLOBAL_TERRAIN_ALT = mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT
-FRAME_GLOBAL_TERRAIN_ALT_INT = mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
-_GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_INT)
-_REL_FRAMES = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
-_TERRAIN_FRAMES = (FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT)
-_POSITION_FRAMES = _GLOBAL_FRAMES + _REL_FRAMES + _TERRAIN_FRAMES
+__all__ = ["Navigator", "MAX_RANGE_M", "ALT_ABOVE_HOME_MAX_M", "HOME_ALT_RANGE_M"]
 
 # MAV_CMD_DO_ORBIT's yaw behaviours (param3)
 _YAW_TO_CENTER = mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER
@@ -67,39 +44,10 @@ _YAW_TANGENT = mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE
 _YAW_RC = mavlink.ORBIT_YAW_BEHAVIOUR_RC_CONTROLLED  # no sticks in SITL: flown uncontrolled
 _YAW_BEHAVIOURS = range(mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER, _YAW_RC + 1)
 
-#: How far (m) a commanded position may be from the local-frame origin: the plant's world is
-#: a flat local tangent plane (docs/plant.md), and a target beyond this is refused.
-MAX_RANGE_M = 100_000.0
 #: Heights above home (m) a command may ask for.
 ALT_ABOVE_HOME_MAX_M = 10_000.0
 #: How far (m) above or below the flat ground a home set with DO_SET_HOME may be (a roof).
 HOME_ALT_RANGE_M = 500.0
-
-
-@dataclass
-class MissionItem:
-    """One mission item as MISSION_ITEM_INT carries it, with x/y already in degrees.
-
-    For global frames ``x``/``y`` are latitude/longitude in degrees (the link layer divides
-    the INT fields by 1e7) and ``z`` is metres AMSL (frame 0/5), above home (3/6) or above
-    the terrain (10/11: the plant's ground is flat at the origin's altitude); for
-    MAV_FRAME_LOCAL_NED (1) they are north/east/down metres from the origin; MAV_FRAME_MISSION
-    (2) items carry no position. Payload items (camera, gimbal, servo, ...) are kept and
-    skipped when reached.
-    """
-
-    seq: int
-    command: int
-    frame: int = FRAME_GLOBAL_RELATIVE_ALT_INT
-    param1: float = 0.0
-    param2: float = 0.0
-    param3: float = 0.0
-    param4: float = NAN
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
-    autocontinue: bool = True
-    current: bool = False
 
 
 class Navigator:
@@ -119,15 +67,7 @@ class Navigator:
         self.rally_ned: list[tuple[float, float, float]] = []
         self.roi_ned = None
         self._cruise_override = None  # DO_CHANGE_SPEED (m/s) for auto modes, None = param
-        self._jumps_done: dict[int, int] = {}
-        # mission
-        self.mission: list[MissionItem] = []
-        self.mission_current = 0
-        self._mission_reached: list[int] = []
-        self.mission_finished = False
-        self._mission_phase = None
-        self._mission_speed = None
-        self._hold_until = None
+        self.missions = MissionRunner(state, self)
         # offboard
         self._ob_sp = None
         self._ob_time = -math.inf
@@ -141,12 +81,8 @@ class Navigator:
         self._rtl_loiter_until = None
         self._takeoff_target = None
 
-    def pop_mission_reached(self) -> list[int]:
-        out, self._mission_reached = self._mission_reached, []
-        return out
-
     # ------------------------------------------------------------------ helpers
-    def _cur_pos(self):
+    def cur_pos(self):
         """Where the setpoint is now (continuity), else the estimate."""
         s = self.s
         sp = s.last_sp
@@ -158,7 +94,7 @@ class Navigator:
             return tuple(sp.pos[i] if sp.pos[i] == sp.pos[i] else s.est.pos[i] for i in range(3))
         return s.est.pos
 
-    def _segment(self, a, b, yaw_target=NAN, kind="position", speed=None) -> Segment:
+    def segment(self, a, b, yaw_target=NAN, kind="position", speed=None) -> Segment:
         s, p = self.s, self.s.p
         if speed is None:
             speed = self._cruise_override
@@ -174,7 +110,7 @@ class Navigator:
                        p("MPC_ACC_HOR"), min(p("MPC_ACC_UP_MAX"), p("MPC_ACC_DOWN_MAX")),
                        yaw=yr, kind=kind)
 
-    def _brake(self):
+    def brake(self):
         """Hold trajectory that brakes from the current motion (PX4 Hold on entry)."""
         s = self.s
         if s.est is None:
@@ -187,9 +123,9 @@ class Navigator:
             p0, v0 = s.est.pos, s.est.vel
         return Brake(s.t, p0, v0, s.p("MPC_ACC_HOR"), yaw, jerk=s.p("MPC_JERK_AUTO"))
 
-    def _descent(self, kind="land") -> Descent:
+    def descent(self, kind="land") -> Descent:
         s, p = self.s, self.s.p
-        xy = self._cur_pos()
+        xy = self.cur_pos()
         h = -s.est.pos[2] if s.est is not None else 0.0
         return Descent(s.t, xy, h, p("MPC_Z_VEL_MAX_DN"), p("MPC_LAND_SPEED"),
                        p("MPC_LAND_ALT2"), p("MPC_ACC_DOWN_MAX"), s.yaw_now(), kind=kind)
@@ -241,11 +177,11 @@ class Navigator:
             return s.denied("not armed")
         if not s.landed:
             return s.denied("already in the air")
-        self._start_takeoff(alt)
+        self.start_takeoff(alt)
         s.set_mode(MODE.AUTO_TAKEOFF)
         return ok()
 
-    def _start_takeoff(self, alt_m: float) -> None:
+    def start_takeoff(self, alt_m: float) -> None:
         """Climb to ``alt_m`` above home (home may have been moved up or down)."""
         s, p = self.s, self.s.p
         e = s.est.pos if s.est is not None else (0.0, 0.0, 0.0)
@@ -267,7 +203,7 @@ class Navigator:
         if s.landed:
             s.set_mode(MODE.AUTO_LAND)
             return ok("already landed")
-        s.traj = self._descent()
+        s.traj = self.descent()
         s.landing = True
         s.set_mode(MODE.AUTO_LAND)
         s.say(SEV_INFO, "Landing at current position")
@@ -281,17 +217,17 @@ class Navigator:
         if not s.armed or s.traj is None:
             return
         if s.landing or s.traj.kind == "land":
-            s.traj = self._descent(kind=s.traj.kind)
+            s.traj = self.descent(kind=s.traj.kind)
             s.landing = True
         else:
-            s.traj = self._brake()
+            s.traj = self.brake()
 
     def hold(self, mode=MODE.AUTO_LOITER) -> CommandResult:
         s = self.s
         s.set_mode(mode)
         s.landing = False
         if s.armed and not s.landed:
-            s.traj = self._brake()
+            s.traj = self.brake()
         else:
             s.traj = None
         return ok()
@@ -306,7 +242,7 @@ class Navigator:
             return s.denied("goto position must be 3 finite numbers (NaN keeps an axis)")
         if not s.armed or s.landed:
             return s.denied("not flying: take off first")
-        cur = self._cur_pos()
+        cur = self.cur_pos()
         tgt = tuple(pos[i] if pos[i] == pos[i] else cur[i] for i in range(3))
         why = self._check_target(tgt, "goto")
         if why:
@@ -314,7 +250,7 @@ class Navigator:
         if speed_m_s is not None and not (math.isfinite(speed_m_s) and speed_m_s > 0):
             return s.denied("goto speed must be > 0 m/s")
         s.landing = False
-        s.traj = self._segment(cur, tgt, yaw_rad, speed=speed_m_s)
+        s.traj = self.segment(cur, tgt, yaw_rad, speed=speed_m_s)
         s.set_mode(MODE.AUTO_LOITER)
         return ok()
 
@@ -354,7 +290,7 @@ class Navigator:
         if yb not in _YAW_BEHAVIOURS:
             return s.denied(f"orbit yaw behaviour {yb} unknown (0..4)")
         est = s.est.pos
-        ref = cur_orbit.center if cur_orbit is not None else (est[0], est[1], self._cur_pos()[2])
+        ref = cur_orbit.center if cur_orbit is not None else (est[0], est[1], self.cur_pos()[2])
         center = tuple(c[i] if c[i] == c[i] else ref[i] for i in range(3))
         why = self._check_target(center, "orbit")
         if why:
@@ -368,7 +304,7 @@ class Navigator:
         init_yaw = s.est_yaw()
         orbit = Orbit(s.t, center, math.copysign(r, radius_m), speed, theta0,
                       0.5 * p("MPC_ACC_HOR"), _YAW_UNCONTROLLED if yb == _YAW_RC else yb, init_yaw)
-        cur = self._cur_pos()
+        cur = self.cur_pos()
         dist = math.dist(cur, on_circle)
         s.landing = False
         if dist > 0.3 and cur_orbit is None:
@@ -378,7 +314,7 @@ class Navigator:
                 yaw_t = theta0 + math.copysign(math.pi / 2, radius_m)
             else:
                 yaw_t = NAN
-            seg = self._segment(cur, on_circle, yaw_t, kind="orbit")
+            seg = self.segment(cur, on_circle, yaw_t, kind="orbit")
             orbit.t0 = s.t + seg.T
             orbit.t0 = max(orbit.t0, seg.yaw.t0 + seg.yaw.T if seg.yaw else orbit.t0)
             s.traj = _Chain(seg, orbit)
@@ -401,14 +337,14 @@ class Navigator:
             return s.denied("not armed")
         if s.landed:
             return s.denied("landed: nothing to return from")
-        self._start_rtl()
+        self.start_rtl()
         s.set_mode(MODE.AUTO_RTL)
         s.say(SEV_INFO, "RTL: returning to launch")
         return ok()
 
     def _rtl_destination(self):
         """Home or the closest rally point (PX4 RTL_TYPE 0), horizontally from here."""
-        cur = self._cur_pos()
+        cur = self.cur_pos()
         best = self.home_ned
         d_best = math.hypot(cur[0] - best[0], cur[1] - best[1])
         for r in self.rally_ned:
@@ -439,9 +375,9 @@ class Navigator:
             h = max(h, 2.0 * acc)
         return max(h, cur_h_m)
 
-    def _start_rtl(self) -> None:
+    def start_rtl(self) -> None:
         s = self.s
-        cur = self._cur_pos()
+        cur = self.cur_pos()
         dest, dist = self._rtl_destination()
         self._rtl_dest = dest
         cur_h = -(cur[2] - dest[2])
@@ -449,21 +385,21 @@ class Navigator:
         self._rtl_phase = "climb"
         self._rtl_loiter_until = None
         s.landing = False
-        s.traj = self._segment(cur, (cur[0], cur[1], dest[2] - h), kind="rtl")
+        s.traj = self.segment(cur, (cur[0], cur[1], dest[2] - h), kind="rtl")
 
-    def _rtl_step(self) -> None:
+    def rtl_step(self) -> None:
         s, p = self.s, self.s.p
         dest = self._rtl_dest
         if self._rtl_phase == "climb" and s.traj.done(s.t):
             e = s.traj.end
             self._rtl_phase = "return"
-            s.traj = self._segment(e, (dest[0], dest[1], e[2]), kind="rtl")
+            s.traj = self.segment(e, (dest[0], dest[1], e[2]), kind="rtl")
         elif self._rtl_phase == "return" and s.traj.done(s.t):
             e = s.traj.end
             d_alt = p("RTL_DESCEND_ALT")
             self._rtl_phase = "descend"
             if -(e[2] - dest[2]) > d_alt:
-                s.traj = self._segment(e, (dest[0], dest[1], dest[2] - d_alt), kind="rtl")
+                s.traj = self.segment(e, (dest[0], dest[1], dest[2] - d_alt), kind="rtl")
         elif self._rtl_phase == "descend" and s.traj.done(s.t):
             delay = p("RTL_LAND_DELAY")
             if self._rtl_loiter_until is None:
@@ -472,7 +408,7 @@ class Navigator:
                     s.say(SEV_INFO, "RTL: loitering (RTL_LAND_DELAY -1)")
             if s.t >= self._rtl_loiter_until:
                 self._rtl_phase = "land"
-                s.traj = self._descent(kind="rtl")
+                s.traj = self.descent(kind="rtl")
                 s.landing = True
 
     def set_rally_points(self, points_N_m) -> CommandResult:
@@ -595,7 +531,7 @@ class Navigator:
         yaw = s.yaw_now()
         s.landing = False
         s.set_mode(MODE.AUTO_FOLLOW_TARGET)
-        s.traj = FollowTarget(s.t, self._cur_pos(), vel, yaw, self.home_ned,
+        s.traj = FollowTarget(s.t, self.cur_pos(), vel, yaw, self.home_ned,
                               self.follow_target_est, lambda: FollowConfig.from_params(s.p))
         self._follow_lost_said = False
         if self.follow_target_est.lost(s.t):
@@ -650,7 +586,7 @@ class Navigator:
             return ok("speed unchanged")
         if v == -2.0:
             self._cruise_override = None
-            self._mission_speed = None
+            self.missions.speed_m_s = None
             return ok()
         vmax = s.p("MPC_XY_VEL_MAX")
         if not (math.isfinite(v) and 0.0 < v <= 1000.0):
@@ -660,7 +596,7 @@ class Navigator:
             v = vmax
         self._cruise_override = v
         if s.mode == MODE.AUTO_MISSION:
-            self._mission_speed = v
+            self.missions.speed_m_s = v
         return ok()
 
     def set_roi(self, ned=None) -> CommandResult:
@@ -674,283 +610,6 @@ class Navigator:
             return self.s.denied("ROI must be a finite position within range")
         self.roi_ned = pos
         return ok()
-
-    # ------------------------------------------------------------------ missions
-    def set_mission(self, items) -> CommandResult:
-        """Replace the mission (checked whole; the link layer checked each field first)."""
-        s = self.s
-        items = list(items)
-        n = len(items)
-        for i, it in enumerate(items):
-            if not isinstance(it, MissionItem):
-                return s.denied(f"mission item {i} is not a MissionItem")
-            if it.seq != i:
-                return s.denied(f"mission item {i} has seq {it.seq}")
-            c = it.command
-            if c < _NAV_POSITIONAL_END and c not in _NAV_FLOWN:
-                return s.denied(f"mission item {i}: command {c} unsupported", MAV_RESULT.UNSUPPORTED)
-            vals = (it.param1, it.param2, it.param3, it.x, it.y, it.z)
-            if any(not math.isfinite(float(v)) for v in vals) or math.isinf(float(it.param4)):
-                return s.denied(f"mission item {i}: non-finite value")
-            positional = c in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_UNLIM,
-                               MAV_CMD.NAV_LOITER_TIME, MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_LAND,
-                               MAV_CMD.DO_SET_ROI_LOCATION)
-            if positional and it.frame not in (*_POSITION_FRAMES, FRAME_LOCAL_NED):
-                if not (c == MAV_CMD.NAV_LAND and it.frame == FRAME_MISSION):
-                    return s.denied(f"mission item {i}: frame {it.frame} unsupported",
-                                    MAV_RESULT.UNSUPPORTED)
-            if positional and it.frame in _POSITION_FRAMES:
-                if not (-90 <= it.x <= 90 and -180 <= it.y <= 180):
-                    return s.denied(f"mission item {i}: latitude/longitude out of range")
-                if (it.x, it.y) != (0.0, 0.0):
-                    ned = s.proj.to_ned(it.x, it.y, s.proj.alt0_m)
-                    if not math.hypot(float(ned[0]), float(ned[1])) <= MAX_RANGE_M:
-                        return s.denied(f"mission item {i}: more than "
-                                        f"{MAX_RANGE_M / 1000:g} km from home")
-            if c == MAV_CMD.DO_JUMP and not 0 <= int(it.param1) < n:
-                return s.denied(f"mission item {i}: jump target {it.param1:g} does not exist")
-        self.mission = items
-        self.mission_current = 0
-        self.mission_finished = False
-        self._mission_phase = None
-        self._jumps_done = {}
-        if s.mode == MODE.AUTO_MISSION and s.armed and not s.landed:
-            s.traj = self._brake()
-        return ok()
-
-    def land_start(self) -> CommandResult:
-        """DO_LAND_START: fly the mission's landing sequence (from its DO_LAND_START item)."""
-        s = self.s
-        idx = next((i for i, it in enumerate(self.mission)
-                    if it.command == MAV_CMD.DO_LAND_START), None)
-        if idx is None:
-            return s.denied("no DO_LAND_START item in the mission", MAV_RESULT.FAILED)
-        if not s.armed or s.landed:
-            return s.denied("not flying")
-        self.set_mission_current(idx)
-        return self.start_mission()
-
-    def pause_continue(self, resume: bool) -> CommandResult:
-        """DO_PAUSE_CONTINUE: 0 holds where it is, 1 continues the mission."""
-        s = self.s
-        if resume:
-            if not self.mission:
-                return s.denied("no mission to continue")
-            return self.start_mission()
-        if not s.armed or s.landed:
-            return s.denied("not flying")
-        return self.hold()
-
-    def set_mission_current(self, seq: int) -> CommandResult:
-        if not 0 <= int(seq) < max(len(self.mission), 1):
-            return self.s.denied(f"mission item {seq} does not exist")
-        self.mission_current = int(seq)
-        self.mission_finished = False
-        self._mission_phase = None
-        return ok()
-
-    def start_mission(self) -> CommandResult:
-        s = self.s
-        if not self.mission:
-            return s.denied("no mission uploaded")
-        if not s.armed:
-            return s.denied("not armed")
-        if self.mission_finished:
-            self.mission_current = 0
-            self.mission_finished = False
-        self._mission_phase = None
-        self._mission_speed = None
-        s.landing = False
-        s.set_mode(MODE.AUTO_MISSION)
-        return ok()
-
-    def _item_target(self, it: MissionItem, default_pos):
-        """Target position (NED from the origin) of a nav item."""
-        if it.frame == FRAME_LOCAL_NED:
-            return (it.x, it.y, it.z)
-        if it.frame not in _POSITION_FRAMES:  # MAV_FRAME_MISSION: here, at this height
-            return tuple(default_pos)
-        if it.frame in _GLOBAL_FRAMES:
-            alt = it.z
-        elif it.frame in _TERRAIN_FRAMES:
-            alt = self.ground_alt_m + it.z
-        else:
-            alt = self.home_geo[2] + it.z
-        ned = self.s.proj.to_ned(it.x, it.y, alt)
-        if it.x == 0.0 and it.y == 0.0:  # no position: stay where we are horizontally
-            return (default_pos[0], default_pos[1], float(ned[2]))
-        return (float(ned[0]), float(ned[1]), float(ned[2]))
-
-    def _mission_step(self) -> None:
-        s, p = self.s, self.s.p
-        if self.mission_finished:
-            return
-        if self.mission_current >= len(self.mission):
-            self._finish_mission()
-            return
-        it = self.mission[self.mission_current]
-        cur = self._cur_pos()
-        if self._mission_phase is None:
-            # start the current item
-            if s.landed and it.command not in (MAV_CMD.NAV_TAKEOFF,) and it.command < _NAV_POSITIONAL_END:
-                # PX4 takes off before flying a mission from the ground
-                tgt = self._item_target(it, cur)
-                alt = max(self.home_ned[2] - tgt[2], p("MIS_TAKEOFF_ALT"))
-                self._start_takeoff(alt)
-                self._mission_phase = "pre_takeoff"
-                return
-            self._begin_item(it, cur)
-            return
-        ph = self._mission_phase
-        if ph == "pre_takeoff":
-            if s.traj.done(s.t) and self._near(s.traj.end, 1.0):
-                self._begin_item(it, s.traj.end)
-            return
-        if ph == "fly":
-            if s.traj.done(s.t) and self._near(s.traj.end, self._acc_rad(it)):
-                hold = it.param1 if it.command in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_TIME) else 0.0
-                if it.command == MAV_CMD.NAV_LOITER_UNLIM:
-                    self._mission_phase = "loiter_unlim"
-                    self._reached()
-                    return
-                self._hold_until = s.t + max(hold, 0.0)
-                self._mission_phase = "hold"
-            return
-        if ph == "hold":
-            if s.t >= self._hold_until:
-                self._reached()
-                self._next_item()
-            return
-        if ph == "land_approach":
-            if s.traj.done(s.t):
-                s.traj = self._descent(kind="land")
-                s.landing = True
-                self._mission_phase = "land"
-            return
-        if ph in ("land", "rtl"):
-            if ph == "rtl":
-                self._rtl_step()
-            if s.landed:
-                self._reached()
-                self._next_item()
-            return
-
-    def _begin_item(self, it: MissionItem, cur) -> None:
-        c = it.command
-        if c >= _NAV_POSITIONAL_END:
-            self._act_on_item(it, cur)
-            return
-        s, p = self.s, self.s.p
-        yaw = it.param4 if (it.param4 == it.param4 and c in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_TAKEOFF)) else NAN
-        if yaw == yaw:
-            yaw = math.radians(yaw)
-        if c == MAV_CMD.NAV_TAKEOFF:
-            tgt = self._item_target(it, cur)
-            tgt = (cur[0], cur[1], tgt[2])
-            if s.landed:
-                self._start_takeoff(self.home_ned[2] - tgt[2])
-            else:
-                s.traj = self._segment(cur, tgt, yaw, kind="mission")
-            self._mission_phase = "fly"
-        elif c in (MAV_CMD.NAV_WAYPOINT, MAV_CMD.NAV_LOITER_TIME, MAV_CMD.NAV_LOITER_UNLIM):
-            tgt = self._item_target(it, cur)
-            s.traj = self._segment(cur, tgt, yaw, kind="mission", speed=self._mission_speed)
-            self._mission_phase = "fly"
-        elif c == MAV_CMD.NAV_LAND:
-            if it.frame in _POSITION_FRAMES and (it.x, it.y) != (0.0, 0.0):
-                tgt = self._item_target(it, cur)
-                if math.hypot(tgt[0] - cur[0], tgt[1] - cur[1]) > p("NAV_ACC_RAD"):
-                    # fly to the landing point at the current height, then land
-                    s.traj = self._segment(cur, (tgt[0], tgt[1], cur[2]), kind="mission",
-                                           speed=self._mission_speed)
-                    self._mission_phase = "land_approach"
-                    return
-            s.traj = self._descent(kind="land")
-            s.landing = True
-            self._mission_phase = "land"
-        elif c == MAV_CMD.NAV_RETURN_TO_LAUNCH:
-            self._start_rtl()
-            self._mission_phase = "rtl"
-
-    def _act_on_item(self, it: MissionItem, cur) -> None:
-        """DO_* / CONDITION_* items (and NAV_DELAY, which has no position)."""
-        s, p = self.s, self.s.p
-        c = it.command
-        if c == MAV_CMD.NAV_DELAY:
-            # hold where the last item left the vehicle for param1 seconds (PX4)
-            if s.traj is None or not s.traj.done(s.t):
-                s.traj = self._brake()
-            self._hold_until = s.t + max(it.param1, 0.0)
-            self._mission_phase = "hold"
-            return
-        if c == MAV_CMD.DO_JUMP:
-            self._reached()
-            tgt, repeat = int(it.param1), int(it.param2)
-            done = self._jumps_done.get(it.seq, 0)
-            if repeat < 0 or done < repeat:
-                self._jumps_done[it.seq] = done + 1
-                self.mission_current = tgt
-                self._mission_phase = None
-            else:
-                self._next_item()
-            return
-        if c == MAV_CMD.DO_CHANGE_SPEED:
-            if it.param2 > 0:
-                self._mission_speed = min(it.param2, p("MPC_XY_VEL_MAX"))
-            elif it.param2 == -2.0:
-                self._mission_speed = None
-        elif c == MAV_CMD.DO_SET_HOME:
-            if round(it.param1) == 1:
-                self.set_home(None)
-            else:
-                self.set_home(self._item_target(it, cur))
-        elif c in (MAV_CMD.DO_SET_ROI_LOCATION, MAV_CMD.DO_SET_ROI):
-            if c == MAV_CMD.DO_SET_ROI and round(it.param1) != mavlink.MAV_ROI_LOCATION:
-                self.set_roi(None)
-            else:
-                self.set_roi(self._item_target(it, cur))
-        elif c == MAV_CMD.DO_SET_ROI_NONE:
-            self.set_roi(None)
-        elif c == MAV_CMD.DO_LAND_START:
-            pass  # a marker: where DO_LAND_START (the command) starts the mission
-        else:
-            # payload items (camera, gimbal, servo, ...): this vehicle has none
-            s.counters["mission_items_ignored"] += 1
-            s.event("mission_item_skipped", seq=it.seq, command=c)
-            s.say(SEV_INFO, f"Mission item {it.seq}: command {c} skipped (no payload)")
-        self._reached()
-        self._next_item()
-
-    def _acc_rad(self, it: MissionItem) -> float:
-        if it.command == MAV_CMD.NAV_WAYPOINT and it.param2 > 0:
-            return it.param2
-        if it.command == MAV_CMD.NAV_TAKEOFF:
-            return 1.0
-        return self.s.p("NAV_ACC_RAD")
-
-    def _near(self, target, radius: float) -> bool:
-        e = self.s.est.pos
-        return math.dist(e, target) <= radius
-
-    def _reached(self) -> None:
-        seq = self.mission_current
-        self._mission_reached.append(seq)
-        self.s.event("mission_item", seq=seq)
-
-    def _next_item(self) -> None:
-        self.mission_current += 1
-        self._mission_phase = None
-        if self.mission_current >= len(self.mission):
-            self._finish_mission()
-
-    def _finish_mission(self) -> None:
-        s = self.s
-        self.mission_finished = True
-        self.mission_current = max(len(self.mission) - 1, 0)
-        s.say(SEV_INFO, "Mission finished")
-        s.event("mission_finished", items=len(self.mission))
-        if s.armed and not s.landed:
-            s.traj = Hold(self._cur_pos(), s.last_sp.yaw if s.last_sp else NAN)
 
     # ------------------------------------------------------------------ per tick
     def update(self, t_s: float, est) -> None:
@@ -967,10 +626,10 @@ class Navigator:
                     s.traj = Hold(end, s.last_sp.yaw if s.last_sp else NAN)
                     s.event("takeoff_complete", altitude_m=-end[2])
         elif mode == MODE.AUTO_MISSION:
-            self._mission_step()
+            self.missions.step()
         elif mode == MODE.AUTO_RTL:
             if s.traj is not None:
-                self._rtl_step()
+                self.rtl_step()
         elif mode == MODE.AUTO_FOLLOW_TARGET:
             self._follow_step()
         elif mode == MODE.OFFBOARD:
@@ -989,10 +648,10 @@ class Navigator:
                 # in the air in a landing mode (lifted off again after a landing was detected,
                 # or the land trajectory was dropped): keep descending, never hold (PX4's land
                 # task descends until the land detector says landed)
-                s.traj = self._descent()
+                s.traj = self.descent()
                 s.landing = True
             else:
-                s.traj = self._brake()
+                s.traj = self.brake()
         if isinstance(s.traj, _OffboardTarget):
             return s.traj.setpoint()
         pos, vel, acc, yaw, yr = s.traj.sample(t_s)
@@ -1009,7 +668,7 @@ class Navigator:
         if s.mode == MODE.AUTO_MISSION and kind not in ("takeoff", "land", "rtl"):
             kind = "mission"
         tgt = PathTarget(time_us, kind, np.array(sp.pos), np.array(sp.vel), sp.yaw,
-                         mission_seq=self.mission_current if s.mode == MODE.AUTO_MISSION else -1)
+                         mission_seq=self.missions.mission_current if s.mode == MODE.AUTO_MISSION else -1)
         orb = self.orbit_params
         if orb is not None:
             tgt.kind = "orbit"
