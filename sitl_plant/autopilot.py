@@ -49,6 +49,7 @@ from .commander import Commander
 from .controller import AutopilotCascade, Estimate
 from .geofence import Geofence
 from .nav_mission import MissionItem, MissionRunner
+from .nav_offboard import OffboardInput
 from .navigator import Navigator
 from .params import ParamStore
 
@@ -86,6 +87,7 @@ class Autopilot:
         self.navigator = Navigator(self.state)
         self.commander = Commander(self.state, self.navigator)
         self.missions = self.navigator.missions
+        self.offboard = self.navigator.offboard
         self._last_cmd = np.full(self.n, MOTOR_STOP)
         self._idle_controller = False  # True while the companion's override drives the motors
         self._thrust_N = 0.0  # collective thrust the controller commanded last tick
@@ -130,7 +132,6 @@ class Autopilot:
     follow_target_est = _attr("navigator", "follow_target_est")
     orbit_params = property(lambda self: self.navigator.orbit_params)
     _cruise_override = _attr("navigator", "_cruise_override")
-    _ob_sp = _attr("navigator", "_ob_sp")
     _rtl_phase = _attr("navigator", "_rtl_phase")
     takeoff = _call("navigator", Navigator.takeoff)
     land = _call("navigator", Navigator.land)
@@ -140,9 +141,6 @@ class Autopilot:
     orbit = _call("navigator", Navigator.orbit)
     return_to_launch = _call("navigator", Navigator.return_to_launch)
     rtl_return_altitude = _call("navigator", Navigator.rtl_return_altitude)
-    set_offboard_setpoint = _call("navigator", Navigator.set_offboard_setpoint)
-    set_offboard_attitude = _call("navigator", Navigator.set_offboard_attitude)
-    set_offboard_rates = _call("navigator", Navigator.set_offboard_rates)
     follow_target_update = _call("navigator", Navigator.follow_target_update)
     start_follow_target = _call("navigator", Navigator.start_follow_target)
     set_rally_points = _call("navigator", Navigator.set_rally_points)
@@ -162,6 +160,12 @@ class Autopilot:
     land_start = _call("missions", MissionRunner.land_start)
     pause_continue = _call("missions", MissionRunner.pause_continue)
     pop_mission_reached = _call("missions", MissionRunner.pop_mission_reached)
+
+    # ------------------------------------------------------------------ navigator: offboard
+    _ob_sp = _attr("offboard", "latest")
+    set_offboard_setpoint = _call("offboard", OffboardInput.set_offboard_setpoint)
+    set_offboard_attitude = _call("offboard", OffboardInput.set_offboard_attitude)
+    set_offboard_rates = _call("offboard", OffboardInput.set_offboard_rates)
 
     # ------------------------------------------------------------------ both
     def set_geofence(self, fence: Geofence) -> CommandResult:
@@ -195,7 +199,7 @@ class Autopilot:
             return self.step(t_s, est, drive, motor_cmd)
         cmdr.check_geofence(est.pos)
         mode = s.mode
-        if mode == MODE.OFFBOARD and not nav.offboard_fresh():
+        if mode == MODE.OFFBOARD and not nav.offboard.fresh():
             cmdr.offboard_lost()
         else:
             # --- navigator: the mode's trajectory

@@ -181,7 +181,7 @@ class Commander:
         s.say(SEV_WARNING, "Offboard setpoints lost: failsafe")
         s.event("offboard_lost")
         act = int(s.p("COM_OBL_RC_ACT"))
-        nav.drop_offboard()
+        nav.offboard.drop()
         if act == _OBL_RTL and not s.landed:
             if nav.return_to_launch().ok:
                 return

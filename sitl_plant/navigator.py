@@ -29,10 +29,11 @@ from .autopilot_state import (
     CommandResult,
     ok,
 )
-from .controller import ATTITUDE, CASCADE, RATES, Setpoint
+from .controller import Setpoint
 from .follow_target import FollowConfig, FollowTarget, TargetEstimate
 from .geofence import Geofence
 from .nav_mission import MissionRunner
+from .nav_offboard import OffboardInput, OffboardTarget
 from .trajectory import Brake, Descent, Hold, Orbit, Segment, YawRamp
 
 __all__ = ["Navigator", "MAX_RANGE_M", "ALT_ABOVE_HOME_MAX_M", "HOME_ALT_RANGE_M"]
@@ -69,8 +70,7 @@ class Navigator:
         self._cruise_override = None  # DO_CHANGE_SPEED (m/s) for auto modes, None = param
         self.missions = MissionRunner(state, self)
         # offboard
-        self._ob_sp = None
-        self._ob_time = -math.inf
+        self.offboard = OffboardInput(state)
         self._ob_yaw_hold = NAN
         # follow target: the target estimate runs whatever the mode (as PX4's estimator)
         self.follow_target_est = TargetEstimate()
@@ -419,95 +419,9 @@ class Navigator:
         return ok()
 
     # ------------------------------------------------------------------ offboard
-    def set_offboard_setpoint(self, pos_N_m=None, vel_N_m_s=None, yaw_rad=NAN,
-                              yaw_rate_rad_s=NAN, acc_N_m_s2=None) -> bool:
-        """A position/velocity/acceleration setpoint (NaN components: not set).
-
-        PX4's rules (PositionControl's input check): every axis needs a position, a velocity
-        or an acceleration; north and east are set together; an axis with neither position
-        nor velocity flies its acceleration alone. Infinite values are refused.
-        """
-        def vec(v):
-            if v is None:
-                return (NAN, NAN, NAN)
-            a = tuple(float(x) for x in v)
-            if len(a) != 3:
-                raise ValueError
-            return a
-
-        try:
-            pos = vec(pos_N_m)
-            vel = vec(vel_N_m_s)
-            acc = vec(acc_N_m_s2)
-            yaw = float(yaw_rad)
-            yr = float(yaw_rate_rad_s)
-        except (TypeError, ValueError):
-            return self._offboard_rejected()
-        vals = pos + vel + acc + (yaw, yr)
-        good = not any(math.isinf(v) for v in vals)
-        for part in (pos, vel, acc):
-            if (part[0] == part[0]) != (part[1] == part[1]):
-                good = False  # north without east (or the reverse)
-        acc_only = 0
-        for i in range(3):
-            has_pv = pos[i] == pos[i] or vel[i] == vel[i]
-            if not has_pv:
-                if acc[i] != acc[i]:
-                    good = False
-                else:
-                    acc_only |= 1 << i
-        if not good:
-            return self._offboard_rejected()
-        return self._offboard_accepted(("cascade", pos, vel, acc, yaw, yr, acc_only))
-
-    def set_offboard_attitude(self, q_NB, thrust: float, yaw_rate_rad_s: float = NAN) -> bool:
-        """PX4 offboard attitude: a unit quaternion (w, x, y, z) and thrust in [0, 1]."""
-        try:
-            q = tuple(float(v) for v in q_NB)
-            th = float(thrust)
-            yr = float(yaw_rate_rad_s)
-        except (TypeError, ValueError):
-            q, th, yr = (), NAN, NAN
-        nq = math.sqrt(sum(v * v for v in q)) if len(q) == 4 and all(map(math.isfinite, q)) \
-            else NAN
-        if not (abs(nq - 1.0) <= 0.1 and math.isfinite(th) and 0.0 <= th <= 1.0
-                and not math.isinf(yr)):
-            return self._offboard_rejected()
-        return self._offboard_accepted(("attitude", tuple(v / nq for v in q), th, yr))
-
-    def set_offboard_rates(self, rates_B_rad_s, thrust: float) -> bool:
-        """PX4 offboard body rates (rad/s, FRD) and thrust in [0, 1]."""
-        try:
-            r = tuple(float(v) for v in rates_B_rad_s)
-            th = float(thrust)
-        except (TypeError, ValueError):
-            r, th = (), NAN
-        lim = math.radians(1800.0)
-        if not (len(r) == 3 and all(math.isfinite(v) and abs(v) <= lim for v in r)
-                and math.isfinite(th) and 0.0 <= th <= 1.0):
-            return self._offboard_rejected()
-        return self._offboard_accepted(("rates", r, th))
-
-    def _offboard_rejected(self) -> bool:
-        self.s.counters["offboard_rejected"] += 1
-        return False
-
-    def _offboard_accepted(self, ob) -> bool:
-        self._ob_sp = ob
-        self._ob_time = self.s.t
-        self.s.counters["offboard_setpoints"] += 1
-        return True
-
-    def offboard_fresh(self) -> bool:
-        """Whether an offboard setpoint came within COM_OF_LOSS_T."""
-        return self._ob_sp is not None and self.s.t - self._ob_time <= self.s.p("COM_OF_LOSS_T")
-
-    def drop_offboard(self) -> None:
-        self._ob_sp = None
-
     def start_offboard(self) -> CommandResult:
         s = self.s
-        if not self.offboard_fresh():
+        if not self.offboard.fresh():
             return s.denied("no offboard setpoint received within COM_OF_LOSS_T",
                             MAV_RESULT.TEMPORARILY_REJECTED)
         self._ob_yaw_hold = s.yaw_now()
@@ -633,7 +547,7 @@ class Navigator:
         elif mode == MODE.AUTO_FOLLOW_TARGET:
             self._follow_step()
         elif mode == MODE.OFFBOARD:
-            s.traj = _OffboardTarget(self._ob_sp, self._ob_yaw_hold)
+            s.traj = self.offboard.target(self._ob_yaw_hold)
 
     def setpoint(self, t_s: float, mode) -> Setpoint | None:
         """This tick's setpoint, or None when armed on the ground with nothing to fly.
@@ -652,7 +566,7 @@ class Navigator:
                 s.landing = True
             else:
                 s.traj = self.brake()
-        if isinstance(s.traj, _OffboardTarget):
+        if isinstance(s.traj, OffboardTarget):
             return s.traj.setpoint()
         pos, vel, acc, yaw, yr = s.traj.sample(t_s)
         return Setpoint(pos, vel, acc, yaw, yr)
@@ -676,41 +590,6 @@ class Navigator:
             tgt.orbit_radius_m = orb.radius
             tgt.orbit_speed_m_s = orb.speed
         return tgt
-
-
-class _OffboardTarget:
-    """The latest offboard setpoint as this tick's controller setpoint (see set_offboard_*)."""
-
-    def __init__(self, ob, yaw_hold: float):
-        self.ob = ob
-        self.end = None
-        if ob[0] == "cascade":
-            _, pos, vel, acc, yaw, yr, acc_only = ob
-            if yaw != yaw:
-                yaw = yaw_hold if yr != yr else NAN
-            self.kind = ("position" if any(v == v for v in pos) else
-                         "velocity" if any(v == v for v in vel) else "acceleration")
-            self._sp = Setpoint(pos, vel, tuple(0.0 if a != a else a for a in acc), yaw,
-                                0.0 if yr != yr else yr, CASCADE, acc_only)
-            self.end = pos
-        elif ob[0] == "attitude":
-            _, q, th, yr = ob
-            self.kind = "attitude"
-            self._sp = Setpoint(yaw_rate=0.0 if yr != yr else yr, mode=ATTITUDE, q=q, thrust=th)
-        else:
-            _, r, th = ob
-            self.kind = "rates"
-            self._sp = Setpoint(mode=RATES, rates=r, thrust=th)
-
-    def setpoint(self) -> Setpoint:
-        return self._sp
-
-    def sample(self, t: float):
-        sp = self._sp
-        return sp.pos, sp.vel, sp.acc, sp.yaw, sp.yaw_rate
-
-    def done(self, t: float) -> bool:
-        return True
 
 
 class _Chain:
