@@ -60,10 +60,11 @@ __all__ = [
 ]
 
 
-def _attr(part: str, name: str, doc: str = "") -> property:
-    """An attribute of ``self.<part>`` (state, commander or navigator), read and written."""
+def _attr(part: str, name: str) -> property:
+    """Attribute ``name`` of ``self.<part>`` (state, commander, navigator, missions,
+    offboard), read and written through the façade."""
     return property(lambda self: getattr(getattr(self, part), name),
-                    lambda self, v: setattr(getattr(self, part), name, v), doc=doc)
+                    lambda self, v: setattr(getattr(self, part), name, v))
 
 
 def _call(part: str, fn):
