@@ -21,6 +21,7 @@ import numpy as np
 from hexcore.airframe import load_airframe
 from hexcore.effectiveness import hover_rpm
 from hexcore.frames import LocalProjection
+from hexcore.wire.motor_command import command_to_rpm, rpm_to_command
 from sitl_plant.physics import IMU_COLS, NOISE_COLS, NOISE_IMU, OUT_EXTRA, Physics
 from sitl_plant.sensors import NoiseBlock, SensorSuite
 from sitl_plant.vehicle import PlantConfig, Vehicle
@@ -38,13 +39,12 @@ def physics_with_sensors(af, seconds: float) -> float:
     sens = SensorSuite(af, rng, LocalProjection(47.397742, 8.545594, 488.0), 1000)
     noise = NoiseBlock([(rng, NOISE_IMU), (None, NOISE_COLS - NOISE_IMU)], rows=4096)
     out = np.empty((4, ph.nx + OUT_EXTRA + IMU_COLS))
-    cmd = np.full(af.n_rotors, (w - af.motor.omega_min_rpm) / (af.motor.omega_max_rpm - af.motor.omega_min_rpm))
-    wmin = af.motor.omega_min_rpm
-    span = af.motor.omega_max_rpm - wmin
+    lo, hi = af.motor.omega_min_rpm, af.motor.omega_max_rpm
+    cmd = rpm_to_command(np.full(af.n_rotors, w), lo, hi)
     n = int(round(seconds / 0.004))
     t0 = time.perf_counter()
     for k in range(n):
-        ph.command_rpm(wmin + cmd * span)
+        ph.command_rpm(command_to_rpm(cmd, lo, hi))
         rec, samples = ph.advance(4, noise.take(4), out)
         sens.imu_samples(samples)
         sens.sample(k * 4000, rec)

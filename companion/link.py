@@ -49,6 +49,7 @@ from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
 from hexcore.wire.ftc_status import CLASS_CODES, NAV_CODES, STATE_CODES, STRATEGY_CODES
+from hexcore.wire.motor_command import command_value_valid
 from hexcore.wire.signing import RejectionWatch
 
 from .mavwire import FrameChecker, Signer, make_decoder, make_encoder, mavlink
@@ -243,7 +244,7 @@ class CompanionLink:
             src = frame.motors.command  # echo: a valid lockstep answer that moves nothing
         if src is not None:
             for i, v in enumerate(np.asarray(src, float)[:8]):
-                controls[i] = float(v) if math.isfinite(v) and (0 <= v <= 1 or v == -1) else 0.0
+                controls[i] = float(v) if command_value_valid(v) else 0.0
         out.append(M.MAVLink_set_actuator_control_target_message(int(frame.time_us), 0,
                                                                  PLANT_SYSID, PLANT_COMPID,
                                                                  controls))

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Normalised actuator value that means "motor stopped" (ESC commanded to 0 rpm). Values in
-#: [0, 1] map linearly onto [omega_min, omega_max]; anything else is invalid.
-MOTOR_STOP = -1.0
+# MOTOR_STOP (-1, "ESC commanded to 0 rpm"), re-exported for the plain data below; it, the
+# command <-> rpm map and the validity rule live in hexcore.wire.motor_command.
+from hexcore.wire.motor_command import MOTOR_STOP  # noqa: F401
 
 
 @dataclass(slots=True)

@@ -37,6 +37,7 @@ from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness
 from hexcore.jit import njit
+from hexcore.wire.motor_command import rpm_to_command, rpm_to_command_scalar
 from sitl_plant.physics import _KernelCall
 
 __all__ = ["Setpoint", "Estimate", "CascadeController", "CASCADE", "ATTITUDE", "RATES"]
@@ -116,7 +117,7 @@ class CascadeController:
         self.allocator = Allocator(af)
         mo = af.motor
         self.w_min = mo.omega_min_rpm
-        self.w_span = mo.omega_max_rpm - mo.omega_min_rpm
+        self.w_max = mo.omega_max_rpm
         self.T_max = 0.92 * af.max_thrust_N  # keep some headroom for attitude control
         self.T_min = 0.12 * af.weight_N
         self.n = af.n_rotors
@@ -160,10 +161,9 @@ class CascadeController:
         self.mixer_full = 0
         n = self.n
         # packed for the compiled fast path: u0 (n), J (n×4), v0 (4), lo (n), hi (n),
-        # ω_min, ω_max − ω_min
+        # ω_min, ω_max (the command map: hexcore.wire.motor_command)
         self._M = np.concatenate([u0, J.ravel(), v0, self._mix_lo, self._mix_hi,
-                                  [self.af.motor.omega_min_rpm,
-                                   self.af.motor.omega_max_rpm - self.af.motor.omega_min_rpm]])
+                                  [self.w_min, self.w_max]])
         assert self._M.shape == (7 * n + 6,)
 
     def mix(self, wrench) -> tuple[np.ndarray, bool]:
@@ -245,9 +245,7 @@ class CascadeController:
             st[3:6] += k[_K_RI:_K_RI + 3] * out[4:7] * dt
             np.clip(st[3:6], -20.0, 20.0, out=st[3:6])
         omega_cmd = np.sqrt(np.maximum(u, 0.0))
-        c = (omega_cmd - self.w_min) / self.w_span
-        np.clip(c, 0.0, 1.0, out=c)
-        return c
+        return rpm_to_command(omega_cmd, self.w_min, self.w_max)
 
     @property
     def last_wrench(self) -> np.ndarray:
@@ -558,10 +556,9 @@ def _cascade_core(e, s, k, st, dt, out, M):
             return 0
         out[_OUT_CMD + i] = u
     wmin = M[ohi + n]
-    span = M[ohi + n + 1]
+    wmax = M[ohi + n + 1]
     for i in range(n):
-        c = (math.sqrt(out[_OUT_CMD + i]) - wmin) / span
-        out[_OUT_CMD + i] = min(max(c, 0.0), 1.0)
+        out[_OUT_CMD + i] = rpm_to_command_scalar(math.sqrt(out[_OUT_CMD + i]), wmin, wmax)
     for i in range(3):
         st[3 + i] = min(max(st[3 + i] + k[_K_RI + i] * out[4 + i] * dt, -20.0), 20.0)
     return 1

@@ -33,6 +33,7 @@ from hexcore.airframe import Airframe, check_airframe, load_airframe
 from hexcore.errors import ConfigError
 from hexcore.frames import LocalProjection, euler_from_quat, quat_from_euler
 from hexcore.messages import MOTOR_STOP, Home, MotorOutputs, SensorFrame
+from hexcore.wire.motor_command import command_to_rpm, command_vector_valid, rpm_to_command
 
 from .autopilot import (
     MAV_LANDED_STATE,
@@ -192,7 +193,7 @@ class Vehicle:
         self.params = ParamStore()
         self.autopilot = Autopilot(af, self.params, self.projection, dt_tick)
         self._w_min = float(af.motor.omega_min_rpm)
-        self._w_span = float(af.motor.omega_max_rpm - af.motor.omega_min_rpm)
+        self._w_max = float(af.motor.omega_max_rpm)
         # buffers
         self._out = np.empty((self.substeps, self.physics.nx + OUT_EXTRA + IMU_COLS))
         self.time_us = 0
@@ -237,8 +238,7 @@ class Vehicle:
 
             ap.traj = Hold((0.0, 0.0, -cfg.initial_altitude_m), yaw)
             ap.controller.allocator.allocate(np.array([0, 0, 0, af.weight_N]))
-            self._cmd = np.full(self.n, (w - af.motor.omega_min_rpm)
-                                / (af.motor.omega_max_rpm - af.motor.omega_min_rpm))
+            self._cmd = rpm_to_command(np.full(self.n, w), self._w_min, self._w_max)
         else:
             self.physics.reset(q_NB=q0, on_ground=True)
         self._last_frame: SensorFrame | None = None
@@ -500,16 +500,10 @@ class Vehicle:
         length rejects the whole frame. A valid frame is the lockstep answer whether or not
         the override is engaged; it moves the motors only while engaged.
         """
-        try:
-            c = np.array(command, dtype=float)
-        except (TypeError, ValueError):
+        if not command_vector_valid(command, self.n):  # the rule: hexcore.wire.motor_command
             self._counters["override_rejected"] += 1
             return False
-        if c.shape != (self.n,) or not np.all(np.isfinite(c)) or not np.all(
-                ((c >= 0.0) & (c <= 1.0)) | (c == MOTOR_STOP)):
-            self._counters["override_rejected"] += 1
-            return False
-        self._ovr_cmd = c
+        self._ovr_cmd = np.array(command, dtype=float)
         self._ovr_time_us = self.time_us
         self._counters["override_frames"] += 1
         return True
@@ -619,9 +613,7 @@ class Vehicle:
 
     # ------------------------------------------------------------------ tick
     def _commands_to_rpm(self, c: np.ndarray) -> np.ndarray:
-        w = self._w_min + c * self._w_span
-        w[c == MOTOR_STOP] = 0.0
-        return w
+        return command_to_rpm(c, self._w_min, self._w_max)
 
     def tick(self) -> SensorFrame:
         """Advance one control tick; return the sensors of that tick."""

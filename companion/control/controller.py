@@ -35,6 +35,7 @@ from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
 from hexcore.gains import bryson, lqr
 from hexcore.messages import MOTOR_STOP
+from hexcore.wire.motor_command import rpm_to_command
 
 __all__ = ["Strategy", "ControlInput", "ControlOutput", "CascadeController", "attitude_gains",
            "position_gains"]
@@ -272,9 +273,8 @@ class CascadeController:
         u = res.u_rpm2
         w = np.sqrt(np.maximum(u, 0.0))
         lo, hi = self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm
-        cmd = np.clip((w - lo) / (hi - lo), 0.0, 1.0)
         run = self.alloc.running
-        cmd = np.where(run, cmd, MOTOR_STOP)
+        cmd = rpm_to_command(w, lo, hi, stopped=~run)
         if self.s.allow_stop:
             cmd = np.where(w < 0.5 * lo, MOTOR_STOP, cmd)
         n_run = max(int(run.sum()), 1)

@@ -17,6 +17,7 @@ from hexcore.airframe import Airframe
 from hexcore.frames import dcm_to_quat, euler_from_quat
 from hexcore.gains import place_seed000
 from hexcore.messages import MOTOR_STOP
+from hexcore.wire.motor_command import command_to_rpm, rpm_to_command
 
 from .controller import ControlInput, ControlOutput, Strategy
 
@@ -63,10 +64,10 @@ class PaperController:
         u[idx] = self.u_op[idx] + du
         lo, hi = self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm
         w = np.sqrt(np.clip(u, 0.0, hi * hi))
-        cmd = np.where(w < 0.5 * lo, MOTOR_STOP, np.clip((w - lo) / (hi - lo), 0.0, 1.0))
+        cmd = rpm_to_command(w, lo, hi, stopped=w < 0.5 * lo)
         for m in self.s.failed:
             cmd[m - 1] = MOTOR_STOP
-        u_real = np.where(cmd == MOTOR_STOP, 0.0, (lo + np.clip(cmd, 0, 1) * (hi - lo)) ** 2)
+        u_real = command_to_rpm(cmd, lo, hi) ** 2
         sat = float(np.mean(np.abs(u_real[idx] - u[idx]) > 1e-6 * hi * hi))
         return ControlOutput(command=cmd, u_rpm2=u_real, wrench_req=np.zeros(4),
                              wrench_ach=np.zeros(4), saturation=sat,

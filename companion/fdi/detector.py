@@ -49,7 +49,7 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.effectiveness import hover_effectiveness
 from hexcore.jit import njit
-from hexcore.messages import MOTOR_STOP
+from hexcore.wire.motor_command import command_to_rpm, rpm_to_command
 
 __all__ = ["DetectorConfig", "Detection", "FailureDetector", "MotorModel", "commands_to_rpm",
            "glr_bank"]
@@ -183,20 +183,14 @@ def tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot, kf, J
 
 
 def commands_to_rpm(af: Airframe, command: np.ndarray) -> np.ndarray:
-    """Normalised commands → commanded rotor speed (rpm); MOTOR_STOP → 0."""
-    c = np.asarray(command, dtype=float)
-    lo, hi = af.motor.omega_min_rpm, af.motor.omega_max_rpm
-    w = lo + np.clip(c, 0.0, 1.0) * (hi - lo)
-    return np.where(c <= MOTOR_STOP + 1e-9, 0.0, w)
+    """Normalised commands → commanded rotor speed (rpm); MOTOR_STOP → 0
+    (:func:`hexcore.wire.motor_command.command_to_rpm` with the airframe's speeds)."""
+    return command_to_rpm(command, af.motor.omega_min_rpm, af.motor.omega_max_rpm)
 
 
 def rpm_to_commands(af: Airframe, omega_rpm: np.ndarray, stopped=None) -> np.ndarray:
     """Rotor speeds (rpm) → normalised commands in [0, 1]; ``stopped`` motors → MOTOR_STOP."""
-    lo, hi = af.motor.omega_min_rpm, af.motor.omega_max_rpm
-    c = np.clip((np.asarray(omega_rpm, float) - lo) / (hi - lo), 0.0, 1.0)
-    if stopped is not None:
-        c = np.where(stopped, MOTOR_STOP, c)
-    return c
+    return rpm_to_command(omega_rpm, af.motor.omega_min_rpm, af.motor.omega_max_rpm, stopped)
 
 
 class MotorModel:

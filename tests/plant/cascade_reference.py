@@ -190,7 +190,7 @@ class ReferenceCascade:
             for i in range(3):
                 rint[i] = min(max(rint[i] + ri[i] * er[i] * dt, -20.0), 20.0)
         omega_cmd = np.sqrt(np.maximum(u, 0.0))
-        c = (omega_cmd - c_.w_min) / c_.w_span
+        c = (omega_cmd - c_.w_min) / (c_.w_max - c_.w_min)  # an independent twin of the map
         np.clip(c, 0.0, 1.0, out=c)
         return c
 
