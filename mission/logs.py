@@ -25,6 +25,8 @@ import numpy as np
 
 from hexcore.errors import HexftcError
 from hexcore.statustext import Assembler as StatusTextAssembler
+from hexcore.wire import ftc_status as fs
+from hexcore.wire import truth_schema as ts
 from mission.scoring import Event, Track
 
 COMPANION_COMPID = 191
@@ -48,7 +50,7 @@ def _open(path: Path):
 def read_truth(directory: str | Path) -> tuple[Track, int]:
     """``truth.csv`` → (Track with rotor speeds, commands, override flag and quaternion, rows
     skipped)."""
-    path = Path(directory) / "truth.csv"
+    path = Path(directory) / ts.TRUTH_FILE
     with _open(path) as f:
         reader = csv.reader(f)
         try:
@@ -56,19 +58,18 @@ def read_truth(directory: str | Path) -> tuple[Track, int]:
         except StopIteration:
             raise LogError(f"{path}: empty") from None
         col = {name: i for i, name in enumerate(header)}
-        need = ["t_s", "pos_n_m", "pos_e_m", "pos_d_m", "vel_n_m_s", "vel_e_m_s", "vel_d_m_s",
-                "roll_deg", "pitch_deg", "yaw_deg"]
+        need = [ts.TIME, *ts.POS, *ts.VEL, *ts.EULER_DEG]
         missing = [c for c in need if c not in col]
         if missing:
             raise LogError(f"{path}: missing columns {', '.join(missing)}")
         n = 0
-        while f"omega{n + 1}_rpm" in col:
+        while ts.omega_column(n + 1) in col:
             n += 1
         idx = [col[c] for c in need]
-        idx_om = [col[f"omega{i + 1}_rpm"] for i in range(n)]
-        idx_cmd = [col[f"cmd{i + 1}"] for i in range(n) if f"cmd{i + 1}" in col]
-        i_ovr = col.get("override")
-        idx_q = [col[c] for c in ("q_w", "q_x", "q_y", "q_z")] if "q_w" in col else []
+        idx_om = [col[ts.omega_column(i + 1)] for i in range(n)]
+        idx_cmd = [col[ts.cmd_column(i + 1)] for i in range(n) if ts.cmd_column(i + 1) in col]
+        i_ovr = col.get(ts.OVERRIDE)
+        idx_q = [col[c] for c in ts.QUAT] if ts.QUAT[0] in col else []
         rows, skipped, last_t = [], 0, -math.inf
         for r in reader:
             try:
@@ -104,7 +105,7 @@ def read_sensor_faults(directory: str | Path) -> dict[str, list[tuple[float, flo
     before the columns existed give ``{}``."""
     from hexcore.sensorfaults import SENSOR_UNITS, kind_from_code, truth_column
 
-    path = Path(directory) / "truth.csv"
+    path = Path(directory) / ts.TRUTH_FILE
     with _open(path) as f:
         reader = csv.reader(f)
         header = next(reader, None) or []
@@ -114,7 +115,7 @@ def read_sensor_faults(directory: str | Path) -> dict[str, list[tuple[float, flo
         open_: dict[str, list] = {}
         for r in reader:
             try:
-                t = float(r[col["t_s"]])
+                t = float(r[col[ts.TIME]])
                 codes = [int(float(r[col[truth_column(u)]])) for u in units]
             except (ValueError, IndexError, KeyError):
                 continue
@@ -141,7 +142,7 @@ def read_events(directory: str | Path) -> tuple[list[Event], int]:
     A fault record flattened as ``{"kind": "off", "motor": 1, …}`` (its data's ``kind``
     replacing the event's) is read back as kind ``fault`` with ``type`` ``off``.
     """
-    path = Path(directory) / "events.jsonl"
+    path = Path(directory) / ts.EVENTS_FILE
     out, skipped = [], 0
     with _open(path) as f:
         for line in f:
@@ -150,8 +151,8 @@ def read_events(directory: str | Path) -> tuple[list[Event], int]:
                 continue
             try:
                 d = json.loads(line)
-                t = float(d.pop("t_s"))
-                kind = str(d.pop("kind"))
+                t = float(d.pop(ts.EVENT_TIME))
+                kind = str(d.pop(ts.EVENT_KIND))
             except (ValueError, KeyError, TypeError):
                 skipped += 1
                 continue
@@ -159,7 +160,7 @@ def read_events(directory: str | Path) -> tuple[list[Event], int]:
                 skipped += 1
                 continue
             if kind in _FAULT_KINDS and "motor" in d:
-                d["type"] = kind
+                d[ts.EVENT_KIND_RENAMED] = kind
                 kind = "fault"
             out.append(Event(t, kind, d))
     out.sort(key=lambda e: e.t_s)
@@ -185,12 +186,12 @@ class CompanionLog:
 
 def _finish(log: CompanionLog) -> CompanionLog:
     for _t, name, v in log.values:
-        if name == "FTC_DET_US" and v >= 0 and log.detection_s is None:
+        if name == fs.NAME_DET_US and v >= 0 and log.detection_s is None:
             log.detection_s = v / 1e6
-        if name == "FTC_FAILED" and int(v):
+        if name == fs.NAME_FAILED and int(v):
             log.failed_motors = [i + 1 for i in range(32) if int(v) >> i & 1]
     if log.detection_s is None:  # no detection time reported: first non-zero FTC_FAILED
-        log.detection_s = log.first_value_time("FTC_FAILED", lambda v: int(v) != 0)
+        log.detection_s = log.first_value_time(fs.NAME_FAILED, lambda v: int(v) != 0)
     return log
 
 

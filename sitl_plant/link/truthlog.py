@@ -3,7 +3,9 @@
 Sensor faults are columns too (:data:`hexcore.sensorfaults.TRUTH_COLUMNS`: a code per unit,
 the GPS glitch's offset), so a reader sees when each sensor was faulty without the events.
 
-Ground truth goes to files for scoring only; it is never sent on any MAVLink link.
+The columns, their units and the events' keys are :mod:`hexcore.wire.truth_schema`'s (the
+readers in ``mission/logs.py`` use the same names). Ground truth goes to files for scoring
+only; it is never sent on any MAVLink link.
 """
 
 from __future__ import annotations
@@ -16,34 +18,27 @@ import numpy as np
 
 from hexcore.errors import ConfigError
 from hexcore.frames import euler_from_quat
-from hexcore.sensorfaults import FAULT_CODES, SENSOR_UNITS, TRUTH_COLUMNS
+from hexcore.sensorfaults import FAULT_CODES, SENSOR_UNITS
+from hexcore.wire import truth_schema as ts
 
 __all__ = ["TruthLogWriter"]
 
 
 class TruthLogWriter:
-    def __init__(self, directory: str | Path, n_motors: int, rate_hz: float = 100.0):
+    def __init__(self, directory: str | Path, n_motors: int, rate_hz: float = ts.RATE_HZ):
         self.dir = Path(directory)
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
-            self._csv = open(self.dir / "truth.csv", "w", buffering=1 << 16)  # noqa: SIM115
-            self._ev = open(self.dir / "events.jsonl", "w", buffering=1)  # noqa: SIM115
+            self._csv = open(self.dir / ts.TRUTH_FILE, "w", buffering=1 << 16)  # noqa: SIM115
+            self._ev = open(self.dir / ts.EVENTS_FILE, "w", buffering=1)  # noqa: SIM115
         except OSError as e:
             raise ConfigError(f"{self.dir}: cannot write truth log ({e.strerror or e})") from None
         self.n = int(n_motors)
         self.period_us = int(round(1e6 / rate_hz))
         self._next_us = 0
-        cols = ["t_s", "pos_n_m", "pos_e_m", "pos_d_m", "vel_n_m_s", "vel_e_m_s", "vel_d_m_s",
-                "q_w", "q_x", "q_y", "q_z", "roll_deg", "pitch_deg", "yaw_deg",
-                "p_rad_s", "q_rad_s", "r_rad_s"]
-        cols += [f"omega{i + 1}_rpm" for i in range(self.n)]
-        cols += [f"cmd{i + 1}" for i in range(self.n)]
-        cols += ["override", "wind_n_m_s", "wind_e_m_s", "wind_d_m_s"]
-        cols += list(TRUTH_COLUMNS)  # sensor fault codes per unit, GPS glitch offset
+        # the columns and their order: hexcore.wire.truth_schema (the readers' names too);
         # motor torque model (docs/plant.md "Motors"): τ_m per motor, Σ τ_m ω, ∫ Σ τ_m ω dt
-        cols += [f"torque{i + 1}_Nm" for i in range(self.n)]
-        cols += ["shaft_power_W", "shaft_energy_J"]
-        self._csv.write(",".join(cols) + "\n")
+        self._csv.write(",".join(ts.columns(self.n)) + "\n")
 
     def due(self, time_us: int) -> bool:
         """Whether a row is due at ``time_us`` (lets callers skip building the truth)."""
@@ -78,12 +73,12 @@ class TruthLogWriter:
     def event(self, ev) -> None:
         """One line ``{"t_s", "kind", <data>}``. A data key that would overwrite ``kind``
         (a fault's own kind: off/partial/stuck/ok) is written as ``type``."""
-        rec = {"t_s": int(ev.time_us) * 1e-6, "kind": ev.kind}
+        rec = {ts.EVENT_TIME: int(ev.time_us) * 1e-6, ts.EVENT_KIND: ev.kind}
         for k, v in _jsonable(ev.data).items():
-            if k == "kind":
-                k = "type"
-            elif k == "t_s":
-                k = "data_t_s"
+            if k == ts.EVENT_KIND:
+                k = ts.EVENT_KIND_RENAMED
+            elif k == ts.EVENT_TIME:
+                k = ts.EVENT_TIME_RENAMED
             rec[k] = v
         self._ev.write(json.dumps(rec) + "\n")
 

@@ -42,3 +42,31 @@ def test_events_keep_their_kind_and_a_fault_kind_becomes_type(tmp_path):
     assert recs[0] == {"t_s": 1.5, "kind": "fault", "motor": 2, "type": "off",
                        "omega_rpm": 4200.0}
     assert recs[1]["kind"] == "crash" and recs[1]["pos_N_m"] == [1.0, 2.0, 3.0]
+
+
+def test_the_header_is_the_schemas_and_every_row_fills_it(tmp_path):
+    from hexcore.wire import truth_schema as ts
+
+    v = Vehicle(seed=3)
+    n = v.airframe.n_rotors
+    w = TruthLogWriter(tmp_path, n)
+    v.arm()
+    for _ in range(10):
+        f = v.tick()
+        if w.due(v.truth.time_us):
+            w.maybe_write(v.truth, f)
+            tr = v.truth  # what the last row holds
+    w.close()
+    lines = (tmp_path / ts.TRUTH_FILE).read_text().splitlines()
+    header = lines[0].split(",")
+    assert header == ts.columns(n)
+    assert all(len(x.split(",")) == len(header) for x in lines[1:]) and len(lines) > 2
+    assert {ts.unit(c) for c in header} >= {"s", "m", "m/s", "deg", "rpm", "1", "N m", "code"}
+    row = dict(zip(header, map(float, lines[-1].split(",")), strict=True))
+    # values sit under their own names (a row assembled out of the schema's order fails here)
+    assert row[ts.omega_column(n)] == pytest.approx(tr.omega_rpm[n - 1], rel=1e-5)
+    assert row[ts.torque_column(1)] == pytest.approx(tr.motor_torque_Nm[0], rel=1e-5, abs=1e-9)
+    assert row[ts.QUAT[0]] == pytest.approx(tr.q_NB[0], rel=1e-5)
+    assert row[ts.SHAFT[0]] == pytest.approx(tr.shaft_power_W, rel=1e-5, abs=1e-9)
+    with pytest.raises(KeyError):
+        ts.unit("no_such_column")
