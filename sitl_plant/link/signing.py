@@ -13,7 +13,6 @@ import hashlib
 import time
 from collections.abc import Callable
 
-from hexcore.errors import ConfigError
 from hexcore.mavframe import RawFrame, pack_signed_frame, sign_frame
 from hexcore.wire.signing import (
     EPOCH_2015_UNIX_S,
@@ -44,12 +43,10 @@ class SigningGuard:
     """
 
     def __init__(self, key: bytes, link_id: int = 0, clock: Callable[[], float] = time.time):
-        if len(key) != 32:
-            raise ConfigError("signing key must be 32 bytes")
-        self._key = bytes(key)
+        self.verifier = SignatureVerifier(key, clock)  # checks the key (32 bytes)
+        self._key = self.verifier.key
         self._key_hash = hashlib.sha256(self._key)
         self.link_id = int(link_id) & 0xFF
-        self.verifier = SignatureVerifier(self._key, clock)
         self.tx_clock = TimestampClock(clock)
 
     @property

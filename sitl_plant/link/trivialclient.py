@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 from hexcore.mavframe import sign_frame, split_frames
+from hexcore.wire.signing import TimestampClock
 from sitl_plant.link.mav import mavlink as M
-from sitl_plant.link.signing import signing_time_now
 
 HEXFTC = str(Path(sys.executable).with_name("hexftc"))
 HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU
@@ -83,14 +83,12 @@ def serve(companion_port: int, key: bytes | None, stop_after_idle_s: float = 2.0
     sock.bind(("127.0.0.1", 0))
     plant = ("127.0.0.1", companion_port)
     mav = M.MAVLink(None, srcSystem=1, srcComponent=191)
-    ts = signing_time_now()
+    clock = TimestampClock()  # the outgoing rule both ends use: max(now, last + 1)
 
     def out(msg) -> bytes:
-        nonlocal ts
         raw = msg.pack(mav)
         if key is not None:
-            ts += 1
-            raw = sign_frame(raw, key, 0, ts)
+            raw = sign_frame(raw, key, 0, clock.next())
         return raw
 
     hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0,

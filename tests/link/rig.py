@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 import socket
-import time
 
 from hexcore.mavframe import sign_frame, split_frames
 from hexcore.statustext import Assembler as StatusTextAssembler
+from hexcore.wire.signing import signing_time_now
 from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.server import PlantServer, ServerConfig
@@ -101,7 +101,7 @@ class Rig:
         self.comp.dest = ("127.0.0.1", self.comp_port)
         if signing:
             self.comp.key = KEY
-            self.comp.sign_ts = int((time.time() - 1420070400) * 100_000)
+            self.comp.sign_ts = signing_time_now()
 
     # -- driving
     def pump(self, timeout: float = 0.02, rounds: int = 3) -> None:
