@@ -48,7 +48,6 @@ from hexcore.px4 import (
 from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
-from hexcore.wire.ftc_status import CLASS_CODES, NAV_CODES, STATE_CODES, STRATEGY_CODES
 from hexcore.wire.motor_command import command_value_valid
 from hexcore.wire.signing import RejectionWatch
 
@@ -419,14 +418,14 @@ def status_messages(st, time_us: int, reengagements: int = 0) -> list:
     det_i = -1 if det < 0 else int(min(det, 2**31 - 1))
     return [
         M.MAVLink_named_value_int_message(ms, fs.NAME_STATE.encode(),
-                                          STATE_CODES.get(st.state, -1)),
+                                          fs.STATE_CODES.get(st.state, -1)),
         M.MAVLink_named_value_int_message(ms, fs.NAME_FAILED.encode(), failed),
         M.MAVLink_named_value_int_message(ms, fs.NAME_DET_US.encode(), det_i),
         M.MAVLink_named_value_int_message(ms, fs.NAME_CLASS.encode(),
-                                          CLASS_CODES.get(st.failure_class, -1)),
+                                          fs.CLASS_CODES.get(st.failure_class, -1)),
         M.MAVLink_named_value_int_message(ms, fs.NAME_STRATEGY.encode(),
-                                          STRATEGY_CODES.get(st.strategy, -1)),
-        M.MAVLink_named_value_int_message(ms, fs.NAME_NAV.encode(), NAV_CODES.get(st.nav, -1)),
+                                          fs.STRATEGY_CODES.get(st.strategy, -1)),
+        M.MAVLink_named_value_int_message(ms, fs.NAME_NAV.encode(), fs.NAV_CODES.get(st.nav, -1)),
         M.MAVLink_named_value_float_message(ms, fs.NAME_SATURATION.encode(),
                                             float(st.saturation)),
         M.MAVLink_named_value_int_message(ms, fs.NAME_REENGAGEMENTS.encode(),

@@ -34,19 +34,12 @@ import numpy as np
 
 from hexcore.errors import HexftcError
 from hexcore.statustext import Assembler as StatusTextAssembler
-from hexcore.wire.ftc_status import CLASS_NAMES, NAV_NAMES, STATE_NAMES, STRATEGY_NAMES
+from hexcore.wire import ftc_status as fs
 
 DEFAULT_CONNECT = "udpin://0.0.0.0:14540"
 
 #: MAVLink component id of the companion computer (MAV_COMP_ID_ONBOARD_COMPUTER).
 COMPANION_COMPID = 191
-
-#: The companion's status codes, from their one home (hexcore.wire.ftc_status); unknown codes
-#: show as numbers.
-FTC_STATES = STATE_NAMES
-FTC_CLASSES = CLASS_NAMES
-FTC_STRATEGIES = STRATEGY_NAMES
-FTC_NAV = NAV_NAMES
 
 
 class PlantUnreachable(HexftcError):
@@ -160,20 +153,20 @@ class CompanionReport:
 
     @property
     def state_name(self) -> str:
-        return "unknown" if self.state is None else FTC_STATES.get(self.state, str(self.state))
+        return "unknown" if self.state is None else fs.STATE_NAMES.get(self.state, str(self.state))
 
     @property
     def class_name(self) -> str:
-        return "" if self.failure_class is None else FTC_CLASSES.get(self.failure_class,
-                                                                      str(self.failure_class))
+        return "" if self.failure_class is None else fs.CLASS_NAMES.get(self.failure_class,
+                                                                        str(self.failure_class))
 
     @property
     def strategy_name(self) -> str:
-        return "" if self.strategy is None else FTC_STRATEGIES.get(self.strategy, str(self.strategy))
+        return "" if self.strategy is None else fs.STRATEGY_NAMES.get(self.strategy, str(self.strategy))
 
     @property
     def nav_name(self) -> str:
-        return "unknown" if self.nav is None else FTC_NAV.get(self.nav, str(self.nav))
+        return "unknown" if self.nav is None else fs.NAV_NAMES.get(self.nav, str(self.nav))
 
 
 @dataclass
@@ -343,32 +336,32 @@ class VehicleWatch:
         async for msg in self._direct.subscribe_message("NAMED_VALUE_INT"):
             f = self._fields(msg)
             name = str(f.get("name", "")).rstrip("\x00") if f else ""
-            if not name.startswith("FTC_"):
+            if not name.startswith(fs.PREFIX):
                 continue
             value = f.get("value")
             if not isinstance(value, int):
                 continue
             c = self.companion
             c.seen = True
-            if name == "FTC_STATE":
+            if name == fs.NAME_STATE:
                 c.state = value
-            elif name == "FTC_FAILED":
+            elif name == fs.NAME_FAILED:
                 c.failed_mask = value & 0xFFFFFFFF
-            elif name == "FTC_DET_US":
+            elif name == fs.NAME_DET_US:
                 c.detection_us = value if value >= 0 else None
-            elif name == "FTC_CLASS":
+            elif name == fs.NAME_CLASS:
                 c.failure_class = value
-            elif name == "FTC_STRAT":
+            elif name == fs.NAME_STRATEGY:
                 c.strategy = value
-            elif name == "FTC_NAV":
+            elif name == fs.NAME_NAV:
                 c.nav = value
-            elif name == "FTC_REENG":
+            elif name == fs.NAME_REENGAGEMENTS:
                 c.reengagements = value
 
     async def _watch_named_float(self):
         async for msg in self._direct.subscribe_message("NAMED_VALUE_FLOAT"):
             f = self._fields(msg)
-            if f and str(f.get("name", "")).rstrip("\x00") == "FTC_SAT":
+            if f and str(f.get("name", "")).rstrip("\x00") == fs.NAME_SATURATION:
                 val = f.get("value")
                 if isinstance(val, (int, float)) and math.isfinite(val):
                     self.companion.saturation = float(val)

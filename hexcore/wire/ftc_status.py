@@ -10,7 +10,7 @@ from __future__ import annotations
 __all__ = ["STATE_CODES", "CLASS_CODES", "STRATEGY_CODES", "STATE_NAMES", "CLASS_NAMES",
            "STRATEGY_NAMES", "NAME_STATE", "NAME_FAILED", "NAME_DET_US", "NAME_CLASS",
            "NAME_STRATEGY", "NAME_SATURATION", "NAME_REENGAGEMENTS", "NAV_CODES", "NAV_NAMES",
-           "NAME_NAV"]
+           "NAME_NAV", "PREFIX"]
 
 #: ``FTC_STATE``: converging (EKF not converged), monitoring, overriding (the plant reports the
 #: override engaged), landing (overriding a descent), link-lost (no sensor frames), engaging
@@ -31,6 +31,8 @@ CLASS_NAMES = {v: k for k, v in CLASS_CODES.items()}
 STRATEGY_NAMES = {v: k for k, v in STRATEGY_CODES.items()}
 NAV_NAMES = {v: k for k, v in NAV_CODES.items()}
 
+#: Every name below starts with it (readers skip other NAMED_VALUE_* names by it).
+PREFIX = "FTC_"
 NAME_STATE = "FTC_STATE"
 NAME_FAILED = "FTC_FAILED"  # bitmask, bit 0 = motor 1
 NAME_DET_US = "FTC_DET_US"  # simulation time of the first isolation (µs), -1 none

@@ -135,3 +135,38 @@ def test_the_mission_watch_joins_long_statustexts_per_sender():
     assert [(src, text) for _, _, src, text in w.texts] == [
         ("companion", "FTC: motor 1 failed"), ("autopilot", long_text)]
     assert heard == w.texts and w.texts[1][1] == 4
+
+
+def test_the_mission_watch_decodes_the_companions_own_status_values():
+    """companion/link.py encodes the FTC_* values, mission/common.py decodes them: one table."""
+    import asyncio
+    import json
+
+    from companion.link import status_messages
+    from hexcore.messages import CompanionStatus
+    from mission.common import VehicleWatch
+
+    st = CompanionStatus(time_us=5_000_000, state="landing", failed_motors=(2, 5),
+                         detection_time_us=4_200_000, failure_class="yaw-relaxed",
+                         strategy="lqr-yaw-held", saturation=0.25, nav="gps-rejected")
+    msgs = status_messages(st, st.time_us, reengagements=3)
+    msgs.append(msgs[0].__class__(0, b"OTHER", 7))  # not the companion's: ignored
+
+    class Direct:
+        async def subscribe_message(self, name):
+            for m in msgs:
+                if m.get_type() == name:
+                    f = {"name": m.name.decode() if isinstance(m.name, bytes) else m.name,
+                         "value": m.value}
+                    yield SimpleNamespace(system_id=1, component_id=191,
+                                          fields_json=json.dumps(f))
+
+    w = VehicleWatch(system=None)
+    w._direct = Direct()
+    asyncio.run(w._watch_named_int())
+    asyncio.run(w._watch_named_float())
+    c = w.companion
+    assert (c.state_name, c.class_name, c.strategy_name, c.nav_name) == (
+        "landing", "yaw-relaxed", "lqr-yaw-held", "gps-rejected")
+    assert c.failed_motors == [2, 5] and c.detection_us == 4_200_000
+    assert c.reengagements == 3 and c.saturation == 0.25
