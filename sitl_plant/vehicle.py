@@ -497,7 +497,7 @@ class Vehicle:
         """Offer one frame of normalised motor commands. False: rejected (and counted).
 
         Valid values are [0, 1] and MOTOR_STOP (-1); NaN, ±inf, anything else or a wrong
-        length rejects the whole frame. A valid frame is the lockstep answer whether or not
+        length rejects the whole frame (the rule of :mod:`hexcore.wire.motor_command`). A valid frame is the lockstep answer whether or not
         the override is engaged; it moves the motors only while engaged.
         """
         if not command_vector_valid(command, self.n):  # the rule: hexcore.wire.motor_command
