@@ -30,13 +30,13 @@ GPS dropouts (the EKF dead-reckons and widens its covariance; reported as ``gps_
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.errors import ConfigError
+from hexcore.mavframe import mavlink
 from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, SensorFrame
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
@@ -57,8 +57,9 @@ UNSHAPED_KINDS = ("velocity", "acceleration")
 LOW_THRUST_SHARE = 0.6
 IMPACT_MAX_HEIGHT_M = 3.0
 
-# Statustext severities (MAV_SEVERITY)
-SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+#: STATUSTEXT severities: pymavlink's MAV_SEVERITY values
+SEV_CRITICAL, SEV_WARNING = mavlink.MAV_SEVERITY_CRITICAL, mavlink.MAV_SEVERITY_WARNING
+SEV_NOTICE, SEV_INFO = mavlink.MAV_SEVERITY_NOTICE, mavlink.MAV_SEVERITY_INFO
 
 #: Back-off between engagement requests the plant did not honour (simulation µs).
 ENGAGE_WAIT_US = 20_000
@@ -570,7 +571,3 @@ class CompanionLoop:
             self.counters["controller_invalid"] = self.counters.get("controller_invalid", 0) + 1
             return self._last_cmd
         return cmd
-
-
-def tilt_deg(R_NB: np.ndarray) -> float:
-    return math.degrees(math.acos(max(-1.0, min(1.0, float(R_NB[2, 2])))))

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hexcore.errors import ConfigError
+from hexcore.mavframe import mavlink
 
 __all__ = ["NavHealthConfig", "NavHealth", "NAV_STATES", "DEFAULT_LAND_ON_GPS_LOSS_S"]
 
@@ -40,7 +41,9 @@ NAV_STATES = ("ok", "gps-lost", "gps-rejected", "degraded")
 #: so 5 s keeps the landing within a few metres of where GPS was lost.
 DEFAULT_LAND_ON_GPS_LOSS_S = 5.0
 
-SEV_CRITICAL, SEV_WARNING, SEV_NOTICE = 2, 4, 5
+#: STATUSTEXT severities: pymavlink's MAV_SEVERITY values
+SEV_CRITICAL, SEV_WARNING = mavlink.MAV_SEVERITY_CRITICAL, mavlink.MAV_SEVERITY_WARNING
+SEV_NOTICE = mavlink.MAV_SEVERITY_NOTICE
 
 
 @dataclass(frozen=True)
