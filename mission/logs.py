@@ -197,7 +197,7 @@ def _finish(log: CompanionLog) -> CompanionLog:
 
 def companion_status_from_events(events: list[Event]) -> CompanionLog:
     """The companion's status as the plant logged it in ``events.jsonl``."""
-    log = CompanionLog(source="events.jsonl")
+    log = CompanionLog(source=ts.EVENTS_FILE)
     for e in events:
         if e.kind != "companion_status":
             continue

@@ -9,4 +9,6 @@
   controllers, detector and link);
 * :mod:`hexcore.wire.truth_schema` — the truth log's ``truth.csv`` columns and
   ``events.jsonl`` keys (the plant writes them, the missions' log readers read them).
+
+tests/foundation/test_contracts.py fails when one of them is defined a second time elsewhere.
 """
