@@ -52,6 +52,7 @@ from hexcore.airframe import CONTROL_RATE_HZ
 from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, make_output_dir
 from hexcore.jsonout import dumps
+from hexcore.wire import truth_schema
 
 TICK_S = 1.0 / CONTROL_RATE_HZ
 
@@ -619,7 +620,7 @@ def fly(plan: FlightPlan, d: Path, *, airframe: str, lockstep: bool, timeout_s: 
         _wait_ready(procs["companion"], COMPANION_READY, 120.0, lines, display, tag)
         if plan.hog:
             hog = start_hog(plan.hog_core, timeout_s + 60.0)
-        injector = StallInjector(clock, d / "events.jsonl", plan,
+        injector = StallInjector(clock, d / truth_schema.EVENTS_FILE, plan,
                                  {k: p.p.pid for k, p in procs.items()})
         injector.start()
         mission_cmd = [py, "-m", "mission.stressflight", "--connect", f"udpin://127.0.0.1:{api}",

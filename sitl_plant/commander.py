@@ -13,10 +13,8 @@ knows none. The companion's override arbitration is the vehicle's
 
 from __future__ import annotations
 
-import numpy as np
-
-from hexcore.messages import MOTOR_STOP
 from hexcore.px4 import MODE, PX4_MAIN
+from hexcore.wire.motor_command import command_to_rpm
 
 from .autopilot_state import (
     MAV_LANDED_STATE,
@@ -61,8 +59,7 @@ class Commander:
         self.crashed = False
         self.fence_breached = False
         self._kf = af.kf_N_per_rpm2
-        self._w_min = af.motor.omega_min_rpm
-        self._w_span = af.motor.omega_max_rpm - af.motor.omega_min_rpm
+        self._w_range_rpm = (af.motor.omega_min_rpm, af.motor.omega_max_rpm)
 
     # ------------------------------------------------------------------ arming
     def arm(self) -> CommandResult:
@@ -223,9 +220,7 @@ class Commander:
         """Collective thrust of normalised motor commands (what ACTUATOR_OUTPUT_STATUS
         reports), assuming every motor delivers what it is told (the autopilot knows no
         failure)."""
-        c = np.asarray(cmd, float)
-        w = self._w_min + np.clip(c, 0.0, 1.0) * self._w_span
-        w = np.where(c == MOTOR_STOP, 0.0, w)
+        w = command_to_rpm(cmd, *self._w_range_rpm)
         return float(self._kf @ (w * w))
 
     def detect_landing(self, t_s: float, est, thrust_N: float, motor_cmd=None) -> None:

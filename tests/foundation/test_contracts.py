@@ -39,13 +39,8 @@ WIRE = Path("hexcore/wire")
 
 #: (path, check) pairs of copies still to be removed, each with why it is still there.
 ALLOWED = {
-    # owned by another branch this round (issue 16 follow-up): _override_thrust_N and the
-    # hand-written severities of the plant's autopilot
-    ("sitl_plant/autopilot.py", "command-span"): "autopilot branch",
-    ("sitl_plant/autopilot.py", "severity-number"): "autopilot branch",
     # hexftc/ is outside this change: the run report's file list and the stress tool's path
     ("hexftc/run.py", "truth-file-name"): "hexftc/ not in this change",
-    ("hexftc/stress.py", "truth-file-name"): "hexftc/ not in this change",
 }
 
 _SPEED_ATTRS = {"omega_min_rpm": "min", "omega_max_rpm": "max"}
