@@ -206,6 +206,13 @@ def tilt_angle_rad(q):
     return math.acos(max(-1.0, min(1.0, R22)))
 
 
+def tilt_from_euler_rad(roll_rad, pitch_rad):
+    """:func:`tilt_angle_rad` from ZYX Euler angles (scalars or arrays, NaN passes through):
+    R22 = cos φ cos θ, so the tilt is acos(cos φ cos θ), whatever the yaw."""
+    c = np.cos(roll_rad) * np.cos(pitch_rad)
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
 def quat_to_scipy(q_wxyz) -> np.ndarray:
     """(w, x, y, z) → scipy's (x, y, z, w)."""
     q = np.asarray(q_wxyz, dtype=float)
