@@ -19,12 +19,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.loop import CompanionConfig, CompanionLoop
+from hexcore import scoring
 from hexcore.airframe import Airframe, load_airframe
 from hexcore.frames import tilt_angle_rad
+from hexcore.scenarios import (
+    CIRCLE_SEED004_FACING_CENTRE,
+    HOVER_SEED000,
+    CircleScenario,
+    orbit_yaw_behaviour,
+)
 from sitl_plant.config import PlantConfig
 from sitl_plant.vehicle import Vehicle
 
-__all__ = ["Harness", "FlightRecord"]
+__all__ = ["Harness", "FlightRecord", "orbit", "fly_failure", "fly_nominal", "campaign"]
 
 
 @dataclass
@@ -149,13 +156,14 @@ class Harness:
         f = self.fault_times_us()
         if not f or self.loop is None or self.loop.detection_time_us < 0:
             return None
-        return (self.loop.detection_time_us - f[0][0]) / 1000.0
+        return scoring.detection_latency(f[0][0], self.loop.detection_time_us) / 1000.0
 
 
 # --------------------------------------------------------------------------- scenarios
-CIRCLE_CENTER_N_m = (10.0, 0.0, -20.0)  # seed 004: radius 10 m, height 20 m, 3 m/s
-CIRCLE_RADIUS_M = 10.0
-CIRCLE_SPEED_M_S = 3.0
+def orbit(vehicle: Vehicle, circle: CircleScenario = CIRCLE_SEED004_FACING_CENTRE):
+    """Command the autopilot's orbit of ``circle`` (hexcore.scenarios) at once."""
+    return vehicle.orbit(np.array(circle.center_N_m), circle.radius_m, circle.speed_m_s,
+                         orbit_yaw_behaviour(circle))
 
 
 def fly_failure(where: str = "hover", failures=((0.0, 1, "off", 0.0),), seed: int = 0,
@@ -168,7 +176,8 @@ def fly_failure(where: str = "hover", failures=((0.0, 1, "off", 0.0),), seed: in
     ``post_s`` of flight (or until touchdown when landing). Returns the measured figures."""
     from sitl_plant.config import WindConfig
 
-    alt0 = 3.0 if where == "hover" else 20.0
+    circle = CIRCLE_SEED004_FACING_CENTRE
+    alt0 = HOVER_SEED000.altitude_m if where == "hover" else circle.altitude_m
     pc = PlantConfig(initial_altitude_m=alt0, wind=wind or WindConfig())
     h = Harness(airframe, plant=pc, companion=CompanionConfig(strategy=strategy,
                                                                on_failure=on_failure),
@@ -179,7 +188,7 @@ def fly_failure(where: str = "hover", failures=((0.0, 1, "off", 0.0),), seed: in
     else:
         h.run(2.2)
     if where == "circle":
-        v.orbit(np.array(CIRCLE_CENTER_N_m), CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0)
+        orbit(v, circle)
         h.run(12.0)
     h.run(settle_s)
     t_fail = v.time_s
@@ -203,30 +212,26 @@ def fly_failure(where: str = "hover", failures=((0.0, 1, "off", 0.0),), seed: in
     after = t >= t_fail
     j0 = int(np.argmax(after))
     if where == "circle":
-        c = np.array(CIRCLE_CENTER_N_m)
-        radial = np.abs(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]) - CIRCLE_RADIUS_M)
-        path_err = np.hypot(radial, p[:, 2] - c[2])
+        path_err = scoring.circle_path_error_m(p, circle.center_N_m, circle.radius_m)
     else:
-        path_err = np.linalg.norm(p - np.array([0.0, 0.0, -alt0]), axis=1)
+        path_err = scoring.distance_m(p, np.array([0.0, 0.0, -alt0]))
     faults = [e for e in v.events if e.kind == "fault"]
     lat = []
     loop = h.loop
     if loop is not None:
         for e in faults:
             m = e.data.get("motor")
-            ds = [d for d in loop.detections if d.motor == m and d.first and d.time_us >= e.time_us]
-            lat.append((ds[0].time_us - e.time_us) / 1000.0 if ds else None)
+            first = scoring.first_at_or_after(
+                e.time_us, [d.time_us for d in loop.detections if d.motor == m and d.first])
+            lat_us = scoring.detection_latency(e.time_us, first)
+            lat.append(lat_us / 1000.0 if lat_us is not None else None)
     rec = (t >= t_fail + recover_after_s) & (t <= t_fail + post_s)
     # motor headroom after the transient (running motors: not failed, above 500 rpm)
-    w = a["omega_rpm"]
     mo = h.af.motor
     steady = (t >= t_fail + 0.5) & (t <= t_fail + post_s)
     failed_now = {m for _, m, _, _ in failures}
-    head = []
-    for j in np.flatnonzero(steady):
-        run = [i for i in range(h.af.n_rotors) if i + 1 not in failed_now and w[j, i] > 500]
-        if run:
-            head.append(min(mo.omega_max_rpm - w[j, run].max(), w[j, run].min() - mo.omega_min_rpm))
+    headroom = scoring.min_headroom_rpm(a["omega_rpm"][steady], mo.omega_min_rpm,
+                                        mo.omega_max_rpm, exclude=[m - 1 for m in failed_now])
     sat = a["saturation"] if len(a["saturation"]) else np.zeros(1)
     td = v.last_touchdown
     out = {
@@ -239,11 +244,11 @@ def fly_failure(where: str = "hover", failures=((0.0, 1, "off", 0.0),), seed: in
         "class": loop.status.failure_class if loop is not None else "",
         "strategy": loop.status.strategy if loop is not None else "",
         "max_tilt_deg": float(a["tilt_deg"][after].max()),
-        "alt_loss_m": float(np.max(p[after, 2] - p[j0, 2])),
+        "alt_loss_m": scoring.altitude_loss_m(p[after, 2], p[j0, 2]),
         "path_err_after_m": float(path_err[rec].max()) if np.any(rec) else float("nan"),
         "path_err_at_fail_m": float(path_err[j0]),
-        "max_yaw_rate_rad_s": float(np.max(np.abs(a["yaw_rate_rad_s"][after]))),
-        "min_headroom_rpm": float(min(head)) if head else float("nan"),
+        "max_yaw_rate_rad_s": scoring.max_abs(a["yaw_rate_rad_s"][after]),
+        "min_headroom_rpm": headroom,
         "mean_saturation": float(np.mean(sat[after[: len(sat)]])) if len(sat) > 1 else 0.0,
         "touchdown": td,
         "statustexts": [s for _, _, s in h.statustexts],
@@ -260,12 +265,13 @@ def fly_nominal(duration_s: float = 600.0, seed: int = 0, wind_mean_m_s: float =
     """Nominal flight in seed 003 wind (mean + turbulence + gust): counts false alarms."""
     from sitl_plant.config import WindConfig
 
-    alt0 = 20.0 if where == "circle" else 3.0
+    circle = CIRCLE_SEED004_FACING_CENTRE
+    alt0 = circle.altitude_m if where == "circle" else HOVER_SEED000.altitude_m
     wind = WindConfig.seed003(wind_mean_m_s, 30.0)
     h = Harness(plant=PlantConfig(initial_altitude_m=alt0, wind=wind), seed=seed)
     h.run_until_converged()
     if where == "circle":
-        h.vehicle.orbit(np.array(CIRCLE_CENTER_N_m), CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0)
+        orbit(h.vehicle, circle)
     g = []
 
     def until(hh):

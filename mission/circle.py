@@ -37,6 +37,8 @@ import numpy as np
 
 from hexcore import jsonout
 from hexcore.errors import ConfigError, HexftcError, OneLineArgumentParser, make_output_dir
+from hexcore.scenarios import CIRCLE_SEED004, circle_center_N_m
+from hexcore.scoring import tilt_from_euler_deg
 from mission.common import (
     DEFAULT_CONNECT,
     MissionAborted,
@@ -68,18 +70,21 @@ MAV_TYPE_NAMES = {2: "quadrotor", 13: "hexarotor", 14: "octorotor"}
 # --------------------------------------------------------------------------- options
 @dataclass(frozen=True)
 class CircleOptions:
+    """What the mission flies; the circle's defaults are seed 004's (hexcore.scenarios),
+    without a failure unless one is asked for."""
+
     connect: str = DEFAULT_CONNECT
-    radius_m: float = 10.0
-    speed_m_s: float = 3.0
-    altitude_m: float = 20.0
-    yaw: str = "0"
-    clockwise: bool = True
+    radius_m: float = CIRCLE_SEED004.radius_m
+    speed_m_s: float = CIRCLE_SEED004.speed_m_s
+    altitude_m: float = CIRCLE_SEED004.altitude_m
+    yaw: str = CIRCLE_SEED004.yaw
+    clockwise: bool = CIRCLE_SEED004.clockwise
     follower: str = "orbit"
     fail_motor: int | None = None
     fail_at_s: float | None = None
     fail_type: str = "off"
-    laps: float = 1.0
-    start_offset_m: float = 0.0
+    laps: float = CIRCLE_SEED004.laps
+    start_offset_m: float = CIRCLE_SEED004.start_offset_m
     airframe: str = "hex-seed000"
     report: str | None = None
     connect_timeout_s: float = 10.0
@@ -151,7 +156,7 @@ def make_circle(o: CircleOptions) -> Circle:
     """The circle in local NED around home: home lies ``start_offset_m`` outside it, on the
     circle's southern side, so the vehicle takes off from (or next to) the path."""
     mode, yaw = _parse_yaw(o.yaw)
-    return Circle(center_N_m=(o.radius_m + o.start_offset_m, 0.0, -o.altitude_m),
+    return Circle(center_N_m=circle_center_N_m(o.radius_m, o.altitude_m, o.start_offset_m),
                   radius_m=o.radius_m, speed_m_s=o.speed_m_s, clockwise=o.clockwise,
                   yaw_mode=mode, yaw_rad=yaw)
 
@@ -189,7 +194,7 @@ def validate(o: CircleOptions) -> CircleOptions:
     if o.fail_motor is not None:
         airframe.check_motor_numbers([o.fail_motor], what="--fail-motor")
         if fail_at is None:
-            fail_at = 0.5 * circle.lap_time_s
+            fail_at = CIRCLE_SEED004.fail_at_lap_fraction * circle.lap_time_s
         _finite("--fail-at", fail_at, 0.0, 1e6)
         if fail_at >= o.circle_duration_s:
             raise ConfigError(
@@ -202,50 +207,95 @@ def validate(o: CircleOptions) -> CircleOptions:
                             "gravity_m_s2": airframe.gravity_m_s2, "warnings": tuple(warnings)})
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
-                        help=f"MAVSDK connection URL (default {DEFAULT_CONNECT})")
-    parser.add_argument("--radius", type=float, default=10.0, help="circle radius, m (default 10)")
-    parser.add_argument("--speed", type=float, default=3.0,
-                        help="tangential speed, m/s (default 3; seed 004's bound: speed²/radius < g)")
-    parser.add_argument("--altitude", type=float, default=20.0,
-                        help="circle height above home, m (default 20)")
-    parser.add_argument("--yaw", default="0",
-                        help="yaw specification: degrees from north, 'center' or 'tangent' (default 0)")
-    parser.add_argument("--direction", choices=("cw", "ccw"), default="cw",
-                        help="direction of travel seen from above (default cw)")
-    parser.add_argument("--follower", choices=FOLLOWERS, default="orbit",
+def add_circle_options(parser, *, fail_motor_default: int | None = None) -> None:
+    """The options that say what is flown (the circle, the follower, the failure), on
+    ``parser`` (a parser or an argument group). ``hexftc mission circle`` and ``hexftc run``
+    both use them; :func:`circle_options_from_args` reads them back and :func:`circle_argv`
+    writes them out again. With ``fail_motor_default`` (``hexftc run``: seed 004's motor)
+    a motor fails unless ``--fail-motor 0``."""
+    d = CircleOptions()
+    parser.add_argument("--radius", type=float, default=d.radius_m,
+                        help=f"circle radius, m (default {d.radius_m:g})")
+    parser.add_argument("--speed", type=float, default=d.speed_m_s,
+                        help=f"tangential speed, m/s (default {d.speed_m_s:g}; seed 004's bound: "
+                             "speed²/radius < g)")
+    parser.add_argument("--altitude", type=float, default=d.altitude_m,
+                        help=f"circle height above home, m (default {d.altitude_m:g})")
+    parser.add_argument("--yaw", default=d.yaw,
+                        help=f"yaw specification: degrees from north, 'center' or 'tangent' "
+                             f"(default {d.yaw})")
+    parser.add_argument("--direction", choices=("cw", "ccw"),
+                        default="cw" if d.clockwise else "ccw",
+                        help="direction of travel seen from above (default "
+                             f"{'cw' if d.clockwise else 'ccw'})")
+    parser.add_argument("--follower", choices=FOLLOWERS, default=d.follower,
                         help="orbit: the autopilot's DO_ORBIT; offboard: seed 004's path-following "
-                             "law streamed as setpoints (default orbit)")
-    parser.add_argument("--fail-motor", type=int, default=None, metavar="N",
-                        help="motor to fail (1-based); none by default")
+                             f"law streamed as setpoints (default {d.follower})")
+    if fail_motor_default is None:
+        parser.add_argument("--fail-motor", type=int, default=None, metavar="N",
+                            help="motor to fail (1-based); none by default")
+    else:
+        parser.add_argument("--fail-motor", type=int, default=fail_motor_default, metavar="N",
+                            help=f"motor to fail (1-based; default {fail_motor_default}; "
+                                 "0 for no failure)")
     parser.add_argument("--fail-at", type=float, default=None, metavar="SECONDS",
                         help="failure time, simulation seconds after the circle starts "
                              "(default: half a lap)")
-    parser.add_argument("--fail-type", choices=FAIL_TYPES, default="off",
-                        help="off: motor dead; stuck: held at its speed; slow: partial (default off)")
-    parser.add_argument("--laps", type=float, default=1.0, help="laps of the circle (default 1)")
-    parser.add_argument("--start-offset", type=float, default=0.0, metavar="M",
+    parser.add_argument("--fail-type", choices=FAIL_TYPES, default=d.fail_type,
+                        help="off: motor dead; stuck: held at its speed; slow: partial "
+                             f"(default {d.fail_type})")
+    parser.add_argument("--laps", type=float, default=d.laps,
+                        help=f"laps of the circle (default {d.laps:g})")
+    parser.add_argument("--start-offset", type=float, default=d.start_offset_m, metavar="M",
                         help="place home this far outside the circle (default 0: on it)")
+    parser.add_argument("--force", action="store_true",
+                        help="fly a circle that violates the speed bound (with a warning)")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
+                        help=f"MAVSDK connection URL (default {DEFAULT_CONNECT})")
+    add_circle_options(parser)
     parser.add_argument("--airframe", default="hex-seed000",
                         help="airframe name or file, for checking motor numbers (default hex-seed000)")
     parser.add_argument("--report", default=None, metavar="DIR",
                         help="write mission.json and the telemetry (CSV) to DIR")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the autopilot (default 10)")
-    parser.add_argument("--force", action="store_true",
-                        help="fly a circle that violates the speed bound (with a warning)")
     parser.add_argument("--verbose", action="store_true", help="show MAVSDK's own log lines")
 
 
-def options_from_args(args: argparse.Namespace) -> CircleOptions:
+def circle_options_from_args(args: argparse.Namespace, **fields) -> CircleOptions:
+    """The :func:`add_circle_options` options (and ``--airframe``) as CircleOptions;
+    ``fields`` sets the others (connection, report)."""
     return CircleOptions(
-        connect=args.connect, radius_m=args.radius, speed_m_s=args.speed,
-        altitude_m=args.altitude, yaw=args.yaw, clockwise=(args.direction == "cw"),
-        follower=args.follower, fail_motor=args.fail_motor, fail_at_s=args.fail_at,
-        fail_type=args.fail_type, laps=args.laps, start_offset_m=args.start_offset,
-        airframe=args.airframe, report=args.report, connect_timeout_s=args.timeout,
-        force=args.force, verbose=args.verbose)
+        radius_m=args.radius, speed_m_s=args.speed, altitude_m=args.altitude, yaw=args.yaw,
+        clockwise=(args.direction == "cw"), follower=args.follower, fail_motor=args.fail_motor,
+        fail_at_s=args.fail_at, fail_type=args.fail_type, laps=args.laps,
+        start_offset_m=args.start_offset, airframe=args.airframe, force=args.force, **fields)
+
+
+def options_from_args(args: argparse.Namespace) -> CircleOptions:
+    return circle_options_from_args(args, connect=args.connect, report=args.report,
+                                    connect_timeout_s=args.timeout, verbose=args.verbose)
+
+
+def circle_argv(o: CircleOptions) -> list[str]:
+    """The command line that gives :func:`circle_options_from_args` these options again
+    (``hexftc run`` starts the mission with it)."""
+    argv = ["--radius", repr(o.radius_m), "--speed", repr(o.speed_m_s),
+            "--altitude", repr(o.altitude_m), "--yaw", o.yaw,
+            "--direction", "cw" if o.clockwise else "ccw", "--follower", o.follower,
+            "--laps", repr(o.laps), "--start-offset", repr(o.start_offset_m),
+            "--airframe", o.airframe]
+    if o.fail_motor is not None:
+        argv += ["--fail-motor", str(o.fail_motor)]
+        if o.fail_at_s is not None:
+            argv += ["--fail-at", repr(o.fail_at_s)]
+        argv += ["--fail-type", o.fail_type]
+    if o.force:
+        argv.append("--force")
+    return argv
 
 
 # --------------------------------------------------------------------------- results
@@ -335,7 +385,7 @@ class CircleMission:
             self._last_az = az
         if self.watch.system_status == 6 and self.p.phase not in ("connect", "ready"):
             self._declare_lost("the autopilot is in EMERGENCY state")
-        tilt = _tilt_deg(self.watch.euler_deg)
+        tilt = _telemetry_tilt_deg(self.watch)
         airborne_phase = self.p.phase in ("circle", "transit")
         if airborne_phase and (-s.pos_N_m[2] < 0.3 or tilt > 80.0):
             self._declare_lost(f"altitude {-s.pos_N_m[2]:.1f} m, tilt {tilt:.0f}° while flying the circle")
@@ -353,7 +403,7 @@ class CircleMission:
                 xt = float(cross_track_m(self.circle, s.pos_N_m))
                 sp = float(tangential_speed_m_s(self.circle, s.pos_N_m, s.vel_N_m_s))
                 txt += f"  xtrack {xt:+5.2f} m  speed {sp:4.2f} m/s  lap {self._progress_rad / (2 * math.pi):4.2f}"
-            tilt = _tilt_deg(self.watch.euler_deg)
+            tilt = _telemetry_tilt_deg(self.watch)
             if math.isfinite(tilt):
                 txt += f"  tilt {tilt:4.1f}°"
             c = self.watch.companion
@@ -645,10 +695,10 @@ def _mavsdk_errors() -> tuple[type[BaseException], ...]:
     return (MavsdkError,)
 
 
-def _tilt_deg(euler_deg) -> float:
-    r, p = math.radians(euler_deg[0]), math.radians(euler_deg[1])
-    c = math.cos(r) * math.cos(p)
-    return math.degrees(math.acos(max(-1.0, min(1.0, c)))) if math.isfinite(c) else math.nan
+def _telemetry_tilt_deg(watch: VehicleWatch) -> float:
+    """The tilt the telemetry's roll and pitch give (hexcore.scoring); NaN before any."""
+    e = watch.euler_deg
+    return float(tilt_from_euler_deg(e[0], e[1]))
 
 
 def _companion_dict(watch: VehicleWatch) -> dict:

@@ -45,6 +45,7 @@ import numpy as np
 
 from hexcore.errors import ConfigError
 from hexcore.frames import wrap_pi
+from hexcore.scoring import circle_cross_track_m, circle_height_error_m
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 
@@ -153,14 +154,12 @@ def cross_track_m(circle: Circle, pos_N_m) -> np.ndarray:
 
     Works on one position (3,) or many (N, 3).
     """
-    dx, dy = _horizontal(circle, pos_N_m)
-    return np.hypot(dx, dy) - circle.radius_m
+    return circle_cross_track_m(pos_N_m, circle.center_N_m, circle.radius_m)
 
 
 def altitude_error_m(circle: Circle, pos_N_m) -> np.ndarray:
     """Height above the circle's plane (m), positive above (h2 with the sign of altitude)."""
-    p = np.asarray(pos_N_m, dtype=float)
-    return circle.center_N_m[2] - p[..., 2]
+    return circle_height_error_m(pos_N_m, circle.center_N_m)
 
 
 def azimuth_rad(circle: Circle, pos_N_m) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 The same functions score the plant's truth log (what really happened) and the mission's
 telemetry (what the script saw). Readers of the files live in :mod:`mission.logs`; nothing
-here opens a file.
+here opens a file. The metric maths (RMS, maxima, tilt, yaw error and rate, hold times,
+impact speed, detection latency) is :mod:`hexcore.scoring`, shared with the in-process
+harness and ``hexftc sim``; this module picks the windows and names the figures.
 
 Windows (all times are simulation seconds since the plant started):
 
@@ -28,6 +30,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from hexcore import scoring
+from hexcore.scoring import first_hold_time
 from mission.pathfollow import (
     Circle,
     altitude_error_m,
@@ -67,10 +71,8 @@ class Track:
 
     @property
     def tilt_deg(self) -> np.ndarray:
-        """Angle between body down and world down: acos(cos φ cos θ)."""
-        r = np.radians(self.euler_deg[:, 0])
-        p = np.radians(self.euler_deg[:, 1])
-        return np.degrees(np.arccos(np.clip(np.cos(r) * np.cos(p), -1.0, 1.0)))
+        """Angle between body down and world down (hexcore.frames): acos(cos φ cos θ)."""
+        return scoring.tilt_from_euler_deg(self.euler_deg[:, 0], self.euler_deg[:, 1])
 
     def window(self, t0: float, t1: float) -> np.ndarray:
         """Boolean mask of samples with t0 <= t <= t1."""
@@ -147,38 +149,8 @@ class Scores:
                 for k, v in d.items()}
 
 
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
-
-
-def _maxabs(x: np.ndarray) -> float:
-    return float(np.max(np.abs(x))) if x.size else math.nan
-
-
-def _nanmax(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.max(x)) if x.size else math.nan
-
-
-def first_hold_time(t_s: np.ndarray, ok: np.ndarray, hold_s: float) -> float | None:
-    """First time from which ``ok`` stays true for at least ``hold_s`` (None if never).
-
-    A run of true samples counts when its last sample is ``hold_s`` or more after its first;
-    a run that reaches the end of the series counts only if it is that long too.
-    """
-    t_s = np.asarray(t_s, dtype=float)
-    ok = np.asarray(ok, dtype=bool)
-    start = None
-    for i in range(t_s.size):
-        if ok[i]:
-            if start is None:
-                start = i
-            if t_s[i] - t_s[start] >= hold_s:
-                return float(t_s[start])
-        else:
-            start = None
-    return None
-
+__all__ = ["Track", "Event", "Timeline", "ScoreConfig", "Scores", "first_event",
+           "touchdown_speed_m_s", "score_flight", "verdict"]
 
 def first_event(events: list[Event], kind: str, after_s: float = -math.inf) -> Event | None:
     for e in sorted(events, key=lambda e: e.t_s):
@@ -189,12 +161,7 @@ def first_event(events: list[Event], kind: str, after_s: float = -math.inf) -> E
 
 def touchdown_speed_m_s(track: Track, t_touch_s: float, window_s: float = 0.3) -> float:
     """Largest speed in the ``window_s`` before the touchdown (the impact speed)."""
-    m = track.window(t_touch_s - window_s, t_touch_s)
-    if not np.any(m):
-        i = int(np.argmin(np.abs(track.t_s - t_touch_s)))
-        m = np.zeros(len(track), dtype=bool)
-        m[i] = True
-    return float(np.max(np.linalg.norm(track.vel_N_m_s[m], axis=1)))
+    return scoring.impact_speed_m_s(track.t_s, track.vel_N_m_s, t_touch_s, window_s)
 
 
 def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[Event],
@@ -216,12 +183,8 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
         beta = np.full_like(yaw, circle.yaw_rad)
     else:
         beta = np.array([yaw_spec_rad(circle, p) for p in track.pos_N_m])
-    yaw_err = np.degrees(np.abs(np.arctan2(np.sin(yaw - beta), np.cos(yaw - beta))))
-    ok_yaw = np.isfinite(yaw)
-    yaw_rate = np.full_like(yaw, np.nan)
-    if np.count_nonzero(ok_yaw) > 2:
-        yu = np.unwrap(yaw[ok_yaw])
-        yaw_rate[ok_yaw] = np.degrees(np.gradient(yu, t[ok_yaw]))
+    yaw_err = scoring.yaw_error_deg(yaw, beta)
+    yaw_rate = scoring.yaw_rate_deg_s(t, yaw)
 
     fault = first_event(events, "fault")
     crash = first_event(events, "crash")
@@ -274,9 +237,9 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
     survived = (not crashed) and touch_s is not None
 
     mtilt_after = track.window(fault_s, math.inf) if fault_s is not None else np.zeros(len(track), bool)
-    det_latency = None
-    if detection_s is not None and fault_s is not None:
-        det_latency = float(detection_s - fault_s)
+    det_latency = scoring.detection_latency(fault_s, detection_s)
+    if det_latency is not None:
+        det_latency = float(det_latency)
 
     return Scores(
         survived=survived,
@@ -289,19 +252,19 @@ def score_flight(track: Track, circle: Circle, timeline: Timeline, events: list[
         isolated_motors=sorted(int(m) for m in isolated_motors),
         converged_s=conv,
         time_to_converge_s=None if conv is None else float(conv - c0),
-        xtrack_rms_before_m=_rms(xt[mb]),
-        xtrack_max_before_m=_maxabs(xt[mb]),
-        xtrack_rms_after_m=_rms(xt[ma]),
-        xtrack_max_after_m=_maxabs(xt[ma]),
-        speed_rms_error_before_m_s=_rms(spd[mb]),
-        speed_rms_error_after_m_s=_rms(spd[ma]),
-        alt_excursion_before_m=_maxabs(alt[mb]),
-        alt_excursion_after_m=_maxabs(alt[ma]),
+        xtrack_rms_before_m=scoring.rms(xt[mb]),
+        xtrack_max_before_m=scoring.max_abs(xt[mb]),
+        xtrack_rms_after_m=scoring.rms(xt[ma]),
+        xtrack_max_after_m=scoring.max_abs(xt[ma]),
+        speed_rms_error_before_m_s=scoring.rms(spd[mb]),
+        speed_rms_error_after_m_s=scoring.rms(spd[ma]),
+        alt_excursion_before_m=scoring.max_abs(alt[mb]),
+        alt_excursion_after_m=scoring.max_abs(alt[ma]),
         max_tilt_deg=max_tilt,
         max_tilt_after_fault_deg=(float(np.nanmax(tilt[mtilt_after])) if np.any(np.isfinite(tilt[mtilt_after])) else math.nan),
-        yaw_error_max_before_deg=_nanmax(yaw_err[mb]),
-        yaw_error_max_after_deg=_nanmax(yaw_err[ma]),
-        yaw_rate_max_after_deg_s=_nanmax(np.abs(yaw_rate[ma])),
+        yaw_error_max_before_deg=scoring.finite_max(yaw_err[mb]),
+        yaw_error_max_after_deg=scoring.finite_max(yaw_err[ma]),
+        yaw_rate_max_after_deg_s=scoring.finite_max(np.abs(yaw_rate[ma])),
         recovered_s=recovered,
         time_to_recover_s=None if recovered is None else float(recovered - fault_s),
         touchdown_s=touch_s,

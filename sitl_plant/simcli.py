@@ -22,15 +22,19 @@ from __future__ import annotations
 import math
 import sys
 import time
+from array import array
 
 import numpy as np
 
+from hexcore import scoring
 from hexcore.errors import ConfigError
 from hexcore.jsonout import dumps
+from hexcore.scenarios import SIM_CIRCLE, SIM_FAILURE, SIM_HOVER, orbit_yaw_behaviour
 
-SCENARIOS = ("hover", "failure", "circle")
-HOVER_ALT_M = 10.0
-CIRCLE = {"center_N_m": (10.0, 0.0, -20.0), "radius_m": 10.0, "speed_m_s": 3.0, "alt_m": 20.0}
+#: ``--scenario`` name -> what it flies (hexcore.scenarios)
+SCENARIOS = {"hover": SIM_HOVER, "failure": SIM_FAILURE, "circle": SIM_CIRCLE}
+#: the circle's yaw: turn to it over this long before the orbit starts (simulation s)
+ALIGN_S = 4.0
 
 
 def configure(name: str, parser) -> None:
@@ -71,7 +75,8 @@ def _parse_fail(specs, af, kind: str, eff: float, scenario: str):
 
     motors, sensors = parse_faults(specs, af, kind, eff)
     if scenario == "failure" and not motors:
-        motors = (FaultSpec(motor=1, at_s=15.0, kind=kind, effectiveness=eff),)
+        motors = (FaultSpec(motor=SIM_FAILURE.fail_motor, at_s=SIM_FAILURE.fail_at_s, kind=kind,
+                            effectiveness=eff),)
     return motors, sensors
 
 
@@ -117,54 +122,62 @@ def build(args):
 
 
 class _Flight:
-    """Scenario script: commands at phase changes, errors logged every tick."""
+    """Scenario script: commands at phase changes; truth recorded every tick for scoring."""
 
     def __init__(self, v, scenario: str):
         self.v = v
         self.scenario = scenario
+        self.scn = SCENARIOS[scenario]
         self.phase = "takeoff"
-        self.alt = CIRCLE["alt_m"] if scenario == "circle" else HOVER_ALT_M
+        self.alt = self.scn.altitude_m
         v.arm()
         v.takeoff(self.alt)
-        self.err = []  # (t, position error) once the vehicle is where it should be
-        self.xtrack = []  # circle: (t, radial error, altitude error)
+        # (t, position) once the vehicle is where it should be: holding, or on the circle
+        # after the orbit's speed ramp (flat float arrays: a 10-hour run stays small)
+        self.on_task_t_s = array("d")
+        self.on_task_pos_N_m = array("d")
         self.orbit_ramp_end = None
-        self.max_tilt = 0.0
-        self.max_yaw_rate = 0.0
+        self.tilt_rad = array("d")
+        self.yaw_rate_rad_s = array("d")
 
     def step(self) -> None:
         v = self.v
         v.tick()
         tr = v.truth
         t = v.time_s
-        tilt = math.degrees(v.physics.tilt_rad)
-        self.max_tilt = max(self.max_tilt, tilt)
-        self.max_yaw_rate = max(self.max_yaw_rate, abs(float(tr.omega_B_rad_s[2])))
+        self.tilt_rad.append(v.physics.tilt_rad)
+        self.yaw_rate_rad_s.append(float(tr.omega_B_rad_s[2]))
         if self.phase == "takeoff" and v.mode == (4, 3):
             if self.scenario == "circle":
-                v.goto((0.0, 0.0, -self.alt), 0.0)
+                v.goto((0.0, 0.0, -self.alt), math.radians(float(self.scn.yaw)))
                 self.phase = "align"
                 self._t_align = t
             else:
                 self.phase = "hold"
-        elif self.phase == "align" and t - self._t_align >= 4.0:
-            c = CIRCLE
-            v.orbit(c["center_N_m"], c["radius_m"], c["speed_m_s"], 1)
+        elif self.phase == "align" and t - self._t_align >= ALIGN_S:
+            c = self.scn
+            v.orbit(c.center_N_m, c.radius_m, c.speed_m_s, orbit_yaw_behaviour(c))
             self.phase = "orbit"
-            self.orbit_ramp_end = t + c["speed_m_s"] / (0.5 * v.params.get("MPC_ACC_HOR")) + 0.5
-        p = tr.pos_N_m
-        if self.phase == "hold":
-            self.err.append((t, float(np.linalg.norm(p - (0.0, 0.0, -self.alt)))))
-        elif self.phase == "orbit" and t >= self.orbit_ramp_end:
-            c = CIRCLE
-            r = math.hypot(p[0] - c["center_N_m"][0], p[1] - c["center_N_m"][1])
-            dz = float(p[2] - c["center_N_m"][2])
-            self.xtrack.append((t, r - c["radius_m"], dz))
-            self.err.append((t, math.hypot(r - c["radius_m"], dz)))
+            self.orbit_ramp_end = t + c.speed_m_s / (0.5 * v.params.get("MPC_ACC_HOR")) + 0.5
+        if self.phase == "hold" or (self.phase == "orbit" and t >= self.orbit_ramp_end):
+            self.on_task_t_s.append(t)
+            self.on_task_pos_N_m.extend(float(x) for x in tr.pos_N_m)
+
+    def errors(self):
+        """(t_s, position error, cross-track, height error) of the on-task samples; the last
+        two only on the circle (None)."""
+        t = np.frombuffer(self.on_task_t_s, dtype=float)
+        p = np.frombuffer(self.on_task_pos_N_m, dtype=float).reshape(-1, 3)
+        if self.scenario != "circle":
+            return t, scoring.distance_m(p, (0.0, 0.0, -self.alt)), None, None
+        c = self.scn
+        return (t, scoring.circle_path_error_m(p, c.center_N_m, c.radius_m),
+                scoring.circle_cross_track_m(p, c.center_N_m, c.radius_m),
+                scoring.circle_height_error_m(p, c.center_N_m))
 
 
 def _rms(vals) -> float | None:
-    return float(np.sqrt(np.mean(np.square(vals)))) if len(vals) else None
+    return scoring.rms(vals) if len(vals) else None
 
 
 def simulate(args) -> dict:
@@ -197,9 +210,8 @@ def simulate(args) -> dict:
             writer.close()
     wall = time.perf_counter() - wall0
     t_fail = min((f.at_s for f in faults), default=math.inf)
-    errs = [e for t, e in fl.err]
-    pre = [e for t, e in fl.err if t < t_fail]
-    post = [e for t, e in fl.err if t >= t_fail]
+    t_on, errs, xt, dz = fl.errors()
+    pre, post = errs[t_on < t_fail], errs[t_on >= t_fail]
     tds = [e for e in v.events if e.kind == "touchdown"]
     out = {
         "scenario": args.scenario,
@@ -217,12 +229,13 @@ def simulate(args) -> dict:
         "sensor_faults": [{"unit": e.data["unit"], "at_s": round(e.t_s, 6), "kind": e.data["kind"]}
                           for e in v.events if e.kind == "sensor_fault"],
         "mixer": args.mixer,
-        "final_position_error_m": round(errs[-1], 4) if errs else None,
+        "final_position_error_m": round(float(errs[-1]), 4) if len(errs) else None,
         "position_error_rms_m": _round(_rms(errs)),
         "position_error_rms_before_failure_m": _round(_rms(pre)) if faults else None,
         "position_error_rms_after_failure_m": _round(_rms(post)) if faults else None,
-        "max_tilt_deg": round(fl.max_tilt, 2),
-        "max_yaw_rate_deg_s": round(math.degrees(fl.max_yaw_rate), 1),
+        "max_tilt_deg": round(_max_deg(np.frombuffer(fl.tilt_rad, dtype=float)), 2),
+        "max_yaw_rate_deg_s": round(_max_deg(np.abs(np.frombuffer(fl.yaw_rate_rad_s,
+                                                                  dtype=float))), 1),
         "crashed": v.crashed,
         "crash": _clean(v.crash_info),
         "touchdown_speed_m_s": round(tds[-1].data["speed_m_s"], 3) if tds else None,
@@ -230,12 +243,16 @@ def simulate(args) -> dict:
         "real_time_factor": round(v.time_s / wall, 1) if wall > 0 else None,
     }
     if args.scenario == "circle":
-        xt = fl.xtrack
-        out["cross_track_rms_m"] = _round(_rms([r for t, r, dz in xt]))
+        out["cross_track_rms_m"] = _round(_rms(xt))
         out["cross_track_rms_before_failure_m"] = (
-            _round(_rms([r for t, r, dz in xt if t < t_fail])) if faults else None)
-        out["altitude_error_rms_m"] = _round(_rms([dz for t, r, dz in xt]))
+            _round(_rms(xt[t_on < t_fail])) if faults else None)
+        out["altitude_error_rms_m"] = _round(_rms(dz))
     return out
+
+
+def _max_deg(x_rad) -> float:
+    """Largest value in degrees, 0 for no samples (the flight had not ticked)."""
+    return math.degrees(max(0.0, scoring.finite_max(x_rad))) if len(x_rad) else 0.0
 
 
 def _round(x, nd=4):

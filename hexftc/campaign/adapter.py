@@ -1,8 +1,7 @@
 """The campaign's one door to the rest of hexftc: harness, plant, companion, scenario constants.
 
 Every import the campaign makes from ``hexftc.harness``, ``sitl_plant``, ``companion`` and the
-scenario definitions (seed 004's circle) is in this module, so that the restructuring of
-issue 16 (one home for scenarios, one for scoring) re-points this file and nothing else.
+scenario definitions (seed 004's circle, :mod:`hexcore.scenarios`) is in this module.
 The rest of ``hexftc.campaign`` sees plain data: names of strategies, phases and fault kinds,
 a cached airframe, and :func:`fly`, which flies one episode in process (plant + companion
 through :class:`hexftc.harness.Harness`, no sockets) and returns its truth as arrays
@@ -37,7 +36,9 @@ from companion.control.strategies import STRATEGY_CHOICES
 from companion.loop import CompanionConfig
 from hexcore.airframe import WIND_MAX_M_S, Airframe, builtin_airframe_path, load_airframe
 from hexcore.errors import AirframeError
-from hexftc.harness import CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, CIRCLE_CENTER_N_m, Harness
+from hexcore.scenarios import CIRCLE_SEED004_FACING_CENTRE
+from hexcore.scoring import circle_cross_track_m
+from hexftc.harness import Harness, orbit
 from sitl_plant.config import FAULT_KINDS, GustConfig, PlantConfig, WindConfig
 from sitl_plant.config import seed003_turbulence_sigma as _seed003_sigma
 
@@ -55,6 +56,8 @@ BASELINES: dict[str, str] = {
 }
 _MIXER_MODE = {"none": 0, "plain": 1}
 PHASES: tuple[str, ...] = ("hover", "circle")
+#: The circle phase's circle (the harness's: seed 004's, nose to the centre).
+CIRCLE = CIRCLE_SEED004_FACING_CENTRE
 
 HOVER_PREROLL_S = 4.0
 ORBIT_AT_S = 3.0
@@ -67,7 +70,7 @@ def preroll_s(phase: str) -> float:
 
 def circle_altitude_m() -> float:
     """Seed 004's circle height (m above the start)."""
-    return float(-CIRCLE_CENTER_N_m[2])
+    return float(CIRCLE.altitude_m)
 
 
 def seed003_turbulence_sigma(K: float, tau_s: float) -> float:
@@ -172,7 +175,7 @@ def fly(spec, stop=None) -> Flight:
     for j, m in enumerate(spec.failed_motors):
         v.schedule_motor_failure(int(m), t0 + spec.fail_at_s + j * spec.stagger_s,
                                  spec.failure_kind, spec.effectiveness)
-    c = np.asarray(CIRCLE_CENTER_N_m, float)
+    c = np.asarray(CIRCLE.center_N_m, float)
     ref = c if circle else np.array([0.0, 0.0, -alt])
     t_end = t0 + spec.duration_s
     ts, pos, qs, ws, taus, es = [], [], [], [], [], []
@@ -191,7 +194,7 @@ def fly(spec, stop=None) -> Flight:
         taus.append(tr.motor_torque_Nm)
         es.append(tr.shaft_energy_J)
         if circle and not orbit_sent and t >= ORBIT_AT_S - 1e-9:
-            v.orbit(c, CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0)
+            orbit(v, CIRCLE)
             orbit_sent = True
         if v.last_touchdown is not None:
             break  # started in the air: any touchdown is a ground impact and ends it
@@ -240,7 +243,7 @@ def _errors(p: np.ndarray, ref: np.ndarray, circle: bool) -> tuple[np.ndarray, n
     circle: radial distance off it and height error)."""
     dv = np.abs(p[:, 2] - ref[2])
     if circle:
-        dh = np.abs(np.hypot(p[:, 0] - ref[0], p[:, 1] - ref[1]) - CIRCLE_RADIUS_M)
+        dh = np.abs(circle_cross_track_m(p, ref, CIRCLE.radius_m))
     else:
         dh = np.hypot(p[:, 0] - ref[0], p[:, 1] - ref[1])
     return dh, dv

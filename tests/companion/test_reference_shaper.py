@@ -78,14 +78,14 @@ def test_non_finite_targets_hold_the_last_point():
 
 def _mode_switches(scenario, motor, seed):
     from companion.loop import CompanionConfig
-    from hexftc.harness import CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, CIRCLE_CENTER_N_m, Harness
+    from hexftc.harness import Harness, orbit
     from sitl_plant.config import PlantConfig
 
     h = Harness(plant=PlantConfig(initial_altitude_m=20.0), companion=CompanionConfig(),
                 seed=seed)
     assert h.run_until_converged()
     v = h.vehicle
-    assert v.orbit(np.array(CIRCLE_CENTER_N_m), CIRCLE_RADIUS_M, CIRCLE_SPEED_M_S, 0).ok
+    assert orbit(v).ok
     h.run(12.0)
     v.schedule_motor_failure(motor, v.time_s + 0.01, "off", 0.0)
     i0 = len(h.rec.t_s)

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from hexcore.scoring import first_hold_time
 from mission.pathfollow import Circle
-from mission.scoring import Event, Timeline, Track, first_hold_time, score_flight, verdict
+from mission.scoring import Event, Timeline, Track, score_flight, verdict
 
 CIRCLE = Circle(center_N_m=(10.0, 0.0, -20.0), radius_m=10.0, speed_m_s=3.0)
 FAULT_S = 20.5
