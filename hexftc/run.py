@@ -35,7 +35,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
@@ -52,23 +52,11 @@ class StartupError(HexftcError):
 
 # --------------------------------------------------------------------------- options
 def configure(name: str, parser: argparse.ArgumentParser) -> None:
+    from hexcore.scenarios import CIRCLE_SEED004
+    from mission.circle import add_circle_options
+
     m = parser.add_argument_group("scenario (seed 004's circle; defaults are its case)")
-    m.add_argument("--follower", choices=("orbit", "offboard"), default="orbit",
-                   help="orbit: the autopilot's DO_ORBIT; offboard: seed 004's law (default orbit)")
-    m.add_argument("--radius", type=float, default=10.0, help="circle radius, m (default 10)")
-    m.add_argument("--speed", type=float, default=3.0, help="tangential speed, m/s (default 3)")
-    m.add_argument("--altitude", type=float, default=20.0, help="circle height, m (default 20)")
-    m.add_argument("--yaw", default="0", help="yaw: degrees, 'center' or 'tangent' (default 0)")
-    m.add_argument("--direction", choices=("cw", "ccw"), default="cw", help="default cw")
-    m.add_argument("--laps", type=float, default=1.0, help="laps (default 1)")
-    m.add_argument("--fail-motor", type=int, default=1, metavar="N",
-                   help="motor that fails (default 1; 0 for no failure)")
-    m.add_argument("--fail-at", type=float, default=None, metavar="S",
-                   help="failure time after the circle starts, simulation s (default half a lap)")
-    m.add_argument("--fail-type", choices=("off", "stuck", "slow"), default="off")
-    m.add_argument("--start-offset", type=float, default=0.0, metavar="M",
-                   help="home this far outside the circle (default 0)")
-    m.add_argument("--force", action="store_true", help="fly a circle that breaks the speed bound")
+    add_circle_options(m, fail_motor_default=CIRCLE_SEED004.fail_motor)
     p = parser.add_argument_group("plant and run")
     p.add_argument("--airframe", default="hex-seed000", help="airframe (default hex-seed000)")
     p.add_argument("--seed", type=int, default=0, help="plant random seed (default 0)")
@@ -104,7 +92,7 @@ class RunOptions:
 
 
 def _options(args: argparse.Namespace) -> RunOptions:
-    from mission.circle import CircleOptions, validate
+    from mission.circle import circle_argv, circle_options_from_args, validate
 
     if not (math.isfinite(args.speed_factor) and 0.2 <= args.speed_factor <= 20):
         raise ConfigError(f"--speed-factor must be in [0.2, 20] (got {args.speed_factor:g})")
@@ -122,21 +110,10 @@ def _options(args: argparse.Namespace) -> RunOptions:
     fail = None if args.fail_motor == 0 else args.fail_motor
     if fail is None and args.fail_at is not None:
         raise ConfigError("--fail-at needs a failing motor (--fail-motor N, N > 0)")
-    mo = validate(CircleOptions(
-        radius_m=args.radius, speed_m_s=args.speed, altitude_m=args.altitude, yaw=args.yaw,
-        clockwise=args.direction == "cw", follower=args.follower, fail_motor=fail,
-        fail_at_s=args.fail_at, fail_type=args.fail_type, laps=args.laps,
-        start_offset_m=args.start_offset, airframe=args.airframe, force=args.force))
-    argv = ["--radius", repr(mo.radius_m), "--speed", repr(mo.speed_m_s),
-            "--altitude", repr(mo.altitude_m), "--yaw", mo.yaw,
-            "--direction", "cw" if mo.clockwise else "ccw", "--follower", mo.follower,
-            "--laps", repr(mo.laps), "--start-offset", repr(mo.start_offset_m),
-            "--airframe", mo.airframe]
-    if fail is not None:
-        argv += ["--fail-motor", str(fail), "--fail-at", repr(mo.fail_at_s),
-                 "--fail-type", mo.fail_type]
-    if mo.force:
-        argv.append("--force")
+    # the mission's own options (mission.circle.add_circle_options), read and written back
+    # by the mission's functions: the mission flies exactly what was validated here
+    mo = validate(replace(circle_options_from_args(args), fail_motor=fail))
+    argv = circle_argv(mo)
     baselines = {"both": ["baseline", "baseline_plain"], "desaturating": ["baseline"],
                  "plain": ["baseline_plain"], "none": []}[args.baseline]
     return RunOptions(argv, mo.circle, fail, args.speed_factor, baselines,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import stat
+from dataclasses import replace
 
 import pytest
 
@@ -75,3 +76,24 @@ def test_display_shows_events_not_noise(capsys):
     out = capsys.readouterr().out
     assert "plant ready: sysid 1" in out and "fault motor=1" in out and "[  10.00 s] ready" in out
     assert "chatter" not in out and "mavsdk debug" not in out
+
+
+@pytest.mark.parametrize("argv", [
+    [],
+    ["--radius", "7.5", "--speed", "2.25", "--altitude", "12", "--yaw", "tangent",
+     "--direction", "ccw", "--follower", "offboard", "--laps", "2", "--start-offset", "1.5",
+     "--fail-motor", "4", "--fail-at", "3.25", "--fail-type", "stuck"],
+    ["--fail-motor", "0", "--speed", "12", "--force", "--yaw", "center"],
+])
+def test_the_mission_flies_what_run_validated(argv):
+    """``hexftc run``'s options are the mission's own: the argv it starts the mission with
+    parses, with the mission's parser, back to the options it validated."""
+    from mission.circle import circle_options_from_args, configure
+
+    o = R._options(_args(*argv))
+    p = argparse.ArgumentParser()
+    configure(p)
+    back = circle_options_from_args(p.parse_args(o.mission_argv))
+    assert o.mission_opts == replace(back, n_motors=o.mission_opts.n_motors,
+                                     gravity_m_s2=o.mission_opts.gravity_m_s2,
+                                     warnings=o.mission_opts.warnings)
