@@ -53,7 +53,7 @@ class StartupError(HexftcError):
 # --------------------------------------------------------------------------- options
 def configure(name: str, parser: argparse.ArgumentParser) -> None:
     from hexcore.scenarios import CIRCLE_SEED004
-    from mission.circle import add_circle_options
+    from mission.circle_options import add_circle_options
 
     m = parser.add_argument_group("scenario (seed 004's circle; defaults are its case)")
     add_circle_options(m, fail_motor_default=CIRCLE_SEED004.fail_motor)
@@ -92,7 +92,7 @@ class RunOptions:
 
 
 def _options(args: argparse.Namespace) -> RunOptions:
-    from mission.circle import circle_argv, circle_options_from_args, validate
+    from mission.circle_options import circle_argv, circle_options_from_args, validate
 
     if not (math.isfinite(args.speed_factor) and 0.2 <= args.speed_factor <= 20):
         raise ConfigError(f"--speed-factor must be in [0.2, 20] (got {args.speed_factor:g})")
@@ -110,7 +110,7 @@ def _options(args: argparse.Namespace) -> RunOptions:
     fail = None if args.fail_motor == 0 else args.fail_motor
     if fail is None and args.fail_at is not None:
         raise ConfigError("--fail-at needs a failing motor (--fail-motor N, N > 0)")
-    # the mission's own options (mission.circle.add_circle_options), read and written back
+    # the mission's own options (mission.circle_options.add_circle_options), read and written back
     # by the mission's functions: the mission flies exactly what was validated here
     mo = validate(replace(circle_options_from_args(args), fail_motor=fail))
     argv = circle_argv(mo)

@@ -8,7 +8,8 @@ import pytest
 
 from hexcore.errors import ConfigError
 from hexftc.cli import main as hexftc_main
-from mission.circle import CircleOptions, main, make_circle, validate
+from mission.circle import main
+from mission.circle_options import CircleOptions, make_circle, validate
 from mission.pathfollow import SpeedBoundError
 from tests.conftest import free_udp_port
 
@@ -73,7 +74,8 @@ def test_mission_json_is_strict_json_without_nan(tmp_path):
     import json
     from types import SimpleNamespace
 
-    from mission.circle import MissionResult, write_mission_report
+    from mission.circle import MissionResult
+    from mission.circle_report import write_mission_report
 
     r = MissionResult(outcome="aborted", reason="no telemetry",
                       timeline={"connect_s": math.nan, "takeoff_s": 1.5},

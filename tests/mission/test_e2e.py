@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from hexftc.run import COMPANION_READY, PLANT_READY, Display, Proc, _wait_ready, _write_key
-from mission.circle import CircleOptions, make_circle
+from mission.circle_options import CircleOptions, make_circle
 from mission.logs import read_companion_status, read_events, read_truth
 from mission.scoring import Timeline, score_flight
 from tests.conftest import free_udp_port

@@ -88,7 +88,8 @@ def test_display_shows_events_not_noise(capsys):
 def test_the_mission_flies_what_run_validated(argv):
     """``hexftc run``'s options are the mission's own: the argv it starts the mission with
     parses, with the mission's parser, back to the options it validated."""
-    from mission.circle import circle_options_from_args, configure
+    from mission.circle import configure
+    from mission.circle_options import circle_options_from_args
 
     o = R._options(_args(*argv))
     p = argparse.ArgumentParser()
