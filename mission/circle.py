@@ -26,17 +26,24 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import csv
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from hexcore import jsonout
 from hexcore.errors import ConfigError, HexftcError, OneLineArgumentParser, make_output_dir
+from hexcore.scoring import tilt_from_euler_deg
+from mission.circle_options import (
+    CircleOptions,
+    add_circle_options,
+    check_connect,
+    options_from_args,
+    validate,
+)
+from mission.circle_report import score_line, write_mission_report
 from mission.common import (
     DEFAULT_CONNECT,
     MissionAborted,
@@ -47,205 +54,34 @@ from mission.common import (
     wait_until_ready,
 )
 from mission.pathfollow import (
-    STANDARD_GRAVITY_M_S2,
-    Circle,
     PathFollower,
     PathGains,
     azimuth_rad,
-    check_speed_bound,
     cross_track_m,
     steady_tilt_deg,
     tangential_speed_m_s,
 )
 
-FOLLOWERS = ("orbit", "offboard")
-FAIL_TYPES = ("off", "stuck", "slow")
+#: The entry points (``hexftc mission circle``, ``python -m mission.circle``) and the flight;
+#: the options are :mod:`mission.circle_options`, the report :mod:`mission.circle_report`.
+__all__ = ["configure", "run", "main", "CircleMission", "MissionResult", "Progress"]
+
 #: MAV_TYPE of the heartbeat → number of motors it implies.
 MAV_TYPE_MOTORS = {2: 4, 13: 6, 14: 8, 4: 1}
 MAV_TYPE_NAMES = {2: "quadrotor", 13: "hexarotor", 14: "octorotor"}
 
 
-# --------------------------------------------------------------------------- options
-@dataclass(frozen=True)
-class CircleOptions:
-    connect: str = DEFAULT_CONNECT
-    radius_m: float = 10.0
-    speed_m_s: float = 3.0
-    altitude_m: float = 20.0
-    yaw: str = "0"
-    clockwise: bool = True
-    follower: str = "orbit"
-    fail_motor: int | None = None
-    fail_at_s: float | None = None
-    fail_type: str = "off"
-    laps: float = 1.0
-    start_offset_m: float = 0.0
-    airframe: str = "hex-seed000"
-    report: str | None = None
-    connect_timeout_s: float = 10.0
-    force: bool = False
-    verbose: bool = False
-    law_rate_hz: float = 25.0
-    n_motors: int = 6
-    gravity_m_s2: float = STANDARD_GRAVITY_M_S2
-    warnings: tuple[str, ...] = ()
-
-    @property
-    def circle(self) -> Circle:
-        return make_circle(self)
-
-    @property
-    def circle_duration_s(self) -> float:
-        return self.laps * 2.0 * math.pi * self.radius_m / self.speed_m_s
-
-
-def _parse_yaw(text: str) -> tuple[str, float]:
-    t = str(text).strip().lower()
-    if t in ("center", "centre"):
-        return "center", 0.0
-    if t == "tangent":
-        return "tangent", 0.0
-    try:
-        deg = float(t)
-    except ValueError:
-        raise ConfigError(f"--yaw must be degrees, 'center' or 'tangent' (got {text!r})") from None
-    if not math.isfinite(deg):
-        raise ConfigError(f"--yaw must be finite (got {text!r})")
-    return "fixed", math.radians(deg)
-
-
-#: MAVSDK v4 connection URL schemes (``udp://`` and ``tcp://`` are its deprecated spellings).
-CONNECT_SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial", "udp", "tcp")
-
-
-def check_connect(url: str) -> None:
-    """A one-line ConfigError for a ``--connect`` URL MAVSDK would refuse: unknown scheme, or
-    a UDP port to listen on that something else holds (MAVSDK would only log "Bind error")."""
-    import errno
-    import socket
-
-    scheme, sep, rest = str(url).partition("://")
-    if not sep or scheme not in CONNECT_SCHEMES:
-        raise ConfigError(f"--connect {url!r}: not a MAVSDK connection URL (e.g. "
-                          f"udpin://0.0.0.0:14540; schemes {', '.join(CONNECT_SCHEMES)})")
-    if scheme not in ("udpin", "udp"):
-        return
-    host, _, port = rest.rpartition(":")
-    try:
-        port_n = int(port)
-    except ValueError:
-        raise ConfigError(f"--connect {url!r}: expected {scheme}://HOST:PORT") from None
-    if not 0 < port_n <= 65535:
-        raise ConfigError(f"--connect {url!r}: port {port_n} out of range 1..65535")
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind((host or "0.0.0.0", port_n))
-        except OSError as e:
-            hint = ("; is another MAVSDK client using it?" if e.errno == errno.EADDRINUSE
-                    else "")
-            raise ConfigError(f"--connect {url}: cannot listen on UDP {host}:{port_n} "
-                              f"({e.strerror or e}){hint}") from None
-
-
-def make_circle(o: CircleOptions) -> Circle:
-    """The circle in local NED around home: home lies ``start_offset_m`` outside it, on the
-    circle's southern side, so the vehicle takes off from (or next to) the path."""
-    mode, yaw = _parse_yaw(o.yaw)
-    return Circle(center_N_m=(o.radius_m + o.start_offset_m, 0.0, -o.altitude_m),
-                  radius_m=o.radius_m, speed_m_s=o.speed_m_s, clockwise=o.clockwise,
-                  yaw_mode=mode, yaw_rad=yaw)
-
-
-def _finite(name: str, v: float, lo: float, hi: float, lo_open: bool = False) -> None:
-    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-    if not ok:
-        raise ConfigError(f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}] (got {v:g})")
-
-
-def validate(o: CircleOptions) -> CircleOptions:
-    """Check everything that can be checked before connecting. Returns the options with
-    the failure time defaulted and the airframe's motor count and gravity filled in."""
-    from hexcore.airframe import load_airframe
-
-    if o.follower not in FOLLOWERS:
-        raise ConfigError(f"--follower must be one of {', '.join(FOLLOWERS)} (got {o.follower!r})")
-    if o.fail_type not in FAIL_TYPES:
-        raise ConfigError(f"--fail-type must be one of {', '.join(FAIL_TYPES)} (got {o.fail_type!r})")
-    _finite("--radius", o.radius_m, 1.0, 500.0)
-    _finite("--speed", o.speed_m_s, 0.0, 30.0, lo_open=True)
-    _finite("--altitude", o.altitude_m, 2.0, 500.0)
-    _finite("--laps", o.laps, 0.0, 100.0, lo_open=True)
-    _finite("--law-rate", o.law_rate_hz, 2.0, 250.0)
-    _finite("--timeout", o.connect_timeout_s, 0.0, 3600.0, lo_open=True)
-    if not math.isfinite(o.start_offset_m) or not -0.9 * o.radius_m <= o.start_offset_m <= 100.0:
-        raise ConfigError(f"--start-offset must be in [-0.9 r, 100] m (got {o.start_offset_m:g})")
-    airframe = load_airframe(o.airframe)
-    circle = make_circle(o)
-    warnings = list(o.warnings)
-    w = check_speed_bound(circle, airframe.gravity_m_s2, force=o.force)
-    if w:
-        warnings.append(w + "; flying anyway (--force)")
-    fail_at = o.fail_at_s
-    if o.fail_motor is not None:
-        airframe.check_motor_numbers([o.fail_motor], what="--fail-motor")
-        if fail_at is None:
-            fail_at = 0.5 * circle.lap_time_s
-        _finite("--fail-at", fail_at, 0.0, 1e6)
-        if fail_at >= o.circle_duration_s:
-            raise ConfigError(
-                f"--fail-at {fail_at:g} s is after the mission ends: {o.laps:g} lap(s) of "
-                f"{circle.lap_time_s:.1f} s take {o.circle_duration_s:.1f} s (fail-at counts "
-                "from the start of the circle)")
-    elif fail_at is not None:
-        raise ConfigError("--fail-at needs --fail-motor")
-    return CircleOptions(**{**asdict(o), "fail_at_s": fail_at, "n_motors": airframe.n_rotors,
-                            "gravity_m_s2": airframe.gravity_m_s2, "warnings": tuple(warnings)})
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
                         help=f"MAVSDK connection URL (default {DEFAULT_CONNECT})")
-    parser.add_argument("--radius", type=float, default=10.0, help="circle radius, m (default 10)")
-    parser.add_argument("--speed", type=float, default=3.0,
-                        help="tangential speed, m/s (default 3; seed 004's bound: speed²/radius < g)")
-    parser.add_argument("--altitude", type=float, default=20.0,
-                        help="circle height above home, m (default 20)")
-    parser.add_argument("--yaw", default="0",
-                        help="yaw specification: degrees from north, 'center' or 'tangent' (default 0)")
-    parser.add_argument("--direction", choices=("cw", "ccw"), default="cw",
-                        help="direction of travel seen from above (default cw)")
-    parser.add_argument("--follower", choices=FOLLOWERS, default="orbit",
-                        help="orbit: the autopilot's DO_ORBIT; offboard: seed 004's path-following "
-                             "law streamed as setpoints (default orbit)")
-    parser.add_argument("--fail-motor", type=int, default=None, metavar="N",
-                        help="motor to fail (1-based); none by default")
-    parser.add_argument("--fail-at", type=float, default=None, metavar="SECONDS",
-                        help="failure time, simulation seconds after the circle starts "
-                             "(default: half a lap)")
-    parser.add_argument("--fail-type", choices=FAIL_TYPES, default="off",
-                        help="off: motor dead; stuck: held at its speed; slow: partial (default off)")
-    parser.add_argument("--laps", type=float, default=1.0, help="laps of the circle (default 1)")
-    parser.add_argument("--start-offset", type=float, default=0.0, metavar="M",
-                        help="place home this far outside the circle (default 0: on it)")
+    add_circle_options(parser)
     from hexcore.cliargs import add_airframe_argument  # the one --airframe
     add_airframe_argument(parser, help="airframe, for checking motor numbers")
     parser.add_argument("--report", default=None, metavar="DIR",
                         help="write mission.json and the telemetry (CSV) to DIR")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the autopilot (default 10)")
-    parser.add_argument("--force", action="store_true",
-                        help="fly a circle that violates the speed bound (with a warning)")
     parser.add_argument("--verbose", action="store_true", help="show MAVSDK's own log lines")
-
-
-def options_from_args(args: argparse.Namespace) -> CircleOptions:
-    return CircleOptions(
-        connect=args.connect, radius_m=args.radius, speed_m_s=args.speed,
-        altitude_m=args.altitude, yaw=args.yaw, clockwise=(args.direction == "cw"),
-        follower=args.follower, fail_motor=args.fail_motor, fail_at_s=args.fail_at,
-        fail_type=args.fail_type, laps=args.laps, start_offset_m=args.start_offset,
-        airframe=args.airframe, report=args.report, connect_timeout_s=args.timeout,
-        force=args.force, verbose=args.verbose)
 
 
 # --------------------------------------------------------------------------- results
@@ -335,7 +171,7 @@ class CircleMission:
             self._last_az = az
         if self.watch.system_status == 6 and self.p.phase not in ("connect", "ready"):
             self._declare_lost("the autopilot is in EMERGENCY state")
-        tilt = _tilt_deg(self.watch.euler_deg)
+        tilt = _telemetry_tilt_deg(self.watch)
         airborne_phase = self.p.phase in ("circle", "transit")
         if airborne_phase and (-s.pos_N_m[2] < 0.3 or tilt > 80.0):
             self._declare_lost(f"altitude {-s.pos_N_m[2]:.1f} m, tilt {tilt:.0f}° while flying the circle")
@@ -353,7 +189,7 @@ class CircleMission:
                 xt = float(cross_track_m(self.circle, s.pos_N_m))
                 sp = float(tangential_speed_m_s(self.circle, s.pos_N_m, s.vel_N_m_s))
                 txt += f"  xtrack {xt:+5.2f} m  speed {sp:4.2f} m/s  lap {self._progress_rad / (2 * math.pi):4.2f}"
-            tilt = _tilt_deg(self.watch.euler_deg)
+            tilt = _telemetry_tilt_deg(self.watch)
             if math.isfinite(tilt):
                 txt += f"  tilt {tilt:4.1f}°"
             c = self.watch.companion
@@ -645,10 +481,10 @@ def _mavsdk_errors() -> tuple[type[BaseException], ...]:
     return (MavsdkError,)
 
 
-def _tilt_deg(euler_deg) -> float:
-    r, p = math.radians(euler_deg[0]), math.radians(euler_deg[1])
-    c = math.cos(r) * math.cos(p)
-    return math.degrees(math.acos(max(-1.0, min(1.0, c)))) if math.isfinite(c) else math.nan
+def _telemetry_tilt_deg(watch: VehicleWatch) -> float:
+    """The tilt the telemetry's roll and pitch give (hexcore.scoring); NaN before any."""
+    e = watch.euler_deg
+    return float(tilt_from_euler_deg(e[0], e[1]))
 
 
 def _companion_dict(watch: VehicleWatch) -> dict:
@@ -657,68 +493,6 @@ def _companion_dict(watch: VehicleWatch) -> dict:
             "detection_s": None if c.detection_us is None else c.detection_us / 1e6,
             "failure_class": c.class_name, "strategy": c.strategy_name,
             "saturation": c.saturation}
-
-
-# --------------------------------------------------------------------------- report
-TRACK_COLUMNS = ("t_s", "n_m", "e_m", "d_m", "vn_m_s", "ve_m_s", "vd_m_s",
-                 "roll_deg", "pitch_deg", "yaw_deg")
-
-
-def write_mission_report(out_dir: Path, opts: CircleOptions, mission: CircleMission,
-                         wall_s: float) -> dict:
-    """``mission.json`` (options, timeline, events, telemetry scores) and ``telemetry.csv``."""
-    from mission.scoring import Event, Timeline, Track, score_flight
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    r = mission.result
-    rows = mission.watch.track if mission.watch is not None else []
-    with open(out_dir / "telemetry.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(TRACK_COLUMNS)
-        for row in rows:
-            w.writerow([f"{x:.6g}" if isinstance(x, float) else x for x in row])
-    scores = None
-    tl = r.timeline
-    if rows and "circle_start_s" in tl:
-        a = np.array(rows, dtype=float)
-        track = Track(a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7:10])
-        events = []
-        if r.injected and r.injected.get("accepted"):
-            events.append(Event(r.injected["commanded_s"], "fault", {"motor": r.injected["motor"]}))
-        if "lost_s" in tl:
-            events.append(Event(tl["lost_s"], "crash", {}))
-        if "landed_s" in tl:
-            events.append(Event(tl["landed_s"], "touchdown", {}))
-        end = tl.get("circle_end_s", tl.get("lost_s", track.t_s[-1]))
-        det = r.companion.get("detection_s")
-        s = score_flight(track, opts.circle, Timeline(tl["circle_start_s"], end), events,
-                         detection_s=det, isolated_motors=r.companion.get("failed_motors", []))
-        scores = s.to_dict()
-    doc = {
-        "schema": 1,
-        "mission": "circle",
-        "options": {k: v for k, v in asdict(opts).items()},
-        "circle": {"center_N_m": list(opts.circle.center_N_m), "radius_m": opts.radius_m,
-                   "speed_m_s": opts.speed_m_s, "clockwise": opts.clockwise,
-                   "yaw_mode": opts.circle.yaw_mode, "yaw_rad": opts.circle.yaw_rad,
-                   "lap_time_s": opts.circle.lap_time_s},
-        "outcome": r.outcome,
-        "reason": r.reason,
-        "timeline_s": tl,
-        "laps_flown": r.laps_flown,
-        "injected": r.injected,
-        "companion": r.companion,
-        "statustexts": [{"t_s": t, "severity": sev, "source": src, "text": txt}
-                        for t, sev, src, txt in r.texts],
-        "follower": r.follower_stats,
-        "telemetry_rejected": mission.watch.rejected if mission.watch is not None else 0,
-        "telemetry_scores": scores,
-        "wall_s": wall_s,
-    }
-    # NaN scores (e.g. no convergence, no detection) as null: mission.json is JSON for every
-    # reader, not Python's NaN extension
-    (out_dir / "mission.json").write_text(jsonout.dumps(doc, indent=2))
-    return doc
 
 
 # --------------------------------------------------------------------------- entry points
@@ -744,22 +518,11 @@ def run(args: argparse.Namespace) -> int:
         s = doc.get("telemetry_scores")
         if s:
             progress.phase = "report"
-            progress.event(m._t(), _score_line(s))
+            progress.event(m._t(), score_line(s))
     if result.outcome == "completed":
         return 0
     print(f"hexftc mission circle: {result.outcome}: {result.reason}", file=sys.stderr)
     return 1
-
-
-def _score_line(s: dict) -> str:
-    def f(k, fmt="{:.2f}"):
-        v = s.get(k)
-        return "—" if v is None else fmt.format(v)
-
-    return (f"telemetry scores: xtrack RMS before {f('xtrack_rms_before_m')} m, after "
-            f"{f('xtrack_rms_after_m')} m; alt excursion {f('alt_excursion_before_m')}/"
-            f"{f('alt_excursion_after_m')} m; max tilt {f('max_tilt_deg', '{:.1f}')}°; "
-            f"survived {s.get('survived')}")
 
 
 def main(argv: list[str] | None = None) -> int:
