@@ -30,6 +30,10 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                         help="while the companion flies the vehicle, ask the autopilot to land "
                              "after SECONDS without a fused GPS position (default 5; off = "
                              "keep dead reckoning)")
+    parser.add_argument("--ekf", default="compiled", metavar="{compiled,filterpy}",
+                        help="EKF backend: compiled (default; numba kernels) or filterpy (the "
+                             "readable reference implementation: the same estimates to "
+                             "rounding, about 10x the cost per tick)")
     parser.add_argument("--shadow", action="store_true",
                         help="detect and report only, never override the motors")
     parser.add_argument("--ready-file", default=None, metavar="PATH",
@@ -54,6 +58,7 @@ def parse_land_on_gps_loss(text):
 def run(name: str, args: argparse.Namespace) -> int:
     from hexcore.airframe import load_airframe
 
+    from .estimation import EkfConfig
     from .link import CompanionLink
     from .loop import CompanionConfig, CompanionLoop
     from .mavwire import load_key
@@ -68,7 +73,7 @@ def run(name: str, args: argparse.Namespace) -> int:
     key = load_key(args.signing_key) if args.signing_key else None
     af = load_airframe(args.airframe)
     cfg = CompanionConfig(strategy=args.strategy, on_failure=args.on_failure,
-                          enable_override=not args.shadow,
+                          enable_override=not args.shadow, ekf=EkfConfig(backend=args.ekf),
                           nav=parse_land_on_gps_loss(args.land_on_gps_loss))
     loop = CompanionLoop(af, cfg)
     def _ready(line: str) -> None:
@@ -97,7 +102,7 @@ def run(name: str, args: argparse.Namespace) -> int:
     land = cfg.nav.land_after_s
     print(f"hexftc companion: {af.name}, {args.connect}, "
           f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
-          f"on failure {args.on_failure}, "
+          f"on failure {args.on_failure}, EKF {args.ekf}, "
           f"land on GPS loss {'off' if land is None else f'after {land:g} s'}", flush=True)
     from hexcore.realtime import settle
 

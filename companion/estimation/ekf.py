@@ -1,4 +1,4 @@
-"""Error-state extended Kalman filter for the companion (filterpy underneath).
+"""Error-state extended Kalman filter for the companion: the model, and its filterpy backend.
 
 Nominal state, propagated in floats at the IMU rate (1 kHz) by a compiled strapdown kernel:
 position ``p_N`` and velocity ``v_N`` (local NED about home, m, m/s), attitude ``q_NB``,
@@ -26,6 +26,18 @@ and velocity to it (the way PX4's EKF2 recovers after a long dropout). After eac
 error is injected into the nominal state and reset to zero.
 
 Nothing here reads a clock or owns I/O; times are simulation microseconds passed in.
+
+Two backends run this one filter (``EkfConfig.backend``, the companion's ``--ekf``):
+
+* ``compiled`` (the default, :class:`companion.estimation.compiled.CompiledEkf`): the same
+  arithmetic as numba kernels over preallocated arrays, a few calls per tick;
+* ``filterpy`` (:class:`FilterpyEkf`, below): filterpy's
+  :class:`~filterpy.kalman.ExtendedKalmanFilter` ``predict``/``update`` with our F, Q, H, R —
+  the readable reference, and where a change to the filter starts.
+
+:class:`ErrorStateEkf` holds what both share — noise model, gates, start-up, the GPS logic,
+convergence — and builds the backend the configuration names; the backends differ only in
+floating-point rounding (tests/companion/test_ekf_backends.py holds them together).
 """
 
 from __future__ import annotations
@@ -38,6 +50,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from hexcore.airframe import Airframe
+from hexcore.errors import ConfigError
 from hexcore.frames import (
     LocalProjection,
     earth_field_N_gauss,
@@ -52,8 +65,11 @@ from .kernels import error_transition, propagate_nominal
 
 N_ERR = 19
 IP, IV, ITH, IBG, IBA, IBB, IGD = 0, 3, 6, 9, 12, 15, 16
+#: ``EkfConfig.backend`` / ``--ekf``: the default first.
+EKF_BACKENDS = ("compiled", "filterpy")
 
-__all__ = ["EkfConfig", "ErrorStateEkf", "EstimatorStatus", "N_ERR", "dcm_from_triad"]
+__all__ = ["EKF_BACKENDS", "EkfConfig", "ErrorStateEkf", "EstimatorStatus", "FilterpyEkf",
+           "N_ERR", "dcm_from_triad"]
 
 
 @dataclass(frozen=True)
@@ -77,6 +93,11 @@ class EkfConfig:
     converged_vel_sigma_m_s: float = 0.2
     converged_att_sigma_rad: float = math.radians(2.0)
     converged_min_s: float = 2.0
+    backend: str = "compiled"  # EKF_BACKENDS: numba kernels, or filterpy (the reference)
+
+    def __post_init__(self):
+        if self.backend not in EKF_BACKENDS:
+            raise ConfigError(f"--ekf {self.backend!r} unknown (known: {', '.join(EKF_BACKENDS)})")
 
 
 @dataclass
@@ -111,10 +132,30 @@ def dcm_from_triad(f_B, m_B, m_N) -> np.ndarray:
 class ErrorStateEkf:
     """Inertial navigation with GPS, baro and magnetometer aiding. See the module docstring.
 
-    Use :meth:`process` once per :class:`~hexcore.messages.SensorFrame`; read the estimate from
-    :attr:`pos_N_m`, :attr:`vel_N_m_s`, :attr:`q_NB`, :attr:`omega_B_rad_s`,
-    :attr:`accel_B_m_s2` (bias-corrected specific force) and the covariance :attr:`P`.
+    ``ErrorStateEkf(af, config)`` builds the backend ``config.backend`` names
+    (:data:`EKF_BACKENDS`). Use :meth:`process` once per :class:`~hexcore.messages.SensorFrame`;
+    read the estimate from :attr:`pos_N_m`, :attr:`vel_N_m_s`, :attr:`q_NB`,
+    :attr:`omega_B_rad_s`, :attr:`accel_B_m_s2` (bias-corrected specific force), the tick means
+    :attr:`omega_mean_B_rad_s`, :attr:`accel_mean_B_m_s2`, the covariance :attr:`P` and the
+    last normalised innovations :attr:`nis_last`.
+
+    A backend provides the state attributes and :attr:`P`, and the arithmetic hooks
+    ``_alloc``, ``_start``, ``_imu_arrays``, ``_propagate``, ``_gated_update``; it may replace
+    ``_fuse_mag``, ``_fuse_baro`` and ``_history_at`` with faster equivalents.
     """
+
+    backend = ""
+
+    def __new__(cls, af: Airframe, config: EkfConfig | None = None):
+        if cls is ErrorStateEkf:
+            name = (config or EkfConfig()).backend
+            if name == "filterpy":
+                cls = FilterpyEkf
+            else:
+                from .compiled import CompiledEkf
+
+                cls = CompiledEkf
+        return object.__new__(cls)
 
     def __init__(self, af: Airframe, config: EkfConfig | None = None):
         self.af = af
@@ -140,7 +181,6 @@ class ErrorStateEkf:
         self._R_mag = np.eye(3) * max(s.mag.noise_gauss, 1e-3) ** 2
         p = c.gate_probability
         self._gate = {1: chi2.ppf(p, 1), 3: chi2.ppf(p, 3)}
-        self.kf = ExtendedKalmanFilter(dim_x=N_ERR, dim_z=3)
         self.status = EstimatorStatus(counters={
             "imu_samples": 0, "imu_rejected": 0, "gps_fused": 0, "gps_gated": 0,
             "gps_rejected": 0, "gps_resets": 0, "baro_fused": 0, "baro_gated": 0,
@@ -158,24 +198,10 @@ class ErrorStateEkf:
         self._hist_p = np.zeros((self.cfg.history_ticks, 3))
         self._hist_v = np.zeros((self.cfg.history_ticks, 3))
         self._hist_i = 0
-        self._F = np.eye(N_ERR)
-        self._Q = np.zeros((N_ERR, N_ERR))
-        self.pos_N_m = np.zeros(3)
-        self.vel_N_m_s = np.zeros(3)
-        self.q_NB = np.array([1.0, 0.0, 0.0, 0.0])
-        self.bg = np.zeros(3)
-        self.ba = np.zeros(3)
-        self.b_baro = 0.0
-        self.gps_drift = np.zeros(3)
-        self.omega_B_rad_s = np.zeros(3)
-        self.accel_B_m_s2 = np.zeros(3)
         self.time_us = -1
+        self._alloc()
 
     # ------------------------------------------------------------------ properties
-    @property
-    def P(self) -> np.ndarray:
-        return self.kf.P
-
     @property
     def R_NB(self) -> np.ndarray:
         return quat_to_dcm(self.q_NB)
@@ -185,7 +211,7 @@ class ErrorStateEkf:
         return self.status.initialised
 
     def sigma(self) -> dict[str, float]:
-        d = np.sqrt(np.diag(self.kf.P))
+        d = np.sqrt(np.diag(self.P))
         return {"pos_m": float(np.max(d[IP:IP + 3])), "vel_m_s": float(np.max(d[IV:IV + 3])),
                 "tilt_rad": float(max(d[ITH], d[ITH + 1])), "yaw_rad": float(d[ITH + 2])}
 
@@ -226,8 +252,7 @@ class ErrorStateEkf:
         P[IBB, IBB] = self.cfg.init_baro_bias_sigma_m ** 2
         P[IGD:IGD + 3, IGD:IGD + 3] = np.eye(3) * self._drift_sigma ** 2
         self.gps_drift = np.zeros(3)
-        self.kf.P = P
-        self.kf.x = np.zeros((N_ERR, 1))
+        self._start(P)
         self.b_baro = 0.0
         self._init_us = frame.time_us
         self.status.initialised = True
@@ -255,9 +280,7 @@ class ErrorStateEkf:
                 self.accel_B_m_s2 = accel[-1].copy()
                 return True
             # fall through: propagate this tick and fuse from the next aiding data on
-        self._predict(gyro, accel, dts)
-        self.time_us = frame.time_us
-        self._push_history(frame.time_us)
+        self._propagate(gyro, accel, dts, frame.time_us)
         if frame.mag is not None:
             self._fuse_mag(frame.mag)
         if frame.baro is not None:
@@ -267,89 +290,7 @@ class ErrorStateEkf:
         self._update_convergence(frame.time_us)
         return True
 
-    def _imu_arrays(self, frame: SensorFrame):
-        imu = frame.imu
-        k = len(imu)
-        if k == 0:
-            return None, None, None
-        try:
-            t = np.fromiter((s.time_us for s in imu), dtype=np.int64, count=k)
-            gyro = np.array([s.gyro_B_rad_s for s in imu], dtype=float)
-            accel = np.array([s.accel_B_m_s2 for s in imu], dtype=float)
-        except (TypeError, ValueError):  # ragged or non-numeric samples
-            self.status.counters["imu_rejected"] += k
-            return None, None, None
-        if gyro.shape != (k, 3) or accel.shape != (k, 3):
-            self.status.counters["imu_rejected"] += k
-            return None, None, None
-        # keep samples that are finite and strictly newer than everything seen so far
-        ok = np.isfinite(gyro).all(axis=1) & np.isfinite(accel).all(axis=1)
-        last = self._last_imu_us
-        for j in range(k):
-            if ok[j]:
-                if t[j] <= last:
-                    ok[j] = False  # duplicated or out of order
-                else:
-                    last = t[j]
-        n_bad = k - int(ok.sum())
-        if n_bad:
-            self.status.counters["imu_rejected"] += n_bad
-            t, gyro, accel = t[ok], gyro[ok], accel[ok]
-            k = len(t)
-            if k == 0:
-                return None, None, None
-        nominal_dt = 1.0 / self.af.sensors.imu.rate_hz
-        prev = np.empty(k, dtype=np.int64)
-        prev[0] = self._last_imu_us
-        prev[1:] = t[:-1]
-        dts = (t - prev) * 1e-6
-        if self._last_imu_us < 0:
-            dts[0] = nominal_dt
-        # a gap (lost samples) is integrated at most over a few nominal intervals
-        np.clip(dts, 0.0, 5 * nominal_dt, out=dts)
-        self._last_imu_us = int(t[-1])
-        self.last_imu_time_us = t
-        self.status.counters["imu_samples"] += k
-        return gyro, accel, dts
-
-    # ------------------------------------------------------------------ prediction
-    def _predict(self, gyro, accel, dts) -> None:
-        p, v, q, om, fB, _fN, T = propagate_nominal(self.pos_N_m, self.vel_N_m_s, self.q_NB,
-                                                    self.bg, self.ba, gyro, accel, dts, self.g)
-        R_mid = quat_to_dcm(quat_multiply(self.q_NB, quat_from_rotvec(0.5 * om * T)))
-        self.pos_N_m, self.vel_N_m_s, self.q_NB = p, v, q
-        self.omega_B_rad_s = gyro[-1] - self.bg
-        self.accel_B_m_s2 = accel[-1] - self.ba
-        self.omega_mean_B_rad_s = om
-        self.accel_mean_B_m_s2 = fB
-        F = self._F
-        F[:] = 0.0
-        np.fill_diagonal(F, 1.0)
-        error_transition(R_mid, om, fB, T, F)
-        Q = self._Q
-        ga, gg = self._q_accel * T, self._q_gyro * T
-        for i in range(3):
-            Q[IV + i, IV + i] = ga
-            Q[ITH + i, ITH + i] = gg
-            Q[IBG + i, IBG + i] = self._q_bg * T
-            Q[IBA + i, IBA + i] = self._q_ba * T
-        Q[IBB, IBB] = self._q_bb * T
-        phi = math.exp(-T / self._drift_tau)
-        for i in range(3):
-            F[IGD + i, IGD + i] = phi
-            Q[IGD + i, IGD + i] = self._drift_sigma ** 2 * (1.0 - phi * phi)
-        self.gps_drift *= phi
-        self.kf.F = F
-        self.kf.Q = Q
-        self.kf.predict()
-
-    def _push_history(self, t_us: int) -> None:
-        i = self._hist_i
-        self._hist_t[i] = t_us
-        self._hist_p[i] = self.pos_N_m
-        self._hist_v[i] = self.vel_N_m_s
-        self._hist_i = (i + 1) % len(self._hist_t)
-
+    # ------------------------------------------------------------------ delayed fusion
     def _history_at(self, t_us: int):
         """Nominal (p, v) at time t_us (linear interpolation), or None if outside the buffer."""
         ts = self._hist_t
@@ -374,41 +315,6 @@ class ErrorStateEkf:
         return p, v, (self.time_us - t_us) * 1e-6
 
     # ------------------------------------------------------------------ updates
-    def _gated_update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray,
-                      force: bool = False) -> bool:
-        P = self.kf.P
-        S = H @ P @ H.T + R
-        try:
-            nis = float(y @ np.linalg.solve(S, y))
-        except np.linalg.LinAlgError:
-            self.status.counters[f"{name}_rejected"] += 1
-            return False
-        self.nis_last[name] = nis
-        if not force and nis > self._gate[len(y)]:
-            self.status.counters[f"{name}_gated"] += 1
-            return False
-        kf = self.kf
-        kf.dim_z = len(y)
-        kf.x = np.zeros((N_ERR, 1))
-        z = y.reshape(-1, 1)
-        kf.update(z, lambda _x: H, lambda _x: np.zeros((len(y), 1)), R=R)
-        self._inject(kf.x[:, 0])
-        self.status.counters[f"{name}_fused"] += 1
-        return True
-
-    def _inject(self, dx: np.ndarray) -> None:
-        self.pos_N_m = self.pos_N_m + dx[IP:IP + 3]
-        self.vel_N_m_s = self.vel_N_m_s + dx[IV:IV + 3]
-        self.q_NB = quat_multiply(self.q_NB, quat_from_rotvec(dx[ITH:ITH + 3]))
-        self.bg = self.bg + dx[IBG:IBG + 3]
-        self.ba = self.ba + dx[IBA:IBA + 3]
-        self.b_baro += float(dx[IBB])
-        self.gps_drift = self.gps_drift + dx[IGD:IGD + 3]
-        # keep the delayed-fusion history consistent with the corrected trajectory
-        self._hist_p += dx[IP:IP + 3]
-        self._hist_v += dx[IV:IV + 3]
-        self.kf.x = np.zeros((N_ERR, 1))
-
     def _fuse_mag(self, mag: MagSample) -> None:
         m_B = np.asarray(mag.field_B_gauss, float)
         if not _finite(m_B) or not 0.1 < np.linalg.norm(m_B) / np.linalg.norm(self.m_N) < 3:
@@ -486,7 +392,7 @@ class ErrorStateEkf:
         self.vel_N_m_s = self.vel_N_m_s + dv
         self._hist_p += dp
         self._hist_v += dv
-        P = self.kf.P
+        P = self.P
         P[IP:IP + 6, :] = 0.0
         P[:, IP:IP + 6] = 0.0
         P[IP:IP + 3, IP:IP + 3] = Rp
@@ -517,7 +423,163 @@ class ErrorStateEkf:
         e[0:3] = np.asarray(pos_N_m) - self.pos_N_m
         e[3:6] = np.asarray(vel_N_m_s) - self.vel_N_m_s
         e[6:9] = quat_to_rotvec(quat_multiply(quat_conjugate(self.q_NB), np.asarray(q_NB, float)))
-        return float(e @ np.linalg.solve(self.kf.P[0:9, 0:9], e))
+        return float(e @ np.linalg.solve(self.P[0:9, 0:9], e))
+
+
+class FilterpyEkf(ErrorStateEkf):
+    """The reference backend: filterpy's ``ExtendedKalmanFilter`` with our F, Q, H and R.
+
+    Plain numpy and filterpy, one readable step at a time (≈ 100 µs per measurement update);
+    the compiled backend must agree with it to rounding (tests/companion/test_ekf_backends.py).
+    """
+
+    backend = "filterpy"
+
+    def _alloc(self) -> None:
+        self.kf = ExtendedKalmanFilter(dim_x=N_ERR, dim_z=3)
+        self._F = np.eye(N_ERR)
+        self._Q = np.zeros((N_ERR, N_ERR))
+        self.pos_N_m = np.zeros(3)
+        self.vel_N_m_s = np.zeros(3)
+        self.q_NB = np.array([1.0, 0.0, 0.0, 0.0])
+        self.bg = np.zeros(3)
+        self.ba = np.zeros(3)
+        self.b_baro = 0.0
+        self.gps_drift = np.zeros(3)
+        self.omega_B_rad_s = np.zeros(3)
+        self.accel_B_m_s2 = np.zeros(3)
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.kf.P
+
+    def _start(self, P: np.ndarray) -> None:
+        self.kf.P = P
+        self.kf.x = np.zeros((N_ERR, 1))
+
+    def _imu_arrays(self, frame: SensorFrame):
+        imu = frame.imu
+        k = len(imu)
+        if k == 0:
+            return None, None, None
+        try:
+            t = np.fromiter((s.time_us for s in imu), dtype=np.int64, count=k)
+            gyro = np.array([s.gyro_B_rad_s for s in imu], dtype=float)
+            accel = np.array([s.accel_B_m_s2 for s in imu], dtype=float)
+        except (TypeError, ValueError):  # ragged or non-numeric samples
+            self.status.counters["imu_rejected"] += k
+            return None, None, None
+        if gyro.shape != (k, 3) or accel.shape != (k, 3):
+            self.status.counters["imu_rejected"] += k
+            return None, None, None
+        # keep samples that are finite and strictly newer than everything seen so far
+        ok = np.isfinite(gyro).all(axis=1) & np.isfinite(accel).all(axis=1)
+        last = self._last_imu_us
+        for j in range(k):
+            if ok[j]:
+                if t[j] <= last:
+                    ok[j] = False  # duplicated or out of order
+                else:
+                    last = t[j]
+        n_bad = k - int(ok.sum())
+        if n_bad:
+            self.status.counters["imu_rejected"] += n_bad
+            t, gyro, accel = t[ok], gyro[ok], accel[ok]
+            k = len(t)
+            if k == 0:
+                return None, None, None
+        nominal_dt = 1.0 / self.af.sensors.imu.rate_hz
+        prev = np.empty(k, dtype=np.int64)
+        prev[0] = self._last_imu_us
+        prev[1:] = t[:-1]
+        dts = (t - prev) * 1e-6
+        if self._last_imu_us < 0:
+            dts[0] = nominal_dt
+        # a gap (lost samples) is integrated at most over a few nominal intervals
+        np.clip(dts, 0.0, 5 * nominal_dt, out=dts)
+        self._last_imu_us = int(t[-1])
+        self.last_imu_time_us = t
+        self.status.counters["imu_samples"] += k
+        return gyro, accel, dts
+
+    # ------------------------------------------------------------------ prediction
+    def _propagate(self, gyro, accel, dts, t_us: int) -> None:
+        self._predict(gyro, accel, dts)
+        self.time_us = t_us
+        self._push_history(t_us)
+
+    def _predict(self, gyro, accel, dts) -> None:
+        p, v, q, om, fB, _fN, T = propagate_nominal(self.pos_N_m, self.vel_N_m_s, self.q_NB,
+                                                    self.bg, self.ba, gyro, accel, dts, self.g)
+        R_mid = quat_to_dcm(quat_multiply(self.q_NB, quat_from_rotvec(0.5 * om * T)))
+        self.pos_N_m, self.vel_N_m_s, self.q_NB = p, v, q
+        self.omega_B_rad_s = gyro[-1] - self.bg
+        self.accel_B_m_s2 = accel[-1] - self.ba
+        self.omega_mean_B_rad_s = om
+        self.accel_mean_B_m_s2 = fB
+        F = self._F
+        F[:] = 0.0
+        np.fill_diagonal(F, 1.0)
+        error_transition(R_mid, om, fB, T, F)
+        Q = self._Q
+        ga, gg = self._q_accel * T, self._q_gyro * T
+        for i in range(3):
+            Q[IV + i, IV + i] = ga
+            Q[ITH + i, ITH + i] = gg
+            Q[IBG + i, IBG + i] = self._q_bg * T
+            Q[IBA + i, IBA + i] = self._q_ba * T
+        Q[IBB, IBB] = self._q_bb * T
+        phi = math.exp(-T / self._drift_tau)
+        for i in range(3):
+            F[IGD + i, IGD + i] = phi
+            Q[IGD + i, IGD + i] = self._drift_sigma ** 2 * (1.0 - phi * phi)
+        self.gps_drift *= phi
+        self.kf.F = F
+        self.kf.Q = Q
+        self.kf.predict()
+
+    def _push_history(self, t_us: int) -> None:
+        i = self._hist_i
+        self._hist_t[i] = t_us
+        self._hist_p[i] = self.pos_N_m
+        self._hist_v[i] = self.vel_N_m_s
+        self._hist_i = (i + 1) % len(self._hist_t)
+
+    # ------------------------------------------------------------------ updates
+    def _gated_update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray,
+                      force: bool = False) -> bool:
+        P = self.kf.P
+        S = H @ P @ H.T + R
+        try:
+            nis = float(y @ np.linalg.solve(S, y))
+        except np.linalg.LinAlgError:
+            self.status.counters[f"{name}_rejected"] += 1
+            return False
+        self.nis_last[name] = nis
+        if not force and nis > self._gate[len(y)]:
+            self.status.counters[f"{name}_gated"] += 1
+            return False
+        kf = self.kf
+        kf.dim_z = len(y)
+        kf.x = np.zeros((N_ERR, 1))
+        z = y.reshape(-1, 1)
+        kf.update(z, lambda _x: H, lambda _x: np.zeros((len(y), 1)), R=R)
+        self._inject(kf.x[:, 0])
+        self.status.counters[f"{name}_fused"] += 1
+        return True
+
+    def _inject(self, dx: np.ndarray) -> None:
+        self.pos_N_m = self.pos_N_m + dx[IP:IP + 3]
+        self.vel_N_m_s = self.vel_N_m_s + dx[IV:IV + 3]
+        self.q_NB = quat_multiply(self.q_NB, quat_from_rotvec(dx[ITH:ITH + 3]))
+        self.bg = self.bg + dx[IBG:IBG + 3]
+        self.ba = self.ba + dx[IBA:IBA + 3]
+        self.b_baro += float(dx[IBB])
+        self.gps_drift = self.gps_drift + dx[IGD:IGD + 3]
+        # keep the delayed-fusion history consistent with the corrected trajectory
+        self._hist_p += dx[IP:IP + 3]
+        self._hist_v += dx[IV:IV + 3]
+        self.kf.x = np.zeros((N_ERR, 1))
 
 
 def _finite(a) -> bool:
