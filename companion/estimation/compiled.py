@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from hexcore.messages import BaroSample, MagSample, SensorFrame
+from hexcore.messages import BaroSample, GpsFix, Home, ImuSample, MagSample, SensorFrame
 
 from . import kernels as K
 from .ekf import N_ERR, ErrorStateEkf
@@ -27,6 +27,7 @@ from .ekf import N_ERR, ErrorStateEkf
 __all__ = ["CompiledEkf"]
 
 _IMU_CAP = 16  # IMU samples per frame the buffers start with (4 at 250 Hz; grown on demand)
+_warmed = False
 
 
 def _view(sl: slice):
@@ -66,6 +67,8 @@ class CompiledEkf(ErrorStateEkf):
     accel_mean_B_m_s2 = _out_view(slice(9, 12))
 
     def _alloc(self) -> None:
+        if not _warmed:
+            _warm_up(self.af)
         self._x = np.zeros(K.N_NOM)
         self._x[K.XQ] = 1.0
         self._P = np.eye(N_ERR)  # as filterpy starts; set at initialisation
@@ -195,3 +198,24 @@ class CompiledEkf(ErrorStateEkf):
         code = K.fuse_baro(self._x, self._P, self._hist_p, self._hist_v, float(z),
                            self._R_baro_c, self._gate1, self._h_baro, self._y_baro, self._nis)
         self._count("baro", code)
+
+
+def _warm_up(af) -> None:
+    """Run every kernel once, at rest, before the first real frame (once per process): on a
+    fresh numba cache that compiles them — seconds — at start-up instead of mid-flight; with a
+    cache it costs a millisecond. Uses the real call paths, so the compiled types are the ones
+    flight uses."""
+    global _warmed
+    _warmed = True
+    e = CompiledEkf(af)
+    home = Home(47.0, 8.0, 500.0)
+    f_rest = np.array([0.0, 0.0, -af.gravity_m_s2])
+    for i in range(1, 4):
+        t = 4000 * i
+        e.process(SensorFrame(
+            time_us=t, imu=[ImuSample(t - 3000 + 1000 * j, np.zeros(3), f_rest.copy())
+                            for j in range(4)],
+            mag=MagSample(t, e.m_N.copy()), baro=BaroSample(t, 500.0, 1013.25, 20.0),
+            gps=GpsFix(t - 4000, 3, 47.0, 8.0, 500.0, np.zeros(3), 1.0, 1.5, 0.1, 12),
+            home=home, armed=True))
+    assert e.status.counters["gps_fused"] > 0 and e.status.counters["mag_fused"] > 0
