@@ -1,8 +1,11 @@
-"""Small compiled kernels of the estimator: nominal strapdown propagation at the IMU rate.
+"""Compiled kernels of the estimator (numba through :func:`hexcore.jit.njit` when available).
 
-Plain scalar code (numba-compiled through :func:`hexcore.jit.njit` when available). The
-estimator calls :func:`propagate_nominal` once per control tick with all the tick's IMU
-samples; the covariance is propagated once per tick with the tick's mean rates.
+Plain scalar code that runs unchanged without numba (``HEXFTC_NUMBA=0``). Both backends use
+:func:`propagate_nominal` (strapdown over a tick's IMU samples) and :func:`error_transition`;
+the rest — IMU sample checks, covariance propagation, the delayed-fusion history and the gated
+measurement updates — is the compiled backend's (:mod:`companion.estimation.compiled`), the
+arithmetic of the filterpy reference (:class:`companion.estimation.ekf.FilterpyEkf`) over
+preallocated arrays. The covariance is propagated once per tick with the tick's mean rates.
 """
 
 from __future__ import annotations
@@ -120,11 +123,11 @@ def error_transition(R, omega_B, f_B, dt, F):
 # ---------------------------------------------------------------------------------------------
 # The compiled backend (companion.estimation.compiled): the filterpy reference's arithmetic
 # over preallocated arrays. Nominal state x (20): p_N (0:3), v_N (3:6), q_NB (6:10),
-# b_g (10:13), b_a (13:16), b_baro (16), d_gps (17:20); error state as in ekf.py (19).
+# b_g (10:13), b_a (13:16), b_baro (16), d_gps (17:20); the error state's layout is ekf.py's
+# (N_ERR = 19, its indices written out below as in error_transition).
 
 XP, XV, XQ, XBG, XBA, XBB, XGD = 0, 3, 6, 10, 13, 16, 17
 N_NOM = 20
-N_ERR = 19
 #: codes of the update kernels (what the shell counts)
 FUSED, GATED, REJECTED = 0, 1, 2
 
@@ -189,7 +192,7 @@ def predict(x, P, F, Q, gyro, accel, dts, n, g, noise, out):
     for i in range(4):
         x[XQ + i] = q[i]
     F[:, :] = 0.0
-    for i in range(N_ERR):
+    for i in range(F.shape[0]):
         F[i, i] = 1.0
     error_transition(R_mid, om, fB, T, F)
     Q[:, :] = 0.0
