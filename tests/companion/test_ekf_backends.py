@@ -154,3 +154,11 @@ def test_compiled_backend_without_numba_gives_the_same_numbers(hexa, tmp_path):
     assert np.all(np.abs(slow["P"] - fast["P"]) <= 1e-12 * scale)
     np.testing.assert_allclose(slow["nis"], fast["nis"], rtol=1e-12, atol=0)
     assert np.isfinite(fast["nis"][-1]).all()  # every sensor was fused in those 4 s
+
+
+def test_companion_ekf_option_names_the_backends(capsys):
+    from hexftc.cli import main
+
+    assert main(["companion", "--no-signing", "--ekf", "bogus"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "hexftc companion: error: --ekf 'bogus' unknown (known: compiled, filterpy)"
