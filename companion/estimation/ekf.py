@@ -146,7 +146,8 @@ class ErrorStateEkf:
 
     backend = ""
 
-    def __new__(cls, af: Airframe, config: EkfConfig | None = None):
+    def __new__(cls, af: Airframe | None = None, config: EkfConfig | None = None):
+        # (defaults: copy and pickle call __new__ with the concrete class and no arguments)
         if cls is ErrorStateEkf:
             name = (config or EkfConfig()).backend
             if name == "filterpy":

@@ -162,3 +162,22 @@ def test_companion_ekf_option_names_the_backends(capsys):
     assert main(["companion", "--no-signing", "--ekf", "bogus"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == "hexftc companion: error: --ekf 'bogus' unknown (known: compiled, filterpy)"
+
+
+@pytest.mark.parametrize("backend", ["compiled", "filterpy"])
+def test_a_copy_flies_on_independently(hexa, backend):
+    """copy/pickle build the concrete class without arguments; the compiled state arrays
+    (which the public attributes are views of) are the copy's own."""
+    frames = synth_frames(hexa, seconds=2.0)
+    e = ErrorStateEkf(hexa, EkfConfig(backend=backend))
+    for fr in frames[:400]:
+        e.process(fr)
+    c = copy.deepcopy(e)
+    assert type(c) is type(e) and not np.shares_memory(c.P, e.P)
+    for fr in frames[400:]:
+        c.process(fr)
+    assert c.time_us > e.time_us and not np.array_equal(c.pos_N_m, e.pos_N_m)
+    for fr in frames[400:]:
+        e.process(fr)
+    np.testing.assert_array_equal(c.pos_N_m, e.pos_N_m)
+    np.testing.assert_array_equal(c.P, e.P)
