@@ -122,17 +122,11 @@ def run(name: str, args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    from hexcore.errors import HexftcError, OneLineArgumentParser
+    from hexcore.errors import OneLineArgumentParser, run_cli
 
     p = OneLineArgumentParser(prog="python -m companion",
                                 description="the companion computer: EKF, failure detection, "
                                             "reconfiguration")
     configure("companion", p)
     args = p.parse_args(argv)
-    try:
-        return run("companion", args)
-    except HexftcError as e:
-        print(f"companion: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    return run_cli("companion", run, "companion", args)

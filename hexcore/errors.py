@@ -99,3 +99,19 @@ class OneLineArgumentParser(argparse.ArgumentParser):
 
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
+
+
+def run_cli(prog: str, body, *args) -> int:
+    """How every hexftc command ends: ``body(*args)``'s status (None = 0); a
+    :class:`HexftcError` as one line ``PROG: error: …`` on stderr and status 2; Ctrl-C (or a
+    SIGTERM turned into KeyboardInterrupt) as ``PROG: interrupted`` and status 130."""
+    import sys
+
+    try:
+        return int(body(*args) or 0)
+    except HexftcError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130

@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.parse_args(argv)  # prints help/version or an "invalid choice" error (exit 2)
         return 2
     name = argv[0]
-    from hexcore.errors import HexftcError, OneLineArgumentParser
+    from hexcore.errors import OneLineArgumentParser, run_cli
 
     modname, helptext = COMMANDS[name]
     try:
@@ -69,14 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = OneLineArgumentParser(prog=f"hexftc {name}", description=helptext)
     mod.configure(name, parser)
     args = parser.parse_args(argv[1:])
-    try:
-        return int(mod.run(name, args) or 0)
-    except HexftcError as e:
-        print(f"hexftc {name}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"hexftc {name}: interrupted", file=sys.stderr)
-        return 130
+    return run_cli(f"hexftc {name}", mod.run, name, args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexcore.errors import ConfigError, HexftcError, OneLineArgumentParser, make_output_dir
+from hexcore.errors import ConfigError, OneLineArgumentParser, make_output_dir, run_cli
 from hexcore.scoring import tilt_from_euler_deg
 from mission.circle_options import (
     CircleOptions,
@@ -530,14 +530,7 @@ def main(argv: list[str] | None = None) -> int:
                                    description=__doc__.splitlines()[0])
     configure(parser)
     args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except HexftcError as e:
-        print(f"mission circle: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("mission circle: interrupted", file=sys.stderr)
-        return 130
+    return run_cli("mission circle", run, args)
 
 
 if __name__ == "__main__":

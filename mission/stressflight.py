@@ -24,7 +24,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from hexcore.errors import ConfigError, HexftcError, OneLineArgumentParser, make_output_dir
+from hexcore.errors import ConfigError, OneLineArgumentParser, make_output_dir, run_cli
 from hexcore.jsonout import dumps
 from mission.common import (
     DEFAULT_CONNECT,
@@ -281,14 +281,7 @@ def main(argv: list[str] | None = None) -> int:
                                    description=__doc__.splitlines()[0])
     configure(parser)
     args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except HexftcError as e:
-        print(f"mission stressflight: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("mission stressflight: interrupted", file=sys.stderr)
-        return 130
+    return run_cli("mission stressflight", run, args)
 
 
 if __name__ == "__main__":

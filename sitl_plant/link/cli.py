@@ -381,19 +381,12 @@ def main(argv=None) -> int:
     """``python -m sitl_plant``: ``hexftc plant`` without the ``hexftc`` dispatcher (same
     prog, options, one-line errors and exit statuses as ``hexftc plant``), so the plant
     package never imports ``hexftc``."""
-    from hexcore.errors import HexftcError, OneLineArgumentParser
+    from hexcore.errors import OneLineArgumentParser, run_cli
 
     p = OneLineArgumentParser(prog="hexftc plant")
     configure("plant", p)
     args = p.parse_args(argv)
-    try:
-        return int(run("plant", args) or 0)
-    except HexftcError as e:
-        print(f"hexftc plant: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("hexftc plant: interrupted", file=sys.stderr)
-        return 130
+    return run_cli("hexftc plant", run, "plant", args)
 
 
 def _write_ready_file(path: str, line: str) -> None:

@@ -340,3 +340,27 @@ def test_harness_json_output_is_checked_before_the_campaign(capsys, not_a_dir):
     assert main(["--json", str(not_a_dir / "h.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--json" in err and "not a directory" in err
+
+
+def test_run_cli_is_how_every_command_ends(capsys):
+    from hexcore.errors import ConfigError, run_cli
+
+    assert run_cli("x", lambda a: None, 1) == 0
+    assert run_cli("x", lambda: 3) == 3
+
+    def bad():
+        raise ConfigError("--speed-factor must be >= 0")
+
+    def ctrl_c():
+        raise KeyboardInterrupt
+
+    assert run_cli("hexftc plant", bad) == 2
+    assert capsys.readouterr().err == "hexftc plant: error: --speed-factor must be >= 0\n"
+    assert run_cli("companion", ctrl_c) == 130
+    assert capsys.readouterr().err == "companion: interrupted\n"
+
+    def bug():
+        raise ZeroDivisionError  # a programming error is not turned into a user error
+
+    with pytest.raises(ZeroDivisionError):
+        run_cli("x", bug)
