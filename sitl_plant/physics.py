@@ -38,6 +38,7 @@ and does no I/O. With ``HEXFTC_NUMBA=0`` the same code runs as plain Python (slo
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -51,79 +52,82 @@ from .config import FAULT_KINDS, WindConfig
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
 # ----------------------------------------------------------------------------- layouts
+# The parameter (_P_*), rotor-table (_R_*) and auxiliary-state (_A_*) offsets are this module's
+# private business: other modules read and set them through :class:`Physics`'s accessors.
+# The truth state x (IX_*) and the advance() record/noise columns below are public.
 IX_POS, IX_VEL, IX_Q, IX_W, IX_MOT = 0, 3, 6, 10, 13
 
 # scalar parameters P[...]
-P_MASS = 0
-P_G = 1
-P_I = 2  # 9 entries, row-major
-P_IINV = 11  # 9 entries
-P_DRAG = 20  # 3 entries: ½ ρ C_D A per body axis (N per (m/s)²)
-P_YAWDAMP = 23
-P_KROT = 24  # rotor drag N/(m/s)/rpm
-P_JROT = 25  # rotor inertia kg m² (0 disables gyroscopic terms)
-P_IDEAL = 26  # 1: ideal actuators (seed 000 reproduction only)
-P_DT = 27
-P_WMEAN = 28  # 3: mean wind NED
-P_TPHI = 31  # turbulence exp(-dt/τ)
-P_TGAIN = 32  # σ sqrt(1 - φ²)
-P_APPHI = 33
-P_APGAIN = 34
-P_GUST_ON = 35
-P_GUST_T0 = 36
-P_GUST_TG = 37
-P_GUST_DV = 38
-P_GUST_DIR = 39  # 2: unit horizontal direction the gust blows towards (N, E)
-P_DIST = 41  # 0 none, 1 seed 002
-P_DIST_SCALE = 42
-P_GYRO_N = 43  # gyro white noise 1-sigma per IMU sample (rad/s)
-P_GYRO_RW = 44  # gyro bias random-walk step per sample (rad/s)
-P_ACC_N = 45
-P_ACC_RW = 46
-P_IMU_DEC = 47  # physics steps per IMU sample
-P_CRASH_V = 48  # crash touchdown speed (m/s)
-P_CRASH_TILT = 49  # rad
-P_TD_TILT = 50  # rad: touchdown tilted more than this tips over
-P_GROUND_D = 51  # ground level, NED down (m)
-P_WMAX = 52  # motor top speed (rpm): commands are saturated to [0, ω_max]
-P_JMOT = 53  # rotor inertia J_r of the motor ODE (kg m², always the airframe's)
-P_TAUMAX = 54  # motor torque limit τ_max (N m)
-P_BRAKE = 55  # largest braking torque (N m, ≥ 0): τ_m ≥ −P_BRAKE; 0 = no braking
-P_SIZE = 56
+_P_MASS = 0
+_P_G = 1
+_P_I = 2  # 9 entries, row-major
+_P_IINV = 11  # 9 entries
+_P_DRAG = 20  # 3 entries: ½ ρ C_D A per body axis (N per (m/s)²)
+_P_YAWDAMP = 23
+_P_KROT = 24  # rotor drag N/(m/s)/rpm
+_P_JROT = 25  # rotor inertia kg m² (0 disables gyroscopic terms)
+_P_IDEAL = 26  # 1: ideal actuators (seed 000 reproduction only)
+_P_DT = 27
+_P_WMEAN = 28  # 3: mean wind NED
+_P_TPHI = 31  # turbulence exp(-dt/τ)
+_P_TGAIN = 32  # σ sqrt(1 - φ²)
+_P_APPHI = 33
+_P_APGAIN = 34
+_P_GUST_ON = 35
+_P_GUST_T0 = 36
+_P_GUST_TG = 37
+_P_GUST_DV = 38
+_P_GUST_DIR = 39  # 2: unit horizontal direction the gust blows towards (N, E)
+_P_DIST = 41  # 0 none, 1 seed 002
+_P_DIST_SCALE = 42
+_P_GYRO_N = 43  # gyro white noise 1-sigma per IMU sample (rad/s)
+_P_GYRO_RW = 44  # gyro bias random-walk step per sample (rad/s)
+_P_ACC_N = 45
+_P_ACC_RW = 46
+_P_IMU_DEC = 47  # physics steps per IMU sample
+_P_CRASH_V = 48  # crash touchdown speed (m/s)
+_P_CRASH_TILT = 49  # rad
+_P_TD_TILT = 50  # rad: touchdown tilted more than this tips over
+_P_GROUND_D = 51  # ground level, NED down (m)
+_P_WMAX = 52  # motor top speed (rpm): commands are saturated to [0, ω_max]
+_P_JMOT = 53  # rotor inertia J_r of the motor ODE (kg m², always the airframe's)
+_P_TAUMAX = 54  # motor torque limit τ_max (N m)
+_P_BRAKE = 55  # largest braking torque (N m, ≥ 0): τ_m ≥ −_P_BRAKE; 0 = no braking
+_P_SIZE = 56
 
 # rotor table R[i, ...]
-R_POS = 0  # 3
-R_KF = 3
-R_KM = 4
-R_YAWSIGN = 5
-R_EFF = 6  # effectiveness factor (partial failure)
-R_LAGINV = 7  # 1/τ, or 0 for a stuck motor
-R_TARGET = 8  # commanded speed (rpm), already saturated by the caller
-R_SIZE = 9
+_R_POS = 0  # 3
+_R_KF = 3
+_R_KM = 4
+_R_YAWSIGN = 5
+_R_EFF = 6  # effectiveness factor (partial failure)
+_R_LAGINV = 7  # 1/τ, or 0 for a stuck motor
+_R_TARGET = 8  # commanded speed (rpm), already saturated by the caller
+_R_SIZE = 9
 
 # auxiliary state A[...]
-A_TURB = 0  # 3: turbulence NED
-A_AP = 3  # 3: application point body
-A_ONGROUND = 6
-A_LOCK = 7  # 1: wrecked, stays on the ground
-A_BG = 8  # 3 gyro bias
-A_BA = 11  # 3 accel bias
-A_IMU_N = 14  # steps accumulated into the current IMU sample
-A_IMU_SUM = 15  # 6: Σ gyro, Σ specific force
-A_TD_COUNT = 21  # touchdown counter and the last touchdown's data
-A_TD_T = 22
-A_TD_VD = 23
-A_TD_SPEED = 24
-A_TD_TILT = 25
-A_TD_CRASH = 26
-A_LO_COUNT = 27  # lift-off counter, time
-A_LO_T = 28
-A_UPSET_COUNT = 29  # tilt past crash_tilt in the air
-A_UPSET_T = 30
-A_WIND = 31  # 3: wind NED during the last step
-A_SF = 34  # 3: true specific force (body) averaged over the last step
-A_TD_PENDING = 37  # 1 while a touchdown record waits to be read (later ones only count)
-A_DIVERGED = 38  # after each call: 0, or why the state is one no physics reaches (below)
+_A_TURB = 0  # 3: turbulence NED
+_A_AP = 3  # 3: application point body
+_A_ONGROUND = 6
+_A_LOCK = 7  # 1: wrecked, stays on the ground
+_A_BG = 8  # 3 gyro bias
+_A_BA = 11  # 3 accel bias
+_A_IMU_N = 14  # steps accumulated into the current IMU sample
+_A_IMU_SUM = 15  # 6: Σ gyro, Σ specific force
+_A_TD_COUNT = 21  # touchdown counter and the last touchdown's data
+_A_TD_T = 22
+_A_TD_VD = 23
+_A_TD_SPEED = 24
+_A_TD_TILT = 25
+_A_TD_CRASH = 26
+_A_LO_COUNT = 27  # lift-off counter, time
+_A_LO_T = 28
+_A_UPSET_COUNT = 29  # tilt past crash_tilt in the air
+_A_UPSET_T = 30
+_A_WIND = 31  # 3: wind NED during the last step
+_A_SF = 34  # 3: true specific force (body) averaged over the last step
+_A_TD_PENDING = 37  # 1 while a touchdown record waits to be read (later ones only count)
+_A_DIVERGED = 38  # after each call: 0, or why the state is one no physics reaches (below)
 #: The plant stops when the state after a tick is one that only a diverged integration gives:
 #: not finite (1); a rotor outside [0, ω_max] by more than 1 % of ω_max (2), which the motor
 #: ODE's exact solution never leaves; a body rate above 1/(STEPS_PER_TIME_SCALE·dt) (3), which RK4
@@ -132,11 +136,11 @@ DIVERGED_WHY = {1: "{what} not finite", 2: "rotor speeds {what} rpm outside [0, 
                 3: "body rate {what} rad/s is more than RK4 at this step resolves "
                    "({lim:.0f} rad/s)"}
 _K2 = float(STEPS_PER_TIME_SCALE * STEPS_PER_TIME_SCALE)  # |ω| dt <= 1/k  <=>  |ω|² dt² k² <= 1
-A_ENERGY = 40  # Σ ∫ τ_m ω dt since the start (J): motor shaft energy
-A_PSHAFT = 41  # Σ τ_m ω at the end of the last call (W)
-A_TAUM = 42  # MAX_ROTORS: τ_m per rotor at the end of the last call (N m)
+_A_ENERGY = 40  # Σ ∫ τ_m ω dt since the start (J): motor shaft energy
+_A_PSHAFT = 41  # Σ τ_m ω at the end of the last call (W)
+_A_TAUM = 42  # MAX_ROTORS: τ_m per rotor at the end of the last call (N m)
 MAX_ROTORS = 12  # the airframe loader's limit
-A_SIZE = A_TAUM + MAX_ROTORS
+_A_SIZE = _A_TAUM + MAX_ROTORS
 #: Net upward acceleration needed to leave the ground (m/s²): a stand-in for the landing
 #: gear's preload that stops a vehicle at hover thrust from hopping by micrometres.
 LIFTOFF_ACCEL_M_S2 = 0.2
@@ -176,13 +180,13 @@ def _motor(w, ww, eff, km, laginv, target, ideal, jc, taumax, brake):
 def motor_torques(x, P, R, tau_out):
     """τ_m per rotor (N m) at state ``x`` with the current targets into ``tau_out``;
     returns the shaft power Σ τ_m ω (W)."""
-    ideal = P[P_IDEAL] > 0.5
-    jc = P[P_JMOT] * RPM_TO_RAD_S
+    ideal = P[_P_IDEAL] > 0.5
+    jc = P[_P_JMOT] * RPM_TO_RAD_S
     p = 0.0
     for i in range(R.shape[0]):
         w = x[13 + i]
-        tm, _ = _motor(w, w * abs(w), R[i, R_EFF], R[i, R_KM], R[i, R_LAGINV], R[i, R_TARGET],
-                       ideal, jc, P[P_TAUMAX], P[P_BRAKE])
+        tm, _ = _motor(w, w * abs(w), R[i, _R_EFF], R[i, _R_KM], R[i, _R_LAGINV], R[i, _R_TARGET],
+                       ideal, jc, P[_P_TAUMAX], P[_P_BRAKE])
         tau_out[i] = tm
         p += tm * w
     return p * RPM_TO_RAD_S
@@ -212,12 +216,12 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     vbx = r00 * vrn + r10 * vre + r20 * vrd
     vby = r01 * vrn + r11 * vre + r21 * vrd
     vbz = r02 * vrn + r12 * vre + r22 * vrd
-    krot = P[P_KROT]
-    jrot = P[P_JROT]
-    ideal = P[P_IDEAL] > 0.5
-    jc = P[P_JMOT] * RPM_TO_RAD_S  # J_r in N m per (rpm/s)
-    taumax = P[P_TAUMAX]
-    brake = P[P_BRAKE]
+    krot = P[_P_KROT]
+    jrot = P[_P_JROT]
+    ideal = P[_P_IDEAL] > 0.5
+    jc = P[_P_JMOT] * RPM_TO_RAD_S  # J_r in N m per (rpm/s)
+    taumax = P[_P_TAUMAX]
+    brake = P[_P_BRAKE]
     pshaft = 0.0  # Σ τ_m ω (N m rpm; × RPM_TO_RAD_S = W)
     Fx = 0.0
     Fy = 0.0
@@ -229,9 +233,9 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     for i in range(n):
         w = x[13 + i]
         ww = w * abs(w)
-        eff = R[i, R_EFF]
+        eff = R[i, _R_EFF]
         px, py, pz = R[i, 0], R[i, 1], R[i, 2]
-        fz = -eff * R[i, R_KF] * ww
+        fz = -eff * R[i, _R_KF] * ww
         fx = 0.0
         fy = 0.0
         if krot > 0.0:
@@ -247,9 +251,9 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
         Mx += py * fz - pz * fy
         My += pz * fx - px * fz
         Mz += px * fy - py * fx
-        ys = R[i, R_YAWSIGN]
-        Mz += ys * eff * R[i, R_KM] * ww
-        tm, wdot = _motor(w, ww, eff, R[i, R_KM], R[i, R_LAGINV], R[i, R_TARGET], ideal, jc,
+        ys = R[i, _R_YAWSIGN]
+        Mz += ys * eff * R[i, _R_KM] * ww
+        tm, wdot = _motor(w, ww, eff, R[i, _R_KM], R[i, _R_LAGINV], R[i, _R_TARGET], ideal, jc,
                           taumax, brake)
         pshaft += tm * w
         dx[13 + i] = wdot
@@ -260,9 +264,9 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     Mx += -wy * hz
     My += wx * hz
     # body drag at the application point
-    dfx = -P[P_DRAG] * vbx * abs(vbx)
-    dfy = -P[P_DRAG + 1] * vby * abs(vby)
-    dfz = -P[P_DRAG + 2] * vbz * abs(vbz)
+    dfx = -P[_P_DRAG] * vbx * abs(vbx)
+    dfy = -P[_P_DRAG + 1] * vby * abs(vby)
+    dfz = -P[_P_DRAG + 2] * vbz * abs(vbz)
     Fx += dfx
     Fy += dfy
     Fz += dfz
@@ -270,12 +274,12 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     Mx += ay_ * dfz - az_ * dfy
     My += az_ * dfx - ax_ * dfz
     Mz += ax_ * dfy - ay_ * dfx
-    Mz -= P[P_YAWDAMP] * wz
+    Mz -= P[_P_YAWDAMP] * wz
     # external disturbance (world force, body moment)
     Mx += mext_B[0]
     My += mext_B[1]
     Mz += mext_B[2]
-    m = P[P_MASS]
+    m = P[_P_MASS]
     # external force to body for the specific force
     febx = r00 * fext_N[0] + r10 * fext_N[1] + r20 * fext_N[2]
     feby = r01 * fext_N[0] + r11 * fext_N[1] + r21 * fext_N[2]
@@ -289,20 +293,20 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
     dx[2] = x[5]
     dx[3] = (r00 * Fx + r01 * Fy + r02 * Fz + fext_N[0]) / m
     dx[4] = (r10 * Fx + r11 * Fy + r12 * Fz + fext_N[1]) / m
-    dx[5] = (r20 * Fx + r21 * Fy + r22 * Fz + fext_N[2]) / m + P[P_G]
+    dx[5] = (r20 * Fx + r21 * Fy + r22 * Fz + fext_N[2]) / m + P[_P_G]
     dx[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
     dx[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
     dx[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
     dx[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
     # Euler's equation with the full inertia matrix
-    I = P[P_I:P_I + 9]
+    I = P[_P_I:_P_I + 9]
     Iw0 = I[0] * wx + I[1] * wy + I[2] * wz
     Iw1 = I[3] * wx + I[4] * wy + I[5] * wz
     Iw2 = I[6] * wx + I[7] * wy + I[8] * wz
     t0 = Mx - (wy * Iw2 - wz * Iw1)
     t1 = My - (wz * Iw0 - wx * Iw2)
     t2 = Mz - (wx * Iw1 - wy * Iw0)
-    Ii = P[P_IINV:P_IINV + 9]
+    Ii = P[_P_IINV:_P_IINV + 9]
     dx[10] = Ii[0] * t0 + Ii[1] * t1 + Ii[2] * t2
     dx[11] = Ii[3] * t0 + Ii[4] * t1 + Ii[5] * t2
     dx[12] = Ii[6] * t0 + Ii[7] * t1 + Ii[8] * t2
@@ -315,12 +319,12 @@ def disturbance_force_moment(P, t, fext_N, mext_B):
     Forces (N, NED; seed 002's z is up): (1 + 0.5 sin 0.2t, 0.2 + 0.1 sin 0.2t,
     −(0.4 + 0.2 sin 0.2t)); body moments (N·m): (0.02, 0.005 cos 0.3t, 0) — see docs/plant.md.
     """
-    if P[P_DIST] < 0.5:
+    if P[_P_DIST] < 0.5:
         for k in range(3):
             fext_N[k] = 0.0
             mext_B[k] = 0.0
         return
-    s = P[P_DIST_SCALE]
+    s = P[_P_DIST_SCALE]
     sn = math.sin(0.2 * t)
     fext_N[0] = s * (1.0 + 0.5 * sn)
     fext_N[1] = s * (0.2 + 0.1 * sn)
@@ -333,32 +337,32 @@ def disturbance_force_moment(P, t, fext_N, mext_B):
 @njit
 def gust_speed(P, t):
     """Seed 003 eq. 38: extreme operating gust speed (m/s) at time t, 0 outside the gust."""
-    if P[P_GUST_ON] < 0.5:
+    if P[_P_GUST_ON] < 0.5:
         return 0.0
-    tau = t - P[P_GUST_T0]
-    tg = P[P_GUST_TG]
+    tau = t - P[_P_GUST_T0]
+    tg = P[_P_GUST_TG]
     if tau <= 0.0 or tau >= tg:
         return 0.0
-    return -P[P_GUST_DV] * math.sin(3.0 * math.pi * tau / tg) * (1.0 - math.cos(2.0 * math.pi * tau / tg))
+    return -P[_P_GUST_DV] * math.sin(3.0 * math.pi * tau / tg) * (1.0 - math.cos(2.0 * math.pi * tau / tg))
 
 
 @njit
 def wind_at(P, A, t, wind_N):
     """Total wind (eq. 41): mean + turbulence state + gust(t), NED."""
     g = gust_speed(P, t)
-    wind_N[0] = P[P_WMEAN] + A[A_TURB] + g * P[P_GUST_DIR]
-    wind_N[1] = P[P_WMEAN + 1] + A[A_TURB + 1] + g * P[P_GUST_DIR + 1]
-    wind_N[2] = P[P_WMEAN + 2] + A[A_TURB + 2]
+    wind_N[0] = P[_P_WMEAN] + A[_A_TURB] + g * P[_P_GUST_DIR]
+    wind_N[1] = P[_P_WMEAN + 1] + A[_A_TURB + 1] + g * P[_P_GUST_DIR + 1]
+    wind_N[2] = P[_P_WMEAN + 2] + A[_A_TURB + 2]
 
 
 @njit
 def gauss_markov_update(A, P, noise_w):
     """Exact discretisation of the turbulence and application-point Gauss-Markov processes."""
-    tphi, tg = P[P_TPHI], P[P_TGAIN]
-    aphi, ag = P[P_APPHI], P[P_APGAIN]
+    tphi, tg = P[_P_TPHI], P[_P_TGAIN]
+    aphi, ag = P[_P_APPHI], P[_P_APGAIN]
     for k in range(3):
-        A[A_TURB + k] = tphi * A[A_TURB + k] + tg * noise_w[k]
-        A[A_AP + k] = aphi * A[A_AP + k] + ag * noise_w[3 + k]
+        A[_A_TURB + k] = tphi * A[_A_TURB + k] + tg * noise_w[k]
+        A[_A_AP + k] = aphi * A[_A_AP + k] + ag * noise_w[3 + k]
 
 
 @njit
@@ -386,7 +390,7 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
     x = S[:nx]
     A = S[nx:]
     io = nx + OUT_EXTRA
-    dt = P[P_DT]
+    dt = P[_P_DT]
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
@@ -401,37 +405,37 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
     mext = np.empty(3)
     ap = np.empty(3)
     n_imu = 0
-    dec = int(P[P_IMU_DEC] + 0.5)
-    ideal = P[P_IDEAL] > 0.5
+    dec = int(P[_P_IMU_DEC] + 0.5)
+    ideal = P[_P_IDEAL] > 0.5
     nrot = R.shape[0]
-    g = P[P_G]
+    g = P[_P_G]
     for k in range(n_steps):
         step = step0 + k
         t = step * dt
         wind_at(P, A, t, wind)
         disturbance_force_moment(P, t, fext, mext)
         for j in range(3):
-            ap[j] = A[A_AP + j]
+            ap[j] = A[_A_AP + j]
         if ideal:
             for i in range(nrot):
-                x[13 + i] = R[i, R_TARGET]
+                x[13 + i] = R[i, _R_TARGET]
         else:
-            wmax = P[P_WMAX]
+            wmax = P[_P_WMAX]
             for i in range(nrot):
-                tg = R[i, R_TARGET]
+                tg = R[i, _R_TARGET]
                 if tg < 0.0:
-                    R[i, R_TARGET] = 0.0
+                    R[i, _R_TARGET] = 0.0
                 elif tg > wmax:
-                    R[i, R_TARGET] = wmax
-        on_ground = A[A_ONGROUND] > 0.5
-        if on_ground and A[A_LOCK] < 0.5:
+                    R[i, _R_TARGET] = wmax
+        on_ground = A[_A_ONGROUND] > 0.5
+        if on_ground and A[_A_LOCK] < 0.5:
             # lift off when the net force points up
             _rhs(x, P, R, wind, ap, fext, mext, k1, s1)
             if k1[5] < -LIFTOFF_ACCEL_M_S2:
                 on_ground = False
-                A[A_ONGROUND] = 0.0
-                A[A_LO_COUNT] += 1.0
-                A[A_LO_T] = t
+                A[_A_ONGROUND] = 0.0
+                A[_A_LO_COUNT] += 1.0
+                A[_A_LO_T] = t
         # --- RK4
         _rhs(x, P, R, wind, ap, fext, mext, k1, s1)
         for j in range(nx):
@@ -453,7 +457,7 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
               + (x[12] + dt * k3[12])) / 6.0
         gx = g0
         # shaft energy: the same RK4 quadrature as the state (Ė = Σ τ_m ω)
-        A[A_ENERGY] += dt / 6.0 * (s1[3] + 2.0 * s2[3] + 2.0 * s3[3] + s4[3])
+        A[_A_ENERGY] += dt / 6.0 * (s1[3] + 2.0 * s2[3] + 2.0 * s3[3] + s4[3])
         f0 = (s1[0] + 2.0 * s2[0] + 2.0 * s3[0] + s4[0]) / 6.0
         f1 = (s1[1] + 2.0 * s2[1] + 2.0 * s3[1] + s4[1]) / 6.0
         f2 = (s1[2] + 2.0 * s2[2] + 2.0 * s3[2] + s4[2]) / 6.0
@@ -484,23 +488,23 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
                     if x[13 + i] < 0.0:
                         x[13 + i] = 0.0
             tilt = _tilt(x[6:10])
-            if tilt > P[P_CRASH_TILT] and A[A_UPSET_COUNT] < 0.5:
-                A[A_UPSET_COUNT] += 1.0
-                A[A_UPSET_T] = t + dt
-            if x[2] > P[P_GROUND_D]:
+            if tilt > P[_P_CRASH_TILT] and A[_A_UPSET_COUNT] < 0.5:
+                A[_A_UPSET_COUNT] += 1.0
+                A[_A_UPSET_T] = t + dt
+            if x[2] > P[_P_GROUND_D]:
                 # touchdown
                 vd = x[5]
                 sp = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
-                crash = vd > P[P_CRASH_V] or tilt > P[P_TD_TILT] or A[A_UPSET_COUNT] > 0.5
-                A[A_TD_COUNT] += 1.0
-                if A[A_TD_PENDING] < 0.5:
-                    A[A_TD_PENDING] = 1.0
-                    A[A_TD_T] = t + dt
-                    A[A_TD_VD] = vd
-                    A[A_TD_SPEED] = sp
-                    A[A_TD_TILT] = tilt
-                    A[A_TD_CRASH] = 1.0 if crash else 0.0
-                x[2] = P[P_GROUND_D]
+                crash = vd > P[_P_CRASH_V] or tilt > P[_P_TD_TILT] or A[_A_UPSET_COUNT] > 0.5
+                A[_A_TD_COUNT] += 1.0
+                if A[_A_TD_PENDING] < 0.5:
+                    A[_A_TD_PENDING] = 1.0
+                    A[_A_TD_T] = t + dt
+                    A[_A_TD_VD] = vd
+                    A[_A_TD_SPEED] = sp
+                    A[_A_TD_TILT] = tilt
+                    A[_A_TD_CRASH] = 1.0 if crash else 0.0
+                x[2] = P[_P_GROUND_D]
                 # the IMU feels the impact: the velocity the ground takes away in this step
                 # is an acceleration of -v/dt (body axes), the levelling a rotation of the
                 # step (without this the accelerometer never saw the touchdown and an
@@ -521,7 +525,7 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
                 for j in range(10, 13):
                     x[j] = 0.0
                 if crash:
-                    A[A_LOCK] = 1.0
+                    A[_A_LOCK] = 1.0
                 else:
                     # settle level on the landing gear, keeping the heading
                     yaw = math.atan2(2.0 * (w0 * w3 + w1 * w2),
@@ -545,33 +549,33 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
                     x[7] = 0.0
                     x[8] = 0.0
                     x[9] = n3
-                A[A_ONGROUND] = 1.0
-        A[A_SF] = f0
-        A[A_SF + 1] = f1
-        A[A_SF + 2] = f2
+                A[_A_ONGROUND] = 1.0
+        A[_A_SF] = f0
+        A[_A_SF + 1] = f1
+        A[_A_SF + 2] = f2
         for j in range(3):
-            A[A_WIND + j] = wind[j]
+            A[_A_WIND + j] = wind[j]
         # --- IMU: accumulate step averages, emit every `dec` steps
-        A[A_IMU_SUM] += gx
-        A[A_IMU_SUM + 1] += g1
-        A[A_IMU_SUM + 2] += g2
-        A[A_IMU_SUM + 3] += f0
-        A[A_IMU_SUM + 4] += f1
-        A[A_IMU_SUM + 5] += f2
-        A[A_IMU_N] += 1.0
-        if A[A_IMU_N] >= dec - 0.5:
-            nn = A[A_IMU_N]
+        A[_A_IMU_SUM] += gx
+        A[_A_IMU_SUM + 1] += g1
+        A[_A_IMU_SUM + 2] += g2
+        A[_A_IMU_SUM + 3] += f0
+        A[_A_IMU_SUM + 4] += f1
+        A[_A_IMU_SUM + 5] += f2
+        A[_A_IMU_N] += 1.0
+        if A[_A_IMU_N] >= dec - 0.5:
+            nn = A[_A_IMU_N]
             nz = noise[k]
             out[n_imu, io] = step + 1
             for j in range(3):
-                out[n_imu, io + 1 + j] = A[A_IMU_SUM + j] / nn + A[A_BG + j] + P[P_GYRO_N] * nz[j]
-                A[A_BG + j] += P[P_GYRO_RW] * nz[3 + j]
-                out[n_imu, io + 4 + j] = (A[A_IMU_SUM + 3 + j] / nn + A[A_BA + j]
-                                          + P[P_ACC_N] * nz[6 + j])
-                A[A_BA + j] += P[P_ACC_RW] * nz[9 + j]
+                out[n_imu, io + 1 + j] = A[_A_IMU_SUM + j] / nn + A[_A_BG + j] + P[_P_GYRO_N] * nz[j]
+                A[_A_BG + j] += P[_P_GYRO_RW] * nz[3 + j]
+                out[n_imu, io + 4 + j] = (A[_A_IMU_SUM + 3 + j] / nn + A[_A_BA + j]
+                                          + P[_P_ACC_N] * nz[6 + j])
+                A[_A_BA + j] += P[_P_ACC_RW] * nz[9 + j]
             for j in range(6):
-                A[A_IMU_SUM + j] = 0.0
-            A[A_IMU_N] = 0.0
+                A[_A_IMU_SUM + j] = 0.0
+            A[_A_IMU_N] = 0.0
             n_imu += 1
         # --- wind processes
         gauss_markov_update(A, P, noise[k, NOISE_IMU:])
@@ -580,7 +584,7 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
         for j in range(3):
             out[k, nx + j] = wind[j]
     # motor torques and shaft power at the end state (ground truth)
-    A[A_PSHAFT] = motor_torques(x, P, R, A[A_TAUM:A_TAUM + nrot])
+    A[_A_PSHAFT] = motor_torques(x, P, R, A[_A_TAUM:_A_TAUM + nrot])
     # a state no physics reaches: the integration diverged (codes: DIVERGED_WHY)
     why = 0.0
     xsum = 0.0  # a NaN or ±inf anywhere in the state makes the sum non-finite
@@ -589,13 +593,13 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
     if not math.isfinite(xsum):
         why = 1.0
     elif not ideal and nrot > 0:
-        wmax = P[P_WMAX]
+        wmax = P[_P_WMAX]
         for i in range(nrot):
             if x[13 + i] < -0.01 * wmax or x[13 + i] > 1.01 * wmax:
                 why = 2.0
     if why == 0.0 and (x[10] * x[10] + x[11] * x[11] + x[12] * x[12]) * dt * dt * _K2 > 1.0:
         why = 3.0
-    A[A_DIVERGED] = why
+    A[_A_DIVERGED] = why
     return n_imu
 
 
@@ -609,12 +613,12 @@ def body_wrench(x, P, R, wind_N, ap_B):
     _rhs(x, P, R, wind_N, ap_B, zero, zero, dx, sf)
     out = np.empty(6)
     # recover F from the specific force and M from Euler's equation
-    m = P[P_MASS]
+    m = P[_P_MASS]
     out[3] = sf[0] * m
     out[4] = sf[1] * m
     out[5] = sf[2] * m
     wx, wy, wz = x[10], x[11], x[12]
-    I = P[P_I:P_I + 9]
+    I = P[_P_I:_P_I + 9]
     Iw0 = I[0] * wx + I[1] * wy + I[2] * wz
     Iw1 = I[3] * wx + I[4] * wy + I[5] * wz
     Iw2 = I[6] * wx + I[7] * wy + I[8] * wz
@@ -666,6 +670,16 @@ _kernel = _KernelCall(tick_kernel)
 
 
 # ----------------------------------------------------------------------------- wrapper
+class Touchdown(NamedTuple):
+    """The kernel's record of a touchdown (the first since the last acknowledgement)."""
+
+    time_s: float  # end of the physics step that reached the ground
+    v_down_m_s: float  # vertical speed (NED, + down) just before contact
+    speed_m_s: float  # total speed just before contact
+    tilt_rad: float  # tilt at contact
+    crash: bool  # too fast, too tilted, or already upset in the air
+
+
 class Physics:
     """Truth state and parameters of one vehicle, advanced by :func:`tick_kernel`.
 
@@ -697,76 +711,76 @@ class Physics:
             raise ConfigError(f"IMU rate ({imu_rate} Hz) must divide the physics rate "
                               f"({physics_rate_hz} Hz)")
         self.imu_decimation = int(round(dec))
-        P = np.zeros(P_SIZE)
-        P[P_MASS] = af.body.mass_kg
-        P[P_G] = af.gravity_m_s2
+        P = np.zeros(_P_SIZE)
+        P[_P_MASS] = af.body.mass_kg
+        P[_P_G] = af.gravity_m_s2
         I_B = af.body.inertia_B_kg_m2
-        P[P_I:P_I + 9] = I_B.ravel()
-        P[P_IINV:P_IINV + 9] = np.linalg.inv(I_B).ravel()
+        P[_P_I:_P_I + 9] = I_B.ravel()
+        P[_P_IINV:_P_IINV + 9] = np.linalg.inv(I_B).ravel()
         if aero:
             a = af.aero
-            P[P_DRAG:P_DRAG + 3] = [0.5 * a.air_density_kg_m3 * a.drag_coefficient[j] * a.drag_area_m2[j]
+            P[_P_DRAG:_P_DRAG + 3] = [0.5 * a.air_density_kg_m3 * a.drag_coefficient[j] * a.drag_area_m2[j]
                                     for j in range(3)]
-            P[P_YAWDAMP] = a.yaw_damping_Nm_s_per_rad
-            P[P_KROT] = a.rotor_drag_N_s_per_m_per_rpm
-        P[P_JROT] = af.motor.rotor_inertia_kg_m2 if gyroscopic else 0.0
-        P[P_IDEAL] = 1.0 if ideal_actuators else 0.0
-        P[P_DT] = dt
+            P[_P_YAWDAMP] = a.yaw_damping_Nm_s_per_rad
+            P[_P_KROT] = a.rotor_drag_N_s_per_m_per_rpm
+        P[_P_JROT] = af.motor.rotor_inertia_kg_m2 if gyroscopic else 0.0
+        P[_P_IDEAL] = 1.0 if ideal_actuators else 0.0
+        P[_P_DT] = dt
         w = wind or WindConfig()
         self.wind_config = w
-        P[P_WMEAN:P_WMEAN + 3] = w.mean_N_m_s
-        P[P_TPHI] = math.exp(-dt / w.turbulence_tau_s)
-        P[P_TGAIN] = w.turbulence_sigma_m_s * math.sqrt(1.0 - P[P_TPHI] ** 2)
-        P[P_APPHI] = math.exp(-dt / w.application_point_tau_s)
-        P[P_APGAIN] = w.application_point_sigma_m * math.sqrt(1.0 - P[P_APPHI] ** 2)
+        P[_P_WMEAN:_P_WMEAN + 3] = w.mean_N_m_s
+        P[_P_TPHI] = math.exp(-dt / w.turbulence_tau_s)
+        P[_P_TGAIN] = w.turbulence_sigma_m_s * math.sqrt(1.0 - P[_P_TPHI] ** 2)
+        P[_P_APPHI] = math.exp(-dt / w.application_point_tau_s)
+        P[_P_APGAIN] = w.application_point_sigma_m * math.sqrt(1.0 - P[_P_APPHI] ** 2)
         if w.gust is not None:
             gc = w.gust
             dv = 0.25 * w.mean_speed_m_s if gc.amplitude_m_s is None else gc.amplitude_m_s
             tg = 0.71 * dv + 3.51 if gc.duration_s is None else gc.duration_s
             if gc.direction_deg is not None:
                 gust_direction_rad = math.radians(gc.direction_deg)
-            P[P_GUST_ON] = 1.0 if dv > 0 else 0.0
-            P[P_GUST_T0] = gc.start_s
-            P[P_GUST_TG] = tg
-            P[P_GUST_DV] = dv
+            P[_P_GUST_ON] = 1.0 if dv > 0 else 0.0
+            P[_P_GUST_T0] = gc.start_s
+            P[_P_GUST_TG] = tg
+            P[_P_GUST_DV] = dv
             # "from" direction -> the gust blows towards the opposite way
-            P[P_GUST_DIR] = -math.cos(gust_direction_rad)
-            P[P_GUST_DIR + 1] = -math.sin(gust_direction_rad)
+            P[_P_GUST_DIR] = -math.cos(gust_direction_rad)
+            P[_P_GUST_DIR + 1] = -math.sin(gust_direction_rad)
         self.gust_direction_rad = gust_direction_rad
-        P[P_DIST] = 1.0 if disturbance == "seed002" else 0.0
-        P[P_DIST_SCALE] = disturbance_scale
+        P[_P_DIST] = 1.0 if disturbance == "seed002" else 0.0
+        P[_P_DIST_SCALE] = disturbance_scale
         dt_imu = dt * self.imu_decimation
         if imu_noise:
-            P[P_GYRO_N] = imu.gyro_noise_density_rad_s_rthz / math.sqrt(dt_imu)
-            P[P_GYRO_RW] = imu.gyro_bias_random_walk_rad_s2_rthz * math.sqrt(dt_imu)
-            P[P_ACC_N] = imu.accel_noise_density_m_s2_rthz / math.sqrt(dt_imu)
-            P[P_ACC_RW] = imu.accel_bias_random_walk_m_s3_rthz * math.sqrt(dt_imu)
-        P[P_IMU_DEC] = self.imu_decimation
-        P[P_CRASH_V] = crash_speed_m_s
-        P[P_CRASH_TILT] = math.radians(crash_tilt_deg)
-        P[P_TD_TILT] = math.radians(touchdown_tilt_max_deg)
-        P[P_GROUND_D] = 0.0
-        P[P_WMAX] = af.motor.omega_max_rpm
-        P[P_JMOT] = af.motor.rotor_inertia_kg_m2
-        P[P_TAUMAX] = af.motor_torque_max_Nm
-        P[P_BRAKE] = af.motor.brake_torque_max_Nm
-        self.P = P
-        R = np.zeros((n, R_SIZE))
+            P[_P_GYRO_N] = imu.gyro_noise_density_rad_s_rthz / math.sqrt(dt_imu)
+            P[_P_GYRO_RW] = imu.gyro_bias_random_walk_rad_s2_rthz * math.sqrt(dt_imu)
+            P[_P_ACC_N] = imu.accel_noise_density_m_s2_rthz / math.sqrt(dt_imu)
+            P[_P_ACC_RW] = imu.accel_bias_random_walk_m_s3_rthz * math.sqrt(dt_imu)
+        P[_P_IMU_DEC] = self.imu_decimation
+        P[_P_CRASH_V] = crash_speed_m_s
+        P[_P_CRASH_TILT] = math.radians(crash_tilt_deg)
+        P[_P_TD_TILT] = math.radians(touchdown_tilt_max_deg)
+        P[_P_GROUND_D] = 0.0
+        P[_P_WMAX] = af.motor.omega_max_rpm
+        P[_P_JMOT] = af.motor.rotor_inertia_kg_m2
+        P[_P_TAUMAX] = af.motor_torque_max_Nm
+        P[_P_BRAKE] = af.motor.brake_torque_max_Nm
+        self._P = P
+        R = np.zeros((n, _R_SIZE))
         for i, r in enumerate(af.rotors):
             R[i, 0:3] = r.position_B_m
-            R[i, R_KF] = r.kf_N_per_rpm2
-            R[i, R_KM] = r.km_Nm_per_rpm2
-            R[i, R_YAWSIGN] = r.yaw_sign
-            R[i, R_EFF] = 1.0
-            R[i, R_LAGINV] = 1.0 / af.motor.time_constant_s
-        self.R = R
+            R[i, _R_KF] = r.kf_N_per_rpm2
+            R[i, _R_KM] = r.km_Nm_per_rpm2
+            R[i, _R_YAWSIGN] = r.yaw_sign
+            R[i, _R_EFF] = 1.0
+            R[i, _R_LAGINV] = 1.0 / af.motor.time_constant_s
+        self._R = R
         self.ideal = bool(ideal_actuators)
-        # one array for truth and auxiliary state; x and A are views into it (never rebind)
-        self.S = np.zeros(self.nx + A_SIZE)
-        self.x = self.S[:self.nx]
-        self.A = self.S[self.nx:]
+        # one array for truth and auxiliary state; x and _A are views into it (never rebind)
+        self._S = np.zeros(self.nx + _A_SIZE)
+        self.x = self._S[:self.nx]
+        self._A = self._S[self.nx:]
         self.x[6] = 1.0
-        self.A[A_ONGROUND] = 1.0
+        self._A[_A_ONGROUND] = 1.0
         self.step_index = 0
         self.rejected_commands = 0
         self.fault_kind = ["ok"] * n
@@ -788,16 +802,16 @@ class Physics:
         x[10:13] = omega_B_rad_s
         x[13:] = 0.0 if omega_rpm is None else omega_rpm
         if omega_rpm is not None:
-            self.R[:, R_TARGET] = x[13:]
+            self._R[:, _R_TARGET] = x[13:]
         if on_ground is None:
-            on_ground = x[2] >= self.P[P_GROUND_D] - 1e-9 and np.allclose(x[3:6], 0)
-        self.A[A_ONGROUND] = 1.0 if on_ground else 0.0
-        self.A[A_ENERGY] = 0.0
-        self.A[A_PSHAFT] = motor_torques(self.x, self.P, self.R, self.A[A_TAUM:A_TAUM + self.n])
+            on_ground = x[2] >= self._P[_P_GROUND_D] - 1e-9 and np.allclose(x[3:6], 0)
+        self._A[_A_ONGROUND] = 1.0 if on_ground else 0.0
+        self._A[_A_ENERGY] = 0.0
+        self._A[_A_PSHAFT] = motor_torques(self.x, self._P, self._R, self._A[_A_TAUM:_A_TAUM + self.n])
 
     def set_imu_bias(self, gyro_B_rad_s, accel_B_m_s2) -> None:
-        self.A[A_BG:A_BG + 3] = gyro_B_rad_s
-        self.A[A_BA:A_BA + 3] = accel_B_m_s2
+        self._A[_A_BG:_A_BG + 3] = gyro_B_rad_s
+        self._A[_A_BA:_A_BA + 3] = accel_B_m_s2
 
     @property
     def time_s(self) -> float:
@@ -805,11 +819,11 @@ class Physics:
 
     @property
     def on_ground(self) -> bool:
-        return self.A[A_ONGROUND] > 0.5
+        return self._A[_A_ONGROUND] > 0.5
 
     @property
     def wrecked(self) -> bool:
-        return self.A[A_LOCK] > 0.5
+        return self._A[_A_LOCK] > 0.5
 
     @property
     def omega_rpm(self) -> np.ndarray:
@@ -818,29 +832,108 @@ class Physics:
     @property
     def motor_torque_Nm(self) -> np.ndarray:
         """τ_m per rotor (N m) at the end of the last advance (view)."""
-        return self.A[A_TAUM:A_TAUM + self.n]
+        return self._A[_A_TAUM:_A_TAUM + self.n]
 
     @property
     def shaft_power_W(self) -> float:
         """Σ τ_m ω (W) at the end of the last advance."""
-        return float(self.A[A_PSHAFT])
+        return float(self._A[_A_PSHAFT])
 
     @property
     def shaft_energy_J(self) -> float:
         """∫ Σ τ_m ω dt since the start (J), integrated with the state."""
-        return float(self.A[A_ENERGY])
+        return float(self._A[_A_ENERGY])
 
     @property
     def wind_N_m_s(self) -> np.ndarray:
-        return self.A[A_WIND:A_WIND + 3]
+        return self._A[_A_WIND:_A_WIND + 3]
 
     @property
     def gyro_bias(self) -> np.ndarray:
-        return self.A[A_BG:A_BG + 3]
+        return self._A[_A_BG:_A_BG + 3]
 
     @property
     def tilt_rad(self) -> float:
         return float(tilt_angle_rad(self.x[6:10]))
+
+    @property
+    def application_point_B_m(self) -> np.ndarray:
+        """Where the body drag acts (body axes, m from the centre of mass): a view; tests may
+        set it."""
+        return self._A[_A_AP:_A_AP + 3]
+
+    @property
+    def body_drag_N_per_m2_s2(self) -> np.ndarray:
+        """½ ρ C_D A per body axis (N per (m/s)²), 0 without aero (view)."""
+        return self._P[_P_DRAG:_P_DRAG + 3]
+
+    @property
+    def target_rpm(self) -> np.ndarray:
+        """Commanded rotor speeds (rpm) as the kernel holds them: after a tick saturated to
+        [0, ω_max] (view)."""
+        return self._R[:, _R_TARGET]
+
+    @property
+    def rotor_effectiveness(self) -> np.ndarray:
+        """Thrust/torque factor per rotor, 1 unless a partial failure (view)."""
+        return self._R[:, _R_EFF]
+
+    @property
+    def rotor_kf_N_per_rpm2(self) -> np.ndarray:
+        """Thrust coefficient per rotor (view; tests zero it to isolate the body's drag)."""
+        return self._R[:, _R_KF]
+
+    @property
+    def rotor_km_Nm_per_rpm2(self) -> np.ndarray:
+        """Drag-torque coefficient per rotor (view; tests zero it to isolate the body's drag)."""
+        return self._R[:, _R_KM]
+
+    def gust_speed_m_s(self, t_s: float) -> float:
+        """The configured gust's speed (m/s) at time t, 0 outside it or without a gust."""
+        return float(gust_speed(self._P, float(t_s)))
+
+    # ------------------------------------------------------------------ contact records
+    @property
+    def liftoff_count(self) -> int:
+        """Lift-offs since the start (the kernel counts them)."""
+        return int(self._A[_A_LO_COUNT])
+
+    @property
+    def liftoff_time_s(self) -> float:
+        """Time of the last lift-off (s)."""
+        return float(self._A[_A_LO_T])
+
+    @property
+    def upset_count(self) -> int:
+        """Tilts past the crash tilt in the air (the kernel records the first only)."""
+        return int(self._A[_A_UPSET_COUNT])
+
+    @property
+    def upset_time_s(self) -> float:
+        """Time of the (first) upset (s)."""
+        return float(self._A[_A_UPSET_T])
+
+    @property
+    def touchdown_count(self) -> int:
+        """Touchdowns since the start, recorded or not."""
+        return int(self._A[_A_TD_COUNT])
+
+    @property
+    def touchdown_pending(self) -> bool:
+        """A touchdown record waits to be read (later touchdowns only count until it is)."""
+        return self._A[_A_TD_PENDING] > 0.5
+
+    def touchdown(self) -> Touchdown | None:
+        """The touchdown record waiting to be read, or None; see :meth:`acknowledge_touchdown`."""
+        A = self._A
+        if not A[_A_TD_PENDING] > 0.5:
+            return None
+        return Touchdown(float(A[_A_TD_T]), float(A[_A_TD_VD]), float(A[_A_TD_SPEED]),
+                         float(A[_A_TD_TILT]), bool(A[_A_TD_CRASH] > 0.5))
+
+    def acknowledge_touchdown(self) -> None:
+        """The record is read: the kernel records the next touchdown."""
+        self._A[_A_TD_PENDING] = 0.0
 
     # ------------------------------------------------------------------ motors
     def command_rpm(self, omega_cmd_rpm) -> bool:
@@ -854,15 +947,15 @@ class Physics:
         if c.shape != (self.n,) or not math.isfinite(c.sum()):  # a NaN or ±inf poisons the sum
             self.rejected_commands += 1
             return False
-        R = self.R
-        R[:, R_TARGET] = c  # the kernel saturates to [0, ω_max] (not in the ideal mode)
+        R = self._R
+        R[:, _R_TARGET] = c  # the kernel saturates to [0, ω_max] (not in the ideal mode)
         if self._any_fault:
             for i in range(self.n):
                 kind = self.fault_kind[i]
                 if kind == "off":
-                    R[i, R_TARGET] = 0.0
+                    R[i, _R_TARGET] = 0.0
                 elif kind == "stuck":
-                    R[i, R_TARGET] = self.x[13 + i]
+                    R[i, _R_TARGET] = self.x[13 + i]
         return True
 
     def set_fault(self, motor: int, kind: str, effectiveness: float = 1.0) -> None:
@@ -871,21 +964,21 @@ class Physics:
             raise ConfigError(f"fault kind {kind!r} unknown (known: {', '.join(FAULT_KINDS)}, ok)")
         self.airframe.check_motor_numbers([motor])
         i = motor - 1
-        R = self.R
+        R = self._R
         tau_inv = 1.0 / self.airframe.motor.time_constant_s
         self.fault_kind[i] = kind
         self._any_fault = any(k != "ok" for k in self.fault_kind)
-        R[i, R_EFF] = 1.0
-        R[i, R_LAGINV] = tau_inv
+        R[i, _R_EFF] = 1.0
+        R[i, _R_LAGINV] = tau_inv
         if kind == "off":
-            R[i, R_TARGET] = 0.0
+            R[i, _R_TARGET] = 0.0
         elif kind == "partial":
             if not 0.0 <= effectiveness <= 1.0 or not math.isfinite(effectiveness):
                 raise ConfigError(f"effectiveness must be in [0, 1] (got {effectiveness})")
-            R[i, R_EFF] = effectiveness
+            R[i, _R_EFF] = effectiveness
         elif kind == "stuck":
-            R[i, R_LAGINV] = 0.0
-            R[i, R_TARGET] = self.x[13 + i]
+            R[i, _R_LAGINV] = 0.0
+            R[i, _R_TARGET] = self.x[13 + i]
 
     # ------------------------------------------------------------------ stepping
     def advance(self, n_steps: int, noise=None, out=None):
@@ -909,10 +1002,10 @@ class Physics:
             raise ValueError(f"noise must be ({n_steps}, {NOISE_COLS}) unit normals")
         if self.diverged is not None:
             raise SimulationError(self.diverged)
-        m = _kernel(self.S, self.P, self.R, noise, out, self.step_index, n_steps)
+        m = _kernel(self._S, self._P, self._R, noise, out, self.step_index, n_steps)
         self.step_index += n_steps
-        if self.A[A_DIVERGED] != 0.0:
-            self._diverged(int(self.A[A_DIVERGED]))
+        if self._A[_A_DIVERGED] != 0.0:
+            self._diverged(int(self._A[_A_DIVERGED]))
         return out[:n_steps, :nx + OUT_EXTRA], out[:m, nx + OUT_EXTRA:]
 
     def _diverged(self, code: int):
@@ -937,15 +1030,15 @@ class Physics:
     def wrench_B(self) -> np.ndarray:
         """Body wrench [Mx, My, Mz, Fx, Fy, Fz] (FRD) of the current state, gravity excluded."""
         wind = np.zeros(3)
-        ap = self.A[A_AP:A_AP + 3].copy()
-        return body_wrench(self.x, self.P, self.R, wind, ap)
+        ap = self._A[_A_AP:_A_AP + 3].copy()
+        return body_wrench(self.x, self._P, self._R, wind, ap)
 
     def derivative(self, x=None, t: float = 0.0) -> np.ndarray:
         """ẋ at state x (default the current one) with the wind held at its current state."""
         x = self.x if x is None else np.asarray(x, dtype=float)
         wind = np.empty(3)
-        wind_at(self.P, self.A, t, wind)
+        wind_at(self._P, self._A, t, wind)
         fext = np.empty(3)
         mext = np.empty(3)
-        disturbance_force_moment(self.P, t, fext, mext)
-        return rhs_python(x, self.P, self.R, wind, self.A[A_AP:A_AP + 3].copy(), fext, mext)
+        disturbance_force_moment(self._P, t, fext, mext)
+        return rhs_python(x, self._P, self._R, wind, self._A[_A_AP:_A_AP + 3].copy(), fext, mext)

@@ -56,24 +56,7 @@ from .config import (
 )
 from .estimate import EstimateModel
 from .params import ParamStore
-from .physics import (
-    A_LO_COUNT,
-    A_LO_T,
-    A_TD_COUNT,
-    A_TD_CRASH,
-    A_TD_PENDING,
-    A_TD_SPEED,
-    A_TD_T,
-    A_TD_TILT,
-    A_TD_VD,
-    A_UPSET_COUNT,
-    A_UPSET_T,
-    IMU_COLS,
-    NOISE_COLS,
-    NOISE_IMU,
-    OUT_EXTRA,
-    Physics,
-)
+from .physics import IMU_COLS, NOISE_COLS, NOISE_IMU, OUT_EXTRA, Physics
 from .sensors import NoiseBlock, SensorSuite
 
 __all__ = ["Vehicle", "PlantConfig", "CommandResult", "TruthState", "PlantEvent", "MissionItem",
@@ -690,26 +673,27 @@ class Vehicle:
         return frame
 
     def _kernel_events(self) -> None:
-        A = self.physics.A
-        if A[A_LO_COUNT] > self._seen_lo:
-            self._seen_lo = int(A[A_LO_COUNT])
+        ph = self.physics
+        if ph.liftoff_count > self._seen_lo:
+            self._seen_lo = ph.liftoff_count
             if self._pending_lo_us is not None:  # a second lift-off: the first was real
                 self._events.append(PlantEvent(self._pending_lo_us, "takeoff", {}))
-            self._pending_lo_us = int(round(A[A_LO_T] * 1e6))
+            self._pending_lo_us = int(round(ph.liftoff_time_s * 1e6))
         if (self._pending_lo_us is not None
                 and self.time_us - self._pending_lo_us > CONTACT_CHATTER_S * 1e6
-                and not A[A_TD_PENDING] > 0.5):
+                and not ph.touchdown_pending):
             self._events.append(PlantEvent(self._pending_lo_us, "takeoff", {}))
             self._pending_lo_us = None
-        if A[A_UPSET_COUNT] > self._seen_upset:
-            self._seen_upset = int(A[A_UPSET_COUNT])
-            self._crash(int(round(A[A_UPSET_T] * 1e6)), "tilt", None)
-        if A[A_TD_PENDING] > 0.5:
-            A[A_TD_PENDING] = 0.0
-            self._seen_td = int(A[A_TD_COUNT])
-            td = {"speed_m_s": float(A[A_TD_SPEED]), "v_down_m_s": float(A[A_TD_VD]),
-                  "tilt_deg": math.degrees(A[A_TD_TILT]), "crash": bool(A[A_TD_CRASH] > 0.5)}
-            t_us = int(round(A[A_TD_T] * 1e6))
+        if ph.upset_count > self._seen_upset:
+            self._seen_upset = ph.upset_count
+            self._crash(int(round(ph.upset_time_s * 1e6)), "tilt", None)
+        rec = ph.touchdown()
+        if rec is not None:
+            ph.acknowledge_touchdown()
+            self._seen_td = ph.touchdown_count
+            td = {"speed_m_s": rec.speed_m_s, "v_down_m_s": rec.v_down_m_s,
+                  "tilt_deg": math.degrees(rec.tilt_rad), "crash": rec.crash}
+            t_us = int(round(rec.time_s * 1e6))
             lo = self._pending_lo_us
             if lo is not None and lo < t_us:  # the lift-off came before this touchdown
                 self._pending_lo_us = None

@@ -162,7 +162,7 @@ def test_commands_saturate_and_speeds_stay_non_negative(hexa):
     _airborne(ph, np.full(6, 3000.0))
     assert ph.command_rpm(np.full(6, 1e6))
     ph.advance(300)
-    assert np.all(ph.R[:, 8] == hexa.motor.omega_max_rpm)
+    assert np.all(ph.target_rpm == hexa.motor.omega_max_rpm)
     assert np.allclose(ph.omega_rpm, hexa.motor.omega_max_rpm, rtol=1e-3)  # ten time constants
     assert ph.command_rpm(np.full(6, -500.0))
     ph.advance(500)
@@ -184,12 +184,12 @@ def test_nan_and_inf_commands_are_rejected_counted_and_never_integrated(hexa):
     ph = Physics(hexa, imu_noise=False)
     w = hover_rpm(hexa)
     _airborne(ph, np.full(6, w))
-    before = ph.R[:, 8].copy()
+    before = ph.target_rpm.copy()
     assert not ph.command_rpm(np.array([w, w, np.nan, w, w, w]))
     assert not ph.command_rpm(np.array([w, w, w, np.inf, w, w]))
     assert not ph.command_rpm(np.full(5, w))
     assert ph.rejected_commands == 3
-    assert np.array_equal(ph.R[:, 8], before)
+    assert np.array_equal(ph.target_rpm, before)
     ph.advance(100)
     assert np.all(np.isfinite(ph.x))
 
@@ -242,10 +242,10 @@ def test_hard_touchdown_is_a_crash_with_speed_and_attitude(hexa):
     ph = Physics(hexa, imu_noise=False, aero=False, crash_speed_m_s=2.0)
     _airborne(ph, np.zeros(6), alt_m=5.0)
     ph.advance(3000)
-    from sitl_plant.physics import A_TD_COUNT, A_TD_CRASH, A_TD_VD
 
-    assert ph.A[A_TD_COUNT] == 1 and ph.A[A_TD_CRASH] == 1.0
-    assert ph.A[A_TD_VD] == pytest.approx(math.sqrt(2 * G * 5.0), rel=2e-3)
+    td = ph.touchdown()
+    assert ph.touchdown_count == 1 and td.crash
+    assert td.v_down_m_s == pytest.approx(math.sqrt(2 * G * 5.0), rel=2e-3)
     assert ph.on_ground and ph.wrecked
 
 

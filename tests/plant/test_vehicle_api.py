@@ -176,7 +176,7 @@ def test_failure_injection_obeys_sys_failure_en_when_asked():
     assert v.inject_motor_failure(1, check_enabled=True).result == MAV_RESULT.DENIED
     v.params.set("SYS_FAILURE_EN", 1)
     assert v.inject_motor_failure(1, "partial", check_enabled=True).ok
-    assert v.physics.R[0, 6] == v.params.get("SIM_FAIL_EFF")
+    assert v.physics.rotor_effectiveness[0] == v.params.get("SIM_FAIL_EFF")
     assert v.inject_motor_failure(7).result == MAV_RESULT.DENIED
     assert v.inject_motor_failure(2, "melted").result == MAV_RESULT.UNSUPPORTED
     assert v.inject_motor_failure(1, "ok").ok and v.failed_motors == ()

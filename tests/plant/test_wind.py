@@ -10,7 +10,7 @@ import pytest
 from hexcore.effectiveness import hover_rpm
 from hexcore.errors import ConfigError
 from sitl_plant.config import GustConfig, WindConfig, seed003_turbulence_sigma
-from sitl_plant.physics import A_AP, P_DRAG, Physics, gust_speed
+from sitl_plant.physics import Physics
 
 
 def test_seed003_turbulence_intensity_matches_the_papers_euler_recursion():
@@ -65,15 +65,15 @@ def test_mean_wind_direction_is_meteorological(hexa):
 
 def test_body_drag_is_seed003_eq35_and_acts_at_the_application_point(hexa):
     ph = Physics(hexa, imu_noise=False, gyroscopic=False)
-    ph.R[:, 3] = 0.0  # no rotors: only body drag
-    ph.R[:, 4] = 0.0
+    ph.rotor_kf_N_per_rpm2[:] = 0.0  # no rotors: only body drag
+    ph.rotor_km_Nm_per_rpm2[:] = 0.0
     ph.reset(pos_N_m=(0, 0, -50), vel_N_m_s=(4.0, 0.0, 0.0), omega_rpm=np.zeros(6), on_ground=False)
     a = hexa.aero
     F = -0.5 * a.air_density_kg_m3 * a.drag_coefficient[0] * a.drag_area_m2[0] * 16.0
-    assert ph.P[P_DRAG] * 16.0 == pytest.approx(-F)
+    assert ph.body_drag_N_per_m2_s2[0] * 16.0 == pytest.approx(-F)
     w = ph.wrench_B()
     assert w[3] == pytest.approx(F) and abs(w[4]) < 1e-12
-    ph.A[A_AP:A_AP + 3] = (0.0, 0.0, -0.1)  # force applied 10 cm above the centre of mass
+    ph.application_point_B_m[:] = (0.0, 0.0, -0.1)  # force applied 10 cm above the centre of mass
     w = ph.wrench_B()
     # M = r × F = (0, 0, -0.1) × (F, 0, 0) = (0, -0.1 F, 0)
     assert w[1] == pytest.approx(-0.1 * F) and abs(w[0]) < 1e-12
@@ -84,11 +84,11 @@ def test_extreme_operating_gust_follows_eqs_38_to_40(hexa):
     ph = Physics(hexa, wind=WindConfig(mean_speed_m_s=vm, gust=GustConfig(start_s=2.0, direction_deg=0.0)))
     dv = 0.25 * vm  # eq. 39
     tg = 0.71 * dv + 3.51  # eq. 40
-    assert gust_speed(ph.P, 2.0 + tg / 2) == pytest.approx(2 * dv)  # peak 2Δv mid-gust
+    assert ph.gust_speed_m_s(2.0 + tg / 2) == pytest.approx(2 * dv)  # peak 2Δv mid-gust
     for tau in (0.3, 1.1, 2.7):
         ref = -dv * math.sin(3 * math.pi * tau / tg) * (1 - math.cos(2 * math.pi * tau / tg))
-        assert gust_speed(ph.P, 2.0 + tau) == pytest.approx(ref)
-    assert gust_speed(ph.P, 1.9) == 0.0 and gust_speed(ph.P, 2.0 + tg + 0.01) == 0.0
+        assert ph.gust_speed_m_s(2.0 + tau) == pytest.approx(ref)
+    assert ph.gust_speed_m_s(1.9) == 0.0 and ph.gust_speed_m_s(2.0 + tg + 0.01) == 0.0
     # a gust "from" the north adds to a wind from the north: blows south (-N)
     out, _ = ph.advance(int((2.0 + tg / 2) * 1000))
     assert out[-1, -3] == pytest.approx(-vm - 2 * dv, rel=1e-3)
