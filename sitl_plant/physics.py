@@ -48,6 +48,14 @@ from hexcore.frames import tilt_angle_rad
 from hexcore.jit import njit
 
 from .config import FAULT_KINDS, WindConfig
+from .imu_model import imu_accumulate, imu_emit, imu_sigmas_per_sample
+from .wind_model import (
+    gauss_markov_step,
+    gust_shape,
+    gust_speed_m_s,
+    seed002_disturbance,
+    total_wind_N,
+)
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
@@ -141,6 +149,9 @@ _A_PSHAFT = 41  # Σ τ_m ω at the end of the last call (W)
 _A_TAUM = 42  # MAX_ROTORS: τ_m per rotor at the end of the last call (N m)
 MAX_ROTORS = 12  # the airframe loader's limit
 _A_SIZE = _A_TAUM + MAX_ROTORS
+# the slices handed to imu_model / wind_model are contiguous in these layouts
+assert _A_IMU_SUM == _A_IMU_N + 1 and _A_BA == _A_BG + 3
+assert (_P_GYRO_RW, _P_ACC_N, _P_ACC_RW) == (_P_GYRO_N + 1, _P_GYRO_N + 2, _P_GYRO_N + 3)
 #: Net upward acceleration needed to leave the ground (m/s²): a stand-in for the landing
 #: gear's preload that stops a vehicle at hover thrust from hopping by micrometres.
 LIFTOFF_ACCEL_M_S2 = 0.2
@@ -314,55 +325,37 @@ def _rhs(x, P, R, wind_N, ap_B, fext_N, mext_B, dx, sf_B):
 
 @njit
 def disturbance_force_moment(P, t, fext_N, mext_B):
-    """Seed 002's time-varying aerodynamic disturbance (Section V), reconstructed.
-
-    Forces (N, NED; seed 002's z is up): (1 + 0.5 sin 0.2t, 0.2 + 0.1 sin 0.2t,
-    −(0.4 + 0.2 sin 0.2t)); body moments (N·m): (0.02, 0.005 cos 0.3t, 0) — see docs/plant.md.
-    """
+    """The configured external disturbance at time t (world force, body moment): seed 002's
+    (:func:`sitl_plant.wind_model.seed002_disturbance`) or none."""
     if P[_P_DIST] < 0.5:
         for k in range(3):
             fext_N[k] = 0.0
             mext_B[k] = 0.0
         return
-    s = P[_P_DIST_SCALE]
-    sn = math.sin(0.2 * t)
-    fext_N[0] = s * (1.0 + 0.5 * sn)
-    fext_N[1] = s * (0.2 + 0.1 * sn)
-    fext_N[2] = -s * (0.4 + 0.2 * sn)
-    mext_B[0] = s * 0.02
-    mext_B[1] = s * 0.005 * math.cos(0.3 * t)
-    mext_B[2] = 0.0
+    seed002_disturbance(t, P[_P_DIST_SCALE], fext_N, mext_B)
 
 
 @njit
 def gust_speed(P, t):
-    """Seed 003 eq. 38: extreme operating gust speed (m/s) at time t, 0 outside the gust."""
+    """The configured gust's speed (m/s) at time t (:func:`sitl_plant.wind_model.
+    gust_speed_m_s`), 0 without a gust."""
     if P[_P_GUST_ON] < 0.5:
         return 0.0
-    tau = t - P[_P_GUST_T0]
-    tg = P[_P_GUST_TG]
-    if tau <= 0.0 or tau >= tg:
-        return 0.0
-    return -P[_P_GUST_DV] * math.sin(3.0 * math.pi * tau / tg) * (1.0 - math.cos(2.0 * math.pi * tau / tg))
+    return gust_speed_m_s(t, P[_P_GUST_T0], P[_P_GUST_TG], P[_P_GUST_DV])
 
 
 @njit
 def wind_at(P, A, t, wind_N):
-    """Total wind (eq. 41): mean + turbulence state + gust(t), NED."""
-    g = gust_speed(P, t)
-    wind_N[0] = P[_P_WMEAN] + A[_A_TURB] + g * P[_P_GUST_DIR]
-    wind_N[1] = P[_P_WMEAN + 1] + A[_A_TURB + 1] + g * P[_P_GUST_DIR + 1]
-    wind_N[2] = P[_P_WMEAN + 2] + A[_A_TURB + 2]
+    """Total wind (eq. 41) at time t, NED, from the packed parameters and turbulence state."""
+    total_wind_N(P[_P_WMEAN:_P_WMEAN + 3], A[_A_TURB:_A_TURB + 3], gust_speed(P, t),
+                 P[_P_GUST_DIR:_P_GUST_DIR + 2], wind_N)
 
 
 @njit
 def gauss_markov_update(A, P, noise_w):
-    """Exact discretisation of the turbulence and application-point Gauss-Markov processes."""
-    tphi, tg = P[_P_TPHI], P[_P_TGAIN]
-    aphi, ag = P[_P_APPHI], P[_P_APGAIN]
-    for k in range(3):
-        A[_A_TURB + k] = tphi * A[_A_TURB + k] + tg * noise_w[k]
-        A[_A_AP + k] = aphi * A[_A_AP + k] + ag * noise_w[3 + k]
+    """One step of the turbulence and application-point Gauss-Markov processes (6 normals)."""
+    gauss_markov_step(A[_A_TURB:_A_TURB + 3], P[_P_TPHI], P[_P_TGAIN], noise_w[0:3])
+    gauss_markov_step(A[_A_AP:_A_AP + 3], P[_P_APPHI], P[_P_APGAIN], noise_w[3:6])
 
 
 @njit
@@ -406,6 +399,9 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
     ap = np.empty(3)
     n_imu = 0
     dec = int(P[_P_IMU_DEC] + 0.5)
+    imu_acc = A[_A_IMU_N:_A_IMU_SUM + 6]  # [n, Σ gyro, Σ specific force]: imu_model's layout
+    imu_bias = A[_A_BG:_A_BA + 3]
+    imu_sigma = P[_P_GYRO_N:_P_ACC_RW + 1]
     ideal = P[_P_IDEAL] > 0.5
     nrot = R.shape[0]
     g = P[_P_G]
@@ -555,27 +551,10 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
         A[_A_SF + 2] = f2
         for j in range(3):
             A[_A_WIND + j] = wind[j]
-        # --- IMU: accumulate step averages, emit every `dec` steps
-        A[_A_IMU_SUM] += gx
-        A[_A_IMU_SUM + 1] += g1
-        A[_A_IMU_SUM + 2] += g2
-        A[_A_IMU_SUM + 3] += f0
-        A[_A_IMU_SUM + 4] += f1
-        A[_A_IMU_SUM + 5] += f2
-        A[_A_IMU_N] += 1.0
-        if A[_A_IMU_N] >= dec - 0.5:
-            nn = A[_A_IMU_N]
-            nz = noise[k]
+        # --- IMU: accumulate step averages, emit every `dec` steps (sitl_plant.imu_model)
+        if imu_accumulate(imu_acc, gx, g1, g2, f0, f1, f2, dec):
             out[n_imu, io] = step + 1
-            for j in range(3):
-                out[n_imu, io + 1 + j] = A[_A_IMU_SUM + j] / nn + A[_A_BG + j] + P[_P_GYRO_N] * nz[j]
-                A[_A_BG + j] += P[_P_GYRO_RW] * nz[3 + j]
-                out[n_imu, io + 4 + j] = (A[_A_IMU_SUM + 3 + j] / nn + A[_A_BA + j]
-                                          + P[_P_ACC_N] * nz[6 + j])
-                A[_A_BA + j] += P[_P_ACC_RW] * nz[9 + j]
-            for j in range(6):
-                A[_A_IMU_SUM + j] = 0.0
-            A[_A_IMU_N] = 0.0
+            imu_emit(imu_acc, imu_bias, imu_sigma, noise[k], out[n_imu, io + 1:io + 7])
             n_imu += 1
         # --- wind processes
         gauss_markov_update(A, P, noise[k, NOISE_IMU:])
@@ -735,8 +714,7 @@ class Physics:
         P[_P_APGAIN] = w.application_point_sigma_m * math.sqrt(1.0 - P[_P_APPHI] ** 2)
         if w.gust is not None:
             gc = w.gust
-            dv = 0.25 * w.mean_speed_m_s if gc.amplitude_m_s is None else gc.amplitude_m_s
-            tg = 0.71 * dv + 3.51 if gc.duration_s is None else gc.duration_s
+            dv, tg = gust_shape(w)
             if gc.direction_deg is not None:
                 gust_direction_rad = math.radians(gc.direction_deg)
             P[_P_GUST_ON] = 1.0 if dv > 0 else 0.0
@@ -751,10 +729,7 @@ class Physics:
         P[_P_DIST_SCALE] = disturbance_scale
         dt_imu = dt * self.imu_decimation
         if imu_noise:
-            P[_P_GYRO_N] = imu.gyro_noise_density_rad_s_rthz / math.sqrt(dt_imu)
-            P[_P_GYRO_RW] = imu.gyro_bias_random_walk_rad_s2_rthz * math.sqrt(dt_imu)
-            P[_P_ACC_N] = imu.accel_noise_density_m_s2_rthz / math.sqrt(dt_imu)
-            P[_P_ACC_RW] = imu.accel_bias_random_walk_m_s3_rthz * math.sqrt(dt_imu)
+            P[_P_GYRO_N:_P_ACC_RW + 1] = imu_sigmas_per_sample(imu, dt_imu)
         P[_P_IMU_DEC] = self.imu_decimation
         P[_P_CRASH_V] = crash_speed_m_s
         P[_P_CRASH_TILT] = math.radians(crash_tilt_deg)
