@@ -359,16 +359,6 @@ def gauss_markov_update(A, P, noise_w):
 
 
 @njit
-def _tilt(q):
-    c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
-    if c > 1.0:
-        c = 1.0
-    elif c < -1.0:
-        c = -1.0
-    return math.acos(c)
-
-
-@njit
 def tick_kernel(S, P, R, noise, out, step0, n_steps):
     """Advance ``n_steps`` RK4 steps from step index ``step0``; returns the IMU sample count.
 
@@ -483,7 +473,7 @@ def tick_kernel(S, P, R, noise, out, step0, n_steps):
                 for i in range(nrot):
                     if x[13 + i] < 0.0:
                         x[13 + i] = 0.0
-            tilt = _tilt(x[6:10])
+            tilt = tilt_angle_rad(x[6:10])
             if tilt > P[_P_CRASH_TILT] and A[_A_UPSET_COUNT] < 0.5:
                 A[_A_UPSET_COUNT] += 1.0
                 A[_A_UPSET_T] = t + dt
