@@ -36,6 +36,14 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness
+from hexcore.frames import (
+    dcm_to_quat,
+    euler_from_quat,
+    quat_conjugate,
+    quat_multiply,
+    quat_normalize,
+    quat_to_dcm,
+)
 from hexcore.jit import njit
 from hexcore.wire.motor_command import rpm_to_command, rpm_to_command_scalar
 from sitl_plant.physics import _KernelCall
@@ -296,14 +304,6 @@ _ST_SIZE = 20
 
 
 @njit
-def _qm(aw, ax, ay, az, bw, bx, by, bz):
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
-
-
-@njit
 def _cascade_core(e, s, k, st, dt, out, M):
     """Position → velocity → attitude → rate cascade; writes [Mx, My, Mz, T] to out[0:4],
     the rate error to out[4:7], the rate setpoint to out[7:10], the attitude setpoint to
@@ -316,9 +316,9 @@ def _cascade_core(e, s, k, st, dt, out, M):
     returns 0 and the caller runs the full allocator.
     """
     qw, qx, qy, qz = e[6], e[7], e[8], e[9]
-    ez0 = 2.0 * (qx * qz + qw * qy)
-    ez1 = 2.0 * (qy * qz - qw * qx)
-    ez2 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    q = e[6:10]
+    R_NB = quat_to_dcm(q)
+    ez0, ez1, ez2 = R_NB[0, 2], R_NB[1, 2], R_NB[2, 2]  # body z in NED
     mode = s[12]
     zd0 = ez0
     zd1 = ez1
@@ -410,7 +410,7 @@ def _cascade_core(e, s, k, st, dt, out, M):
         # desired attitude
         yaw_sp = s[9]
         if yaw_sp != yaw_sp:
-            yaw_sp = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            yaw_sp = euler_from_quat(q)[2]
         xc0 = math.cos(yaw_sp)
         xc1 = math.sin(yaw_sp)
         y0 = -zd2 * xc1
@@ -424,24 +424,13 @@ def _cascade_core(e, s, k, st, dt, out, M):
         x0 = y1 * zd2 - y2 * zd1
         x1 = y2 * zd0 - y0 * zd2
         x2 = y0 * zd1 - y1 * zd0
-        # rotation matrix [x y z] columns -> quaternion (Shepperd), w >= 0
-        tr = x0 + y1 + zd2
-        if tr > 0.0:
-            sq = math.sqrt(tr + 1.0) * 2.0
-            dw, dx, dy, dz = 0.25 * sq, (y2 - zd1) / sq, (zd0 - x2) / sq, (x1 - y0) / sq
-        elif x0 > y1 and x0 > zd2:
-            sq = math.sqrt(1.0 + x0 - y1 - zd2) * 2.0
-            dw, dx, dy, dz = (y2 - zd1) / sq, 0.25 * sq, (y0 + x1) / sq, (zd0 + x2) / sq
-        elif y1 > zd2:
-            sq = math.sqrt(1.0 + y1 - x0 - zd2) * 2.0
-            dw, dx, dy, dz = (zd0 - x2) / sq, (y0 + x1) / sq, 0.25 * sq, (zd1 + y2) / sq
-        else:
-            sq = math.sqrt(1.0 + zd2 - x0 - y1) * 2.0
-            dw, dx, dy, dz = (x1 - y0) / sq, (zd0 + x2) / sq, (zd1 + y2) / sq, 0.25 * sq
-        nq = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
-        if dw < 0:
-            nq = -nq
-        dw, dx, dy, dz = dw / nq, dx / nq, dy / nq, dz / nq
+        # the rotation matrix with columns [x y z] -> unit quaternion, w >= 0
+        Rd = np.empty((3, 3))
+        Rd[0, 0], Rd[1, 0], Rd[2, 0] = x0, x1, x2
+        Rd[0, 1], Rd[1, 1], Rd[2, 1] = y0, y1, y2
+        Rd[0, 2], Rd[1, 2], Rd[2, 2] = zd0, zd1, zd2
+        qd = dcm_to_quat(Rd)
+        dw, dx, dy, dz = qd[0], qd[1], qd[2], qd[3]
         out[10] = dw
         out[11] = dx
         out[12] = dy
@@ -451,14 +440,10 @@ def _cascade_core(e, s, k, st, dt, out, M):
         T = min(max(T, k[_K_TMIN]), k[_K_TMAX])
     elif mode < 1.5:
         # offboard attitude: the desired attitude and a normalised collective thrust
-        dw, dx, dy, dz = s[13], s[14], s[15], s[16]
-        nq = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
-        if dw < 0:
-            nq = -nq
-        dw, dx, dy, dz = dw / nq, dx / nq, dy / nq, dz / nq
-        zd0 = 2.0 * (dx * dz + dw * dy)
-        zd1 = 2.0 * (dy * dz - dw * dx)
-        zd2 = 1.0 - 2.0 * (dx * dx + dy * dy)
+        qd = quat_normalize(s[13:17])
+        dw, dx, dy, dz = qd[0], qd[1], qd[2], qd[3]
+        R_d = quat_to_dcm(qd)
+        zd0, zd1, zd2 = R_d[0, 2], R_d[1, 2], R_d[2, 2]
         out[10] = dw
         out[11] = dx
         out[12] = dy
@@ -483,15 +468,22 @@ def _cascade_core(e, s, k, st, dt, out, M):
             rw, rx, ry, rz = 0.0, 1.0, 0.0, 0.0
         nr = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
         rw, rx, ry, rz = rw / nr, rx / nr, ry / nr, rz / nr
-        aw, ax, ay, az = _qm(rw, rx, ry, rz, qw, qx, qy, qz)  # qd_red
-        mw, mx, my, mz = _qm(aw, -ax, -ay, -az, dw, dx, dy, dz)  # qmix
+        qr = np.empty(4)
+        qr[0], qr[1], qr[2], qr[3] = rw, rx, ry, rz
+        qdq = np.empty(4)
+        qdq[0], qdq[1], qdq[2], qdq[3] = dw, dx, dy, dz
+        qa = quat_multiply(qr, q)  # qd_red
+        qmix = quat_multiply(quat_conjugate(qa), qdq)
+        mw, mz = qmix[0], qmix[3]
         if mw < 0:
             ang = 2.0 * math.atan2(-mz, -mw)
         else:
             ang = 2.0 * math.atan2(mz, mw)
         ang *= yaw_w
-        fw, fx2, fy2, fz2 = _qm(aw, ax, ay, az, math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang))
-        ew, ex, ey, ez = _qm(qw, -qx, -qy, -qz, fw, fx2, fy2, fz2)
+        qyaw = np.empty(4)
+        qyaw[0], qyaw[1], qyaw[2], qyaw[3] = math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)
+        qerr = quat_multiply(quat_conjugate(q), quat_multiply(qa, qyaw))
+        ew, ex, ey, ez = qerr[0], qerr[1], qerr[2], qerr[3]
         sg = 2.0 if ew >= 0 else -2.0
         kyaw = k[15] / yaw_w if yaw_w > 1e-4 else 0.0
         r0 = sg * ex * k[13]
@@ -500,9 +492,9 @@ def _cascade_core(e, s, k, st, dt, out, M):
         yr = s[10]
         if yr == yr and yr != 0.0:
             # R_NB^T (0, 0, yr)
-            r0 += 2.0 * (qx * qz - qw * qy) * yr
-            r1 += 2.0 * (qy * qz + qw * qx) * yr
-            r2 += (1.0 - 2.0 * (qx * qx + qy * qy)) * yr
+            r0 += R_NB[2, 0] * yr
+            r1 += R_NB[2, 1] * yr
+            r2 += R_NB[2, 2] * yr
         rs0 = min(max(r0, -lr), lr)
         rs1 = min(max(r1, -lp), lp)
         rs2 = min(max(r2, -ly), ly)

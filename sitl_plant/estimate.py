@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from hexcore.frames import quat_multiply, quat_normalize
 from hexcore.jit import njit
 
 from .config import EstimateNoise
@@ -77,26 +78,19 @@ def _estimate_kernel(x, err, phi, gain, z, gyro_sigma, v):
         err[i] = phi[i] * err[i] + gain[i] * z[i]
     for i in range(6):
         v[i] = x[i] + err[i]
-    # attitude error as a small rotation in the world frame: q_est = exp(e) ⊗ q
+    # attitude error as a small rotation in the world frame: q_est = exp(e) ⊗ q, w >= 0
+    # (not frames.quat_from_rotvec: below 1e-12 rad this keeps (1, e/2) unnormalised)
     ex, ey, ez = err[6], err[7], err[8]
     th = math.sqrt(ex * ex + ey * ey + ez * ez)
+    d = np.empty(4)
     if th < 1e-12:
-        dw, dx, dy, dz = 1.0, 0.5 * ex, 0.5 * ey, 0.5 * ez
+        d[0], d[1], d[2], d[3] = 1.0, 0.5 * ex, 0.5 * ey, 0.5 * ez
     else:
         sn = math.sin(0.5 * th) / th
-        dw, dx, dy, dz = math.cos(0.5 * th), ex * sn, ey * sn, ez * sn
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    w = dw * qw - dx * qx - dy * qy - dz * qz
-    a = dw * qx + dx * qw + dy * qz - dz * qy
-    b = dw * qy - dx * qz + dy * qw + dz * qx
-    c = dw * qz + dx * qy - dy * qx + dz * qw
-    n = math.sqrt(w * w + a * a + b * b + c * c)
-    if w < 0:
-        n = -n
-    v[6] = w / n
-    v[7] = a / n
-    v[8] = b / n
-    v[9] = c / n
+        d[0], d[1], d[2], d[3] = math.cos(0.5 * th), ex * sn, ey * sn, ez * sn
+    q = quat_normalize(quat_multiply(d, x[6:10]))
+    for i in range(4):
+        v[6 + i] = q[i]
     for i in range(3):
         v[10 + i] = x[10 + i] + gyro_sigma * z[9 + i]
 
