@@ -31,8 +31,12 @@ the airframe's ``motor_torque_max_Nm``. The shaft energy ``∫ Σ τ_m,i ω_i dt
 with the state (an extra RK4 quadrature).
 
 The per-tick work is one numba kernel call (:func:`tick_kernel`) running ``n`` fixed RK4
-steps plus the IMU model; it takes parameter arrays and pre-drawn unit normals, owns no RNG
-and does no I/O. With ``HEXFTC_NUMBA=0`` the same code runs as plain Python (slowly).
+steps, ground contact and the IMU model; it takes parameter arrays and pre-drawn unit
+normals, owns no RNG and does no I/O. The wind and disturbance laws are
+:mod:`sitl_plant.wind_model`, the IMU's :mod:`sitl_plant.imu_model` (njit functions the
+kernel calls). The packed arrays' layout (``_P_*``, ``_R_*``, ``_A_*``) is private to this
+module: everything outside reads and sets it through :class:`Physics`'s accessors. With
+``HEXFTC_NUMBA=0`` the same code runs as plain Python (slowly).
 """
 
 from __future__ import annotations
