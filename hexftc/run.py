@@ -41,6 +41,7 @@ from pathlib import Path
 
 from hexcore import jsonout
 from hexcore.errors import ConfigError, HexftcError
+from hexcore.wire import truth_schema
 
 PLANT_READY = "hexftc plant ready"
 COMPANION_READY = "hexftc companion: estimate converged"
@@ -528,8 +529,8 @@ def _finish(run_dir: Path, flights: list[Flight], o: RunOptions, display: Displa
                                  "MAVSDK)"),
                                 ("flight.companion.tlog", "MAVLink log of the companion link "
                                  "(signatures stripped)"),
-                                ("truth.csv", "plant truth at 100 Hz"),
-                                ("events.jsonl", "plant events"),
+                                (truth_schema.TRUTH_FILE, "plant truth at 100 Hz"),
+                                (truth_schema.EVENTS_FILE, "plant events"),
                                 ("mission.json", "mission timeline and telemetry scores"),
                                 ("telemetry.csv", "what the mission saw"),
                                 ("plant.log", "plant output"), ("companion.log", "companion output"),

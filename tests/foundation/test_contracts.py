@@ -38,10 +38,7 @@ PACKAGES = ("hexcore", "sitl_plant", "companion", "mission", "hexftc", "benchmar
 WIRE = Path("hexcore/wire")
 
 #: (path, check) pairs of copies still to be removed, each with why it is still there.
-ALLOWED = {
-    # hexftc/ is outside this change: the run report's file list and the stress tool's path
-    ("hexftc/run.py", "truth-file-name"): "hexftc/ not in this change",
-}
+ALLOWED: dict = {}
 
 _SPEED_ATTRS = {"omega_min_rpm": "min", "omega_max_rpm": "max"}
 _FTC_NAMES = {getattr(fs, n) for n in fs.__all__ if n.startswith("NAME_")} | {fs.PREFIX}
