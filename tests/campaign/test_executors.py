@@ -146,7 +146,11 @@ def test_interrupted_and_killed_campaign_resumes_without_repeating(small_file, s
     journal = out / "journal.jsonl"
     cmd = [sys.executable, "-m", "hexftc.cli", "campaign", str(small_file), "--out", str(out),
            "--jobs", "1", "--quiet", "--no-report"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a suite started in the background (``make test &``) runs with SIGINT ignored, which
+    # children inherit and Python then never turns into KeyboardInterrupt: give the campaign
+    # the default disposition a terminal's Ctrl-C would meet
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _wait_for(lambda: _lines(journal) >= 2, 120, "first episodes", [p])
     p.send_signal(signal.SIGINT)
     so, se = p.communicate(timeout=60)

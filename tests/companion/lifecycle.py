@@ -31,12 +31,17 @@ class Proc:
 
     def __init__(self, args: list[str]):
         self.args = args
+        # SIGINT back to its default: a suite started in the background runs with it ignored,
+        # which children inherit, and stop()'s Ctrl-C would then never reach the companion
         self.p = subprocess.Popen([BIN, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                                  text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                                  preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         self.out: list[tuple[float, str]] = []
         self.err: list[tuple[float, str]] = []
-        for stream, sink in ((self.p.stdout, self.out), (self.p.stderr, self.err)):
-            threading.Thread(target=self._pump, args=(stream, sink), daemon=True).start()
+        self._pumps = [threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
+                       for stream, sink in ((self.p.stdout, self.out), (self.p.stderr, self.err))]
+        for t in self._pumps:
+            t.start()
 
     @staticmethod
     def _pump(stream, sink):
@@ -78,7 +83,10 @@ class Proc:
             except subprocess.TimeoutExpired:
                 self.p.kill()
                 self.p.wait(timeout=5)
-        time.sleep(0.1)  # let the pump threads read the last lines
+        # the pumps end at the pipes' EOF: wait for them, so the last lines (the stop summary)
+        # are read however busy the machine is (a fixed 0.1 s lost them under load)
+        for t in self._pumps:
+            t.join(timeout=10)
         return self.p.returncode
 
     def kill9(self) -> float:

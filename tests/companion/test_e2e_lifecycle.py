@@ -73,8 +73,6 @@ def test_kill_9_of_the_overriding_companion_and_a_restarted_companion(stack):
     assert c.get("wire_bad_signature", 0) == 0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a companion started while a motor is "
-                                       "already dead must detect it (companion/fdi)")
 def test_a_restarted_companion_takes_over_the_already_failed_motor(stack):
     st = stack
     _overriding(st)

@@ -257,11 +257,15 @@ def test_malformed_traffic_is_dropped_and_counted_while_flying(rig):
     # The signature bytes are arbitrary and may hold a start marker, which the parser
     # rightly treats as a possible frame (and counts): pick a corrupted frame without one,
     # so the counts below are exact. tests/link/test_wire.py covers the false starts.
-    for _ in range(100):
+    # The signing timestamp's higher bytes stay put for a while (byte 1 for 0.66 s, byte 2
+    # for 168 s, byte 3 for 12 h): when one of them is a marker every try has it, so a
+    # failed try also moves the timestamp on (forward only, as signing requires).
+    for i in range(100):
         bad_crc = bytearray(comp.frame(heartbeat()))
         bad_crc[-14] ^= 0xFF  # a CRC byte (before the 13-byte signature)
         if not {0xFD, 0xFE} & set(bad_crc[1:]):
             break
+        comp.sign_ts += 1 << (8 * (1 + i % 3))
     else:
         pytest.fail("no corrupted frame without a start marker in 100 tries")
     truncated = comp.frame(heartbeat())[:-20]
