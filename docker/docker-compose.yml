@@ -76,8 +76,6 @@ services:
 
   plant:
     <<: *hexftc
-    ulimits:
-      nice: 30  # RLIMIT_NICE: lets the unprivileged user take nice -10 (--priority auto)
     command:
       - plant
       - --api-host=mission
@@ -111,8 +109,6 @@ services:
 
   companion:
     <<: *hexftc
-    ulimits:
-      nice: 30  # RLIMIT_NICE: lets the unprivileged user take nice -10 (--priority auto)
     command:
       - companion
       - --connect=udpout:plant:${HEXFTC_COMPANION_PORT:-14560}
