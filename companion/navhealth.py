@@ -31,10 +31,11 @@ import numpy as np
 
 from hexcore.errors import ConfigError
 from hexcore.mavframe import mavlink
+from hexcore.wire.ftc_status import NAV_CODES
 
 __all__ = ["NavHealthConfig", "NavHealth", "NAV_STATES", "DEFAULT_LAND_ON_GPS_LOSS_S"]
 
-NAV_STATES = ("ok", "gps-lost", "gps-rejected", "degraded")
+NAV_STATES = tuple(NAV_CODES)
 
 #: Default time without GPS before the companion, flying the vehicle, asks to land. Dead
 #: reckoning on five motors drifts 0.4-3 m in 5 s but 10-15 m in 30 s (docs/companion.md),

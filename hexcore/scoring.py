@@ -98,8 +98,11 @@ def distance_m(pos_N_m, point_N_m) -> np.ndarray:
 
 # --------------------------------------------------------------------------- attitude
 def tilt_deg(q_NB) -> np.ndarray:
-    """Tilt (deg) of each attitude quaternion (N, 4) (w, x, y, z): hexcore.frames.tilt_angle_rad."""
+    """Tilt (deg) of each attitude quaternion (N, 4) (w, x, y, z): hexcore.frames.tilt_angle_rad.
+    Each row is normalised first (a logged quaternion is rounded, so its norm is not 1)."""
     q = np.asarray(q_NB, dtype=float).reshape(-1, 4)
+    n = np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.divide(q, n, out=np.full_like(q, np.nan), where=n > 0)
     return np.degrees(np.array([tilt_angle_rad(x) for x in q], dtype=float))
 
 

@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexcore import scoring
 from hexcore.airframe import CONTROL_RATE_HZ
 from hexcore.cliargs import add_airframe_argument
 from hexcore.errors import ConfigError, make_output_dir
@@ -189,10 +190,7 @@ def tilt_deg(track) -> np.ndarray:
     when the track has one (truth), else from roll and pitch."""
     q = getattr(track, "q_NB", None)
     if q is not None:
-        q = np.asarray(q, dtype=float)
-        q = q / np.linalg.norm(q, axis=1, keepdims=True)
-        r22 = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
-        return np.degrees(np.arccos(np.clip(r22, -1.0, 1.0)))
+        return scoring.tilt_deg(q)
     return track.tilt_deg
 
 

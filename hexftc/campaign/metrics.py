@@ -34,7 +34,8 @@ import math
 
 import numpy as np
 
-from hexcore.frames import euler_from_quat, tilt_angle_rad, wrap_pi
+from hexcore.frames import euler_from_quat, wrap_pi
+from hexcore.scoring import tilt_deg
 
 __all__ = ["position_unstable", "episode_metrics", "mean_power_W", "RPM_TO_RAD_S"]
 
@@ -63,7 +64,7 @@ def episode_metrics(flight, failed_motors, instability_position_m: float = 15.0,
     eh = np.asarray(flight.err_horizontal_m, float)
     ev = np.asarray(flight.err_vertical_m, float)
     q = np.asarray(flight.q_NB, float)
-    tilt = np.array([tilt_angle_rad(x) for x in q]) if len(q) else np.zeros(0)
+    tilt = np.radians(tilt_deg(q)) if len(q) else np.zeros(0)
     bad_pos = np.hypot(eh, ev) >= instability_position_m
     bad_att = tilt > math.radians(instability_tilt_deg)
     bad = bad_pos | bad_att

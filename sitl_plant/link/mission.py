@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from sitl_plant.link.mav import mavlink
+from sitl_plant.navigator import ALT_ABOVE_HOME_MAX_M
 
 __all__ = ["WireItem", "MissionProtocol", "check_item", "check_plan", "FLOWN_COMMANDS",
            "SKIPPED_COMMANDS", "GLOBAL_FRAMES", "MISSION_TYPES", "ALT_ABOVE_HOME_MAX_M"]
@@ -114,8 +115,6 @@ _POSITIONAL = _NEEDS_LATLON | {M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND}
 _ANY_FRAME = {M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_DELAY, M.MAV_CMD_DO_JUMP,
               M.MAV_CMD_DO_CHANGE_SPEED,
               M.MAV_CMD_DO_SET_ROI_NONE} | set(SKIPPED_COMMANDS)
-#: Heights above home a mission may fly at (m): never below home, never absurd.
-ALT_ABOVE_HOME_MAX_M = 10_000.0
 _INVALID_PARAM = {1: M.MAV_MISSION_INVALID_PARAM1, 2: M.MAV_MISSION_INVALID_PARAM2,
                   3: M.MAV_MISSION_INVALID_PARAM3, 4: M.MAV_MISSION_INVALID_PARAM4,
                   5: M.MAV_MISSION_INVALID_PARAM5_X, 6: M.MAV_MISSION_INVALID_PARAM6_Y,

@@ -23,7 +23,8 @@ def test_hover_summary(capsys):
     assert r["final_position_error_m"] < 0.3 and r["max_tilt_deg"] < 10
     # the figures are consistent, whatever this machine's speed (benchmarks/physics.py has it)
     rtf = r["sim_time_s"] / r["wall_time_s"]
-    assert r["real_time_factor"] == pytest.approx(rtf, abs=0.05 + 1e-3 * rtf)
+    # wall_time_s is rounded to 1 ms and the factor to 0.1: allow both roundings
+    assert r["real_time_factor"] == pytest.approx(rtf, abs=0.05 + rtf * 0.0005 / r["wall_time_s"] + 1e-3 * rtf)
     assert set(r) >= {"final_position_error_m", "max_tilt_deg", "crashed", "touchdown_speed_m_s",
                       "wall_time_s", "real_time_factor"}
 
