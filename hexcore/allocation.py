@@ -346,6 +346,17 @@ class Allocator:
                                 saturated_low=sat_lo, saturated_high=sat_hi,
                                 iterations=int(iters), converged=bool(ok))
 
+    def kernel_args(self) -> tuple:
+        """What a compiled caller passes to fuse this allocation into its own kernel (e.g.
+        ``companion.control.cascade_kernel.cascade_tick``): ``(Bn, As, Ws, level_of_row,
+        n_levels, sqrt_eps, pref, lo, hi, rowscale, cols, u_scale, lo_rpm2, hi_rpm2, last)``,
+        the arguments of :func:`prioritised_wls` plus what turns its solution into speeds; the
+        caller writes its solution into ``last`` (the next warm start), as :meth:`allocate`
+        does."""
+        return (self._Bn, self._As, self._Ws, self._level_of_row, len(PRIORITY_LEVELS),
+                self._sqrt_eps, self._pref, self._lo, self._hi, self._rowscale, self._cols,
+                self._u_scale, self.lo_rpm2, self.hi_rpm2, self._last)
+
     def reference_solution(self, wrench) -> np.ndarray:
         """The same problem solved by scipy.optimize.lsq_linear (for tests and checks)."""
         from scipy.optimize import lsq_linear

@@ -34,8 +34,8 @@ from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
 from hexcore.gains import bryson, lqr
-from hexcore.messages import MOTOR_STOP
-from hexcore.wire.motor_command import rpm_to_command
+
+from .cascade_kernel import TICK_BAD_WRENCH, TICK_CUTOFF, YAW_CODES, YAW_NONE, cascade_tick
 
 __all__ = ["Strategy", "ControlInput", "ControlOutput", "CascadeController", "attitude_gains",
            "position_gains"]
@@ -168,122 +168,38 @@ class CascadeController:
         self.offset_along_tau_s = 6.0
         self.a_ff = np.zeros(3)
         self.ff_tau_s = 0.1
-        self._vref_prev: np.ndarray | None = None
-
-    # ------------------------------------------------------------------ pieces
-    def _desired_accel(self, x: ControlInput) -> np.ndarray:
-        dt = self.tick_s
-        # along the path the offset only shifts the carrot: let it fade slowly; across the
-        # path (and in height) it is path error: fade it at offset_tau_s
-        off = self.ref_offset_N
-        vr = np.asarray(x.vel_ref_N_m_s, float)
-        sp = float(np.linalg.norm(vr))
-        if sp > 0.5 and np.all(np.isfinite(vr)):
-            t_hat = vr / sp
-            along = float(off @ t_hat) * t_hat
-            off = (along * math.exp(-dt / self.offset_along_tau_s)
-                   + (off - along) * math.exp(-dt / self.offset_tau_s))
-        else:
-            off = off * math.exp(-dt / self.offset_tau_s)
-        self.ref_offset_N = off
-        ep = x.pos_ref_N_m + self.ref_offset_N - x.pos_N_m
-        ev = x.vel_ref_N_m_s - x.vel_N_m_s
-        if self.s.descend:
-            ep[2] = 0.0
-            ev[2] = self.s.descent_speed_m_s - x.vel_N_m_s[2]
-        # acceleration feed-forward: the path's velocity setpoint differentiated (low-passed)
-        if self._vref_prev is not None:
-            a_raw = (x.vel_ref_N_m_s - self._vref_prev) / dt
-            if np.all(np.isfinite(a_raw)) and np.linalg.norm(a_raw) < 2 * self.max_acc_h:
-                self.a_ff += (dt / (dt + self.ff_tau_s)) * (a_raw - self.a_ff)
-        self._vref_prev = np.array(x.vel_ref_N_m_s, float)
-        self.int_N += ep * dt
-        self.int_N = np.clip(self.int_N, -2.0, 2.0)
-        a = np.empty(3)
-        kh, kz = self.k_pos, self.k_z
-        a[0:2] = kh[0] * self.int_N[0:2] + kh[1] * ep[0:2] + kh[2] * ev[0:2]
-        a[2] = kz[0] * self.int_N[2] + kz[1] * ep[2] + kz[2] * ev[2]
-        a += self.a_ff
-        if self.s.descend:
-            a[2] = kz[2] * ev[2]
-        h = math.hypot(a[0], a[1])
-        if h > self.max_acc_h:
-            a[0:2] *= self.max_acc_h / h
-        a[2] = float(np.clip(a[2], -0.8 * self.g, 0.6 * self.g))
-        return a
+        self.vref_prev = np.full(3, np.nan)  # the last tick's velocity reference (NaN: none)
+        self._out = np.empty(4)
+        self._no_pred = np.zeros(n)
 
     def step(self, x: ControlInput) -> ControlOutput:
-        a_N = self._desired_accel(x)
-        f_N = self.m * (a_N - np.array([0.0, 0.0, self.g]))  # thrust force wanted, NED
-        # limit the tilt of the requested thrust direction
-        fz = -f_N[2]
-        fh = math.hypot(f_N[0], f_N[1])
-        max_h = fz * math.tan(self.max_tilt_rad)
-        if fh > max_h > 0:
-            f_N[0:2] *= max_h / fh
-        z_des = -f_N / np.linalg.norm(f_N)
-        R = x.R_NB
-        z_B = R[:, 2]
-        T = max(float(-f_N @ z_B), 0.3 * self.m * self.g)
-        zd_B = R.T @ z_des
-        e_B = np.array([-zd_B[1], zd_B[0], 0.0])  # e3 × zd_B
-        s = math.sqrt(e_B[0] ** 2 + e_B[1] ** 2)
-        if s > 1e-9:  # rotation angle, not its sine (large errors after a failure)
-            ang = math.atan2(s, zd_B[2])
-            e_B *= ang / s
-        om = x.omega_B_rad_s
-        # lagged angular acceleration the motors are producing now (from predicted speeds)
-        if x.omega_pred_rpm is not None:
-            u_now = np.asarray(x.omega_pred_rpm, float) ** 2
-            M_now = self.B[0:3] @ np.where(self.alloc.running, u_now, 0.0)
-            a_now = self.Jinv @ (M_now - _cross(om, self.J @ om))
-        else:
-            a_now = np.zeros(3)
-        k = self.k_att
-        alpha = np.zeros(3)
-        alpha[0:2] = k[0] * e_B[0:2] - k[1] * om[0:2] - k[2] * a_now[0:2]
-        # turn the x/y command ahead of the spin by the motor lag
-        r = om[2]
-        phi = -r * (self.tau + 0.5 * self.tick_s)
-        c, sn = math.cos(phi), math.sin(phi)
-        alpha[0], alpha[1] = c * alpha[0] - sn * alpha[1], sn * alpha[0] + c * alpha[1]
-        M = self.J @ alpha + _cross(om, self.J @ om)
-        ym = self.s.yaw_mode
-        if ym == "held" and math.isfinite(x.yaw_ref_rad):
-            yaw = math.atan2(R[1, 0], R[0, 0])
-            ey = math.atan2(math.sin(x.yaw_ref_rad - yaw), math.cos(x.yaw_ref_rad - yaw))
-            M[2] = self.J[2, 2] * (self.k_yaw[0] * ey - self.k_yaw[1] * r)
-        elif ym == "relaxed":
-            rmax = self.s.yaw_rate_max_rad_s
-            excess = r - math.copysign(rmax, r) if abs(r) > rmax else 0.0
-            M[2] = self.Mz_pref - self.J[2, 2] * 5.0 * excess
-        else:
-            M[2] = 0.0
-        if self.s.descend and z_B[2] < math.cos(self.s.cutoff_tilt_rad):
-            # past the cut-off the thrust pushes sideways or down: stop the motors (touch
-            # down slower than with thrust that accelerates the fall)
-            n = self.n
-            cmd = np.full(n, MOTOR_STOP)
-            return ControlOutput(command=cmd, u_rpm2=np.zeros(n), wrench_req=np.zeros(4),
-                                 wrench_ach=np.zeros(4), saturation=1.0,
-                                 tilt_err_rad=float(math.acos(max(-1.0, min(1.0, z_B[2])))),
-                                 info={"a_N": a_N, "cutoff": True})
-        req = np.array([M[0], M[1], M[2], T])
-        res = self.alloc.allocate(req)
-        u = res.u_rpm2
-        w = np.sqrt(np.maximum(u, 0.0))
-        lo, hi = self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm
-        run = self.alloc.running
-        cmd = rpm_to_command(w, lo, hi, stopped=~run)
-        if self.s.allow_stop:
-            cmd = np.where(w < 0.5 * lo, MOTOR_STOP, cmd)
-        n_run = max(int(run.sum()), 1)
-        sat = float(np.sum(res.saturated_low | res.saturated_high)) / n_run
-        return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=self.B @ u,
-                             saturation=sat, tilt_err_rad=float(math.hypot(e_B[0], e_B[1])),
-                             info={"a_N": a_N})
+        """One tick, in one compiled call (:func:`~companion.control.cascade_kernel.cascade_tick`)."""
+        s, al, n = self.s, self.alloc, self.n
+        cmd, u, req, ach = np.empty(n), np.empty(n), np.empty(4), np.empty(4)
+        a_N, out = np.empty(3), self._out
+        pred = x.omega_pred_rpm
+        has_pred = pred is not None
+        pred = self._no_pred if pred is None else np.asarray(pred, dtype=float)
+        code = cascade_tick(
+            _f3(x.pos_N_m), _f3(x.vel_N_m_s), np.asarray(x.R_NB, dtype=float),
+            _f3(x.omega_B_rad_s), _f3(x.pos_ref_N_m), _f3(x.vel_ref_N_m_s),
+            float(x.yaw_ref_rad), pred, has_pred,
+            self.int_N, self.ref_offset_N, self.a_ff, self.vref_prev,
+            self.m, self.g, self.J, self.Jinv, self.B, al.running, self.Mz_pref, self.tau,
+            self.tick_s, self.k_att, self.k_yaw, self.k_pos, self.k_z, self.max_tilt_rad,
+            self.max_acc_h, self.offset_tau_s, self.offset_along_tau_s, self.ff_tau_s,
+            YAW_CODES.get(s.yaw_mode, YAW_NONE), s.yaw_rate_max_rad_s, s.descend,
+            s.descent_speed_m_s, math.cos(s.cutoff_tilt_rad), s.allow_stop,
+            self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm,
+            *al.kernel_args(), cmd, u, req, ach, a_N, out)
+        if code == TICK_BAD_WRENCH:
+            raise ValueError(f"wrench must be 4 finite numbers [Mx, My, Mz, T], got {req!r}")
+        info = {"a_N": a_N}
+        if code == TICK_CUTOFF:
+            info["cutoff"] = True
+        return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=ach,
+                             saturation=float(out[0]), tilt_err_rad=float(out[1]), info=info)
 
 
-def _cross(a, b) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+def _f3(v) -> np.ndarray:
+    return np.asarray(v, dtype=float)

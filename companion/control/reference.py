@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexcore.jit import njit
+
 __all__ = ["ReferenceShaper", "ShaperLimits", "CATCH_UP_H_M_S", "CATCH_UP_V_M_S"]
 
 #: Largest speed (m/s) at which the shaped reference closes a position gap to the target,
@@ -80,41 +82,65 @@ class ReferenceShaper:
             self.reset(p_t, v_t)
             return self.pos_N_m.copy(), self.vel_N_m_s.copy()
         lim = self.lim
-        dt = float(dt_s)
-        # advance the shaped state to this tick with the acceleration chosen last tick, then
-        # choose the next one from this tick's errors
-        self.pos_N_m = self.pos_N_m + self.vel_N_m_s * dt + 0.5 * self.acc_N_m_s2 * dt * dt
-        self.vel_N_m_s = self.vel_N_m_s + self.acc_N_m_s2 * dt
-        # the target's own acceleration (feed-forward), differentiated and low-passed
-        a_raw = (v_t - self._v_tgt_prev) / dt
-        self._v_tgt_prev = v_t.copy()
-        if np.all(np.isfinite(a_raw)):
-            self._a_tgt += (dt / (dt + lim.ff_tau_s)) * (a_raw - self._a_tgt)
-        # velocity first: the shaped velocity follows the target's (feed-forward plus a
-        # critically damped velocity loop); the position gap closes at a bounded speed
-        # (CATCH_UP_*), so a reference that fell behind a steep target never races past it
-        # when the target stops (a braking-curve catch-up overshot a climb's stop by 6 m)
-        w = lim.omega_rad_s
-        e = p_t - self.pos_N_m
-        a = np.empty(3)
-        d = float(np.hypot(e[0], e[1]))
-        vc = np.zeros(2)
-        if d > 1e-12:
-            vc = e[0:2] / d * min(0.5 * w * d, CATCH_UP_H_M_S)
-        a[0:2] = self._a_tgt[0:2] + 2.0 * w * (v_t[0:2] + vc - self.vel_N_m_s[0:2])
-        vz = float(np.clip(0.5 * w * e[2], -CATCH_UP_V_M_S, CATCH_UP_V_M_S))
-        a[2] = self._a_tgt[2] + 2.0 * w * (v_t[2] + vz - self.vel_N_m_s[2])
-        # bound: horizontal norm; vertical down (less thrust: more tilt for the same
-        # horizontal acceleration) tighter than up
-        h = math.hypot(a[0], a[1])
-        if h > lim.acc_h_max_m_s2:
-            a[0:2] *= lim.acc_h_max_m_s2 / h
-        a[2] = min(max(a[2], -lim.acc_up_max_m_s2), lim.acc_v_max_m_s2)
-        # jerk: the acceleration moves at most jerk_max * dt per tick
-        da = a - self.acc_N_m_s2
-        n = float(np.linalg.norm(da))
-        step_max = lim.jerk_max_m_s3 * dt
-        if n > step_max:
-            a = self.acc_N_m_s2 + da * (step_max / n)
-        self.acc_N_m_s2 = a
+        _shaper_tick(self.pos_N_m, self.vel_N_m_s, self.acc_N_m_s2, self._a_tgt,
+                     self._v_tgt_prev, p_t, v_t, float(dt_s), lim.acc_h_max_m_s2,
+                     lim.acc_v_max_m_s2, lim.acc_up_max_m_s2, lim.jerk_max_m_s3,
+                     lim.omega_rad_s, lim.ff_tau_s)
         return self.pos_N_m.copy(), self.vel_N_m_s.copy()
+
+
+@njit
+def _shaper_tick(pos, vel, acc, a_tgt, v_prev, p_t, v_t, dt, acc_h_max, acc_v_max, acc_up_max,
+                 jerk_max, w, ff_tau_s):
+    """One tick of :meth:`ReferenceShaper.step`, compiled; the state arrays (position,
+    velocity, acceleration, the target's low-passed acceleration and last velocity) are
+    updated in place."""
+    # advance the shaped state to this tick with the acceleration chosen last tick, then
+    # choose the next one from this tick's errors
+    for i in range(3):
+        pos[i] = pos[i] + vel[i] * dt + 0.5 * acc[i] * dt * dt
+        vel[i] = vel[i] + acc[i] * dt
+    # the target's own acceleration (feed-forward), differentiated and low-passed
+    ar0 = (v_t[0] - v_prev[0]) / dt
+    ar1 = (v_t[1] - v_prev[1]) / dt
+    ar2 = (v_t[2] - v_prev[2]) / dt
+    for i in range(3):
+        v_prev[i] = v_t[i]
+    if math.isfinite(ar0) and math.isfinite(ar1) and math.isfinite(ar2):
+        kf = dt / (dt + ff_tau_s)
+        a_tgt[0] += kf * (ar0 - a_tgt[0])
+        a_tgt[1] += kf * (ar1 - a_tgt[1])
+        a_tgt[2] += kf * (ar2 - a_tgt[2])
+    # velocity first: the shaped velocity follows the target's (feed-forward plus a
+    # critically damped velocity loop); the position gap closes at a bounded speed
+    # (CATCH_UP_*), so a reference that fell behind a steep target never races past it
+    # when the target stops (a braking-curve catch-up overshot a climb's stop by 6 m)
+    e0, e1, e2 = p_t[0] - pos[0], p_t[1] - pos[1], p_t[2] - pos[2]
+    d = math.hypot(e0, e1)
+    vc0 = vc1 = 0.0
+    if d > 1e-12:
+        sc = min(0.5 * w * d, CATCH_UP_H_M_S) / d
+        vc0, vc1 = e0 * sc, e1 * sc
+    a0 = a_tgt[0] + 2.0 * w * (v_t[0] + vc0 - vel[0])
+    a1 = a_tgt[1] + 2.0 * w * (v_t[1] + vc1 - vel[1])
+    vz = 0.5 * w * e2
+    if vz > CATCH_UP_V_M_S:
+        vz = CATCH_UP_V_M_S
+    elif vz < -CATCH_UP_V_M_S:
+        vz = -CATCH_UP_V_M_S
+    a2 = a_tgt[2] + 2.0 * w * (v_t[2] + vz - vel[2])
+    # bound: horizontal norm; vertical down (less thrust: more tilt for the same horizontal
+    # acceleration) tighter than up
+    h = math.hypot(a0, a1)
+    if h > acc_h_max:
+        a0 *= acc_h_max / h
+        a1 *= acc_h_max / h
+    a2 = min(max(a2, -acc_up_max), acc_v_max)
+    # jerk: the acceleration moves at most jerk_max * dt per tick
+    d0, d1, d2 = a0 - acc[0], a1 - acc[1], a2 - acc[2]
+    nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    step_max = jerk_max * dt
+    if nd > step_max:
+        f = step_max / nd
+        a0, a1, a2 = acc[0] + d0 * f, acc[1] + d1 * f, acc[2] + d2 * f
+    acc[0], acc[1], acc[2] = a0, a1, a2
