@@ -389,7 +389,13 @@ class CompanionLoop:
 
         The first override tick must not pay for loading (or, on a fresh machine, compiling)
         the allocator's numba kernel and solving the controller's Riccati equations: in real
-        time that delayed the first command by several ticks."""
+        time that delayed the first command by several ticks. The reference shaper's kernel
+        is loaded too (its first call took 0.14 s: at 2x speed a 0.3 s gap in the commands
+        right after a failure, and a crash in a stress flight)."""
+        z = np.zeros(3)
+        w = ReferenceShaper()
+        w.step(z, z, self._tick_s)
+        w.step(z, z, self._tick_s)
         if self._factory is not None or self.af.n_rotors < 4:
             return
         s = plan(self.af, (1,), None, "auto" if self.cfg.strategy == "paper" else self.cfg.strategy)

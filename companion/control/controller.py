@@ -179,18 +179,24 @@ class CascadeController:
         a_N, out = np.empty(3), self._out
         pred = x.omega_pred_rpm
         has_pred = pred is not None
-        pred = self._no_pred if pred is None else np.asarray(pred, dtype=float)
+        pred = self._no_pred if pred is None else _c(pred)
+        # the state as C-contiguous float64 arrays (a caller may have assigned a list or a
+        # view): the kernel updates them in place, and one layout means one compiled
+        # signature, the one the companion warms up at start (a second one would be loaded
+        # inside the first override tick: 0.1 s)
+        self.int_N, self.ref_offset_N = _c(self.int_N), _c(self.ref_offset_N)
+        self.a_ff, self.vref_prev = _c(self.a_ff), _c(self.vref_prev)
         code = cascade_tick(
-            _f3(x.pos_N_m), _f3(x.vel_N_m_s), np.asarray(x.R_NB, dtype=float),
-            _f3(x.omega_B_rad_s), _f3(x.pos_ref_N_m), _f3(x.vel_ref_N_m_s),
-            float(x.yaw_ref_rad), pred, has_pred,
+            _c(x.pos_N_m), _c(x.vel_N_m_s), _c(x.R_NB), _c(x.omega_B_rad_s), _c(x.pos_ref_N_m),
+            _c(x.vel_ref_N_m_s), float(x.yaw_ref_rad), pred, bool(has_pred),
             self.int_N, self.ref_offset_N, self.a_ff, self.vref_prev,
-            self.m, self.g, self.J, self.Jinv, self.B, al.running, self.Mz_pref, self.tau,
-            self.tick_s, self.k_att, self.k_yaw, self.k_pos, self.k_z, self.max_tilt_rad,
-            self.max_acc_h, self.offset_tau_s, self.offset_along_tau_s, self.ff_tau_s,
-            YAW_CODES.get(s.yaw_mode, YAW_NONE), s.yaw_rate_max_rad_s, s.descend,
-            s.descent_speed_m_s, math.cos(s.cutoff_tilt_rad), s.allow_stop,
-            self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm,
+            float(self.m), float(self.g), self.J, self.Jinv, self.B, al.running,
+            float(self.Mz_pref), float(self.tau), float(self.tick_s), self.k_att, self.k_yaw,
+            self.k_pos, self.k_z, float(self.max_tilt_rad), float(self.max_acc_h),
+            float(self.offset_tau_s), float(self.offset_along_tau_s), float(self.ff_tau_s),
+            YAW_CODES.get(s.yaw_mode, YAW_NONE), float(s.yaw_rate_max_rad_s), bool(s.descend),
+            float(s.descent_speed_m_s), math.cos(s.cutoff_tilt_rad), bool(s.allow_stop),
+            float(self.af.motor.omega_min_rpm), float(self.af.motor.omega_max_rpm),
             *al.kernel_args(), cmd, u, req, ach, a_N, out)
         if code == TICK_BAD_WRENCH:
             raise ValueError(f"wrench must be 4 finite numbers [Mx, My, Mz, T], got {req!r}")
@@ -201,5 +207,5 @@ class CascadeController:
                              saturation=float(out[0]), tilt_err_rad=float(out[1]), info=info)
 
 
-def _f3(v) -> np.ndarray:
-    return np.asarray(v, dtype=float)
+def _c(v) -> np.ndarray:
+    return np.ascontiguousarray(v, dtype=np.float64)

@@ -72,8 +72,9 @@ class ReferenceShaper:
     def step(self, pos_N_m, vel_N_m_s, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance one tick towards the target (position, velocity); returns the shaped
         (position, velocity). Non-finite targets restart nothing: the last target stands."""
-        p_t = np.asarray(pos_N_m, float)
-        v_t = np.asarray(vel_N_m_s, float)
+        # C-contiguous float64: one compiled signature, the one warmed up at start
+        p_t = np.ascontiguousarray(pos_N_m, dtype=np.float64)
+        v_t = np.ascontiguousarray(vel_N_m_s, dtype=np.float64)
         if not (np.all(np.isfinite(p_t)) and np.all(np.isfinite(v_t))):
             if not self.started:
                 raise ValueError("reference shaper needs a finite first target")

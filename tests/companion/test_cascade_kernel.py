@@ -118,3 +118,26 @@ def test_a_non_finite_estimate_raises_as_the_allocator_does():
     c = _nominal()
     with pytest.raises(ValueError, match="finite"):
         c.step(_x(om=(float("nan"), 0.0, 0.0)))
+
+
+@pytest.mark.slow
+def test_the_start_up_warm_up_covers_every_kernel_of_the_first_override_tick():
+    """Each compiled signature the override path needs exists before the failure: a kernel
+    loaded inside the first override tick stalled the companion 0.14 s (a stress flight at
+    2x crashed). Counted per kernel: no new signature appears from the failure on."""
+    from companion.control import cascade_kernel, reference
+    from hexcore import jit
+    from hexftc.harness import Harness
+    from sitl_plant.config import PlantConfig
+
+    if not jit.ENABLED:
+        pytest.skip("HEXFTC_NUMBA=0: nothing is compiled")
+    kernels = [cascade_kernel.cascade_tick, reference._shaper_tick]
+    h = Harness(plant=PlantConfig(initial_altitude_m=3.0), seed=3)
+    assert h.run_until_converged()
+    before = [len(k.signatures) for k in kernels]
+    assert all(n >= 1 for n in before)
+    h.vehicle.schedule_motor_failure(2, h.vehicle.time_s + 0.5)
+    h.run(2.0)
+    assert h.loop.overriding and h.loop.failed == (2,)
+    assert [len(k.signatures) for k in kernels] == before
