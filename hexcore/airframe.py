@@ -45,6 +45,7 @@ __all__ = [
     "PHYSICS_RATE_HZ",
     "CONTROL_RATE_HZ",
     "STEPS_PER_TIME_SCALE",
+    "MAX_ROTORS",
 ]
 
 DEFAULT_AIRFRAME = "hex-seed000"
@@ -313,6 +314,19 @@ _SECTION_FIELDS: dict[str, list[tuple[str, Any, Any]]] = {
     ],
 }
 
+#: Seeds that give rotor speeds in rad/s (seed 003) may write these keys instead of the rpm
+#: ones; the loader converts them once, on reading (ω_rpm = ω_rad_s · 60/2π,
+#: k_per_rpm² = k_per_(rad/s)² · (2π/60)²), so everything downstream stays in rpm. Giving both
+#: spellings of one key is an error.
+_RAD_S_ALIASES: dict[str, dict[str, tuple[str, float]]] = {
+    "motor": {"omega_min_rad_s": ("omega_min_rpm", 30.0 / math.pi),
+              "omega_max_rad_s": ("omega_max_rpm", 30.0 / math.pi)},
+    "rotor": {"kf_N_s2_per_rad2": ("kf_N_per_rpm2", (math.pi / 30.0) ** 2),
+              "km_Nm_s2_per_rad2": ("km_Nm_per_rpm2", (math.pi / 30.0) ** 2)},
+}
+#: Most rotors an airframe may have (seed 003's vehicle A has 16).
+MAX_ROTORS = 16
+
 _TOP_KEYS = {"schema", "name", "description", "gravity_m_s2", "body", "motor", "aero",
              "sensors", "rotor"}
 _SENSOR_KEYS = ("imu", "mag", "baro", "gps", "rpm")
@@ -342,6 +356,7 @@ def _read_section(ctx: _Ctx, prefix: str, table: Any, schema_name: str | None = 
     spec = _SECTION_FIELDS[schema_name or prefix]
     if not isinstance(table, dict):
         ctx.fail(prefix, f"must be a table (got {type(table).__name__})")
+    table = _convert_rad_s(ctx, prefix, table, _RAD_S_ALIASES.get(schema_name or prefix, {}))
     known = {k for k, _, _ in spec}
     nested = {s.split(".", 1)[1] for s in _SECTION_FIELDS if s.startswith(prefix + ".")}
     for k in table:
@@ -358,6 +373,20 @@ def _read_section(ctx: _Ctx, prefix: str, table: Any, schema_name: str | None = 
                 continue
             ctx.fail(f"{prefix}.{key}", "missing")
         out[key] = _typed(ctx, f"{prefix}.{key}", kind, table[key])
+    return out
+
+
+def _convert_rad_s(ctx: _Ctx, prefix: str, table: dict, aliases: dict) -> dict:
+    """``table`` with its rad/s keys (:data:`_RAD_S_ALIASES`) replaced by the rpm ones."""
+    if not any(k in table for k in aliases):
+        return table
+    out = dict(table)
+    for alias, (key, factor) in aliases.items():
+        if alias not in out:
+            continue
+        if key in out:
+            ctx.fail(f"{prefix}.{alias}", f"given together with {prefix}.{key}: give one")
+        out[key] = _as_float(ctx, f"{prefix}.{alias}", out.pop(alias)) * factor
     return out
 
 
@@ -458,8 +487,8 @@ def _parse(data: dict, source: str, physics_rate_hz: float | None,
     rotors_t = data["rotor"]
     if not isinstance(rotors_t, list) or len(rotors_t) < 4:
         ctx.fail("rotor", "must be an array of at least 4 [[rotor]] tables")
-    if len(rotors_t) > 12:
-        ctx.fail("rotor", f"at most 12 rotors supported (got {len(rotors_t)})")
+    if len(rotors_t) > MAX_ROTORS:
+        ctx.fail("rotor", f"at most {MAX_ROTORS} rotors supported (got {len(rotors_t)})")
     rotors = tuple(Rotor(number=i + 1, **_read_section(ctx, f"rotor[{i + 1}]", rt, "rotor"))
                    for i, rt in enumerate(rotors_t))
     af = Airframe(name=name, description=description, source=source, gravity_m_s2=g,

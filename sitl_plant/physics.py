@@ -151,7 +151,7 @@ _K2 = float(STEPS_PER_TIME_SCALE * STEPS_PER_TIME_SCALE)  # |ω| dt <= 1/k  <=> 
 _A_ENERGY = 40  # Σ ∫ τ_m ω dt since the start (J): motor shaft energy
 _A_PSHAFT = 41  # Σ τ_m ω at the end of the last call (W)
 _A_TAUM = 42  # MAX_ROTORS: τ_m per rotor at the end of the last call (N m)
-MAX_ROTORS = 12  # the airframe loader's limit
+MAX_ROTORS = 16  # the airframe loader's limit (hexcore.airframe.MAX_ROTORS)
 _A_SIZE = _A_TAUM + MAX_ROTORS
 # the slices handed to imu_model / wind_model are contiguous in these layouts
 assert _A_IMU_SUM == _A_IMU_N + 1 and _A_BA == _A_BG + 3

@@ -20,7 +20,7 @@ def test_builtin_airframes_load():
     assert {"hex-seed000", "quad-seed000", "octo-seed000"} <= set(builtin_airframes())
     for name in builtin_airframes():
         af = load_airframe(name)
-        assert af.n_rotors in (4, 6, 8)
+        assert af.n_rotors in (4, 6, 8, 16)  # 16: seed 003 vehicle A
         assert af.thrust_to_weight > 1.5
 
 
