@@ -113,3 +113,12 @@ def test_rk4_1khz_matches_solve_ivp(af):
     assert moved > 1.0  # the episode is not trivial: the wind and the fast rotor moved it
     assert pos_err < 1e-4 * max(moved, 1.0)
     assert np.abs(ph.x[13:] - x_ivp[13:]).max() < 1e-5 * af.motor.omega_max_rpm  # rpm (RK45 rtol)
+    # the paper's own integrator class: variable-step RK3 (scipy's RK23) at rtol 1e-3
+    rk3 = solve_ivp(lambda t, x: ref.derivative(x, t), (0.0, T), x0, method="RK23",
+                    rtol=1e-3, atol=1e-6).y[:, -1]
+    # RK4 at 1 kHz is closer to the reference than the paper's integrator is, and both are
+    # within a centimetre: far below the metres the wind campaign measures
+    assert pos_err <= np.linalg.norm(rk3[0:3] - x_ivp[0:3]) + 1e-9
+    assert np.linalg.norm(rk3[0:3] - ph.x[0:3]) < 0.01
+    print(f"moved {moved:.3f} m; RK4-RK45 {pos_err:.2e} m; RK23(1e-3)-RK45 "
+          f"{np.linalg.norm(rk3[0:3] - x_ivp[0:3]):.2e} m")
