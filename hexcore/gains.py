@@ -45,6 +45,11 @@ __all__ = [
     "lqr",
     "lqr_gain",
     "closed_loop_eigenvalues",
+    "SEED003_BRYSON",
+    "SEED003_COST_SETS",
+    "Seed003Lqr",
+    "seed003_hover_u_rpm2",
+    "seed003_lqr",
 ]
 
 #: Seed 000 example (b): poles of the rotational closed loop (eq. 3.25).
@@ -202,3 +207,89 @@ def closed_loop_eigenvalues(A, B, K) -> np.ndarray:
     ev = np.linalg.eigvals(np.asarray(A) - np.asarray(B) @ np.asarray(K))
     return ev[np.lexsort((ev.imag, ev.real))]
 
+
+
+# --------------------------------------------------------------------------- seed 003
+#: Seed 003 Table 6, vehicle A's columns: Bryson's acceptable deviations per cost set (the
+#: units of the paper: degrees, m, deg/s, m/s and rad/s for the input). ``instability_m`` is
+#: Section IV-A's divergence distance for that set (20 m for Loose, 15 m otherwise).
+SEED003_BRYSON = {
+    "loose": {"eta_xy_deg": 30.0, "psi_deg": 1.0, "r_xy_m": 0.5, "r_z_m": 0.01,
+              "omega_xy_deg_s": 30.0, "omega_z_deg_s": 0.5, "v_xy_m_s": 0.1, "v_z_m_s": 0.01,
+              "u_rad_s": 50.0, "instability_m": 20.0},
+    "nominal": {"eta_xy_deg": 30.0, "psi_deg": 0.5, "r_xy_m": 0.1, "r_z_m": 0.01,
+                "omega_xy_deg_s": 30.0, "omega_z_deg_s": 0.5, "v_xy_m_s": 0.1, "v_z_m_s": 0.01,
+                "u_rad_s": 50.0, "instability_m": 15.0},
+    "tight": {"eta_xy_deg": 30.0, "psi_deg": 0.05, "r_xy_m": 0.01, "r_z_m": 0.01,
+              "omega_xy_deg_s": 30.0, "omega_z_deg_s": 0.5, "v_xy_m_s": 0.1, "v_z_m_s": 0.01,
+              "u_rad_s": 50.0, "instability_m": 15.0},
+}
+SEED003_COST_SETS = tuple(SEED003_BRYSON)
+
+
+@dataclass(frozen=True)
+class Seed003Lqr:
+    """Seed 003's LQR (eqs. 44–53, 49) for one airframe, cost set and failure set.
+
+    ``u = u_op − K (x − x_op)`` with ``x`` the 12-state of
+    :data:`hexcore.linearize.FULL_STATE_ORDER` (NED position, velocity, roll/pitch/yaw, body
+    rates) and ``u`` the squared speeds (rpm²) of ``remaining`` (ascending motor numbers).
+    """
+
+    cost_set: str
+    failed: tuple[int, ...]
+    remaining: tuple[int, ...]
+    u_op_rpm2: np.ndarray  # (len(remaining),): level hover, zero moment, thrust = weight
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    K: np.ndarray  # len(remaining) × 12, rpm² per state unit
+    closed_loop_eigenvalues: np.ndarray
+    u_max_rpm2: float  # Bryson's acceptable input deviation, in rpm² (see seed003_lqr)
+
+
+def seed003_hover_u_rpm2(af: Airframe, failed=()) -> tuple[np.ndarray, tuple[int, ...]]:
+    """Least-norm level-hover operating point of the remaining motors: the ``u`` nearest to
+    equal speeds with zero roll, pitch and yaw moment and thrust = weight (rpm²)."""
+    from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
+
+    failed = af.check_motor_numbers(failed, "failed motor")
+    remaining = tuple(m for m in range(1, af.n_rotors + 1) if m not in failed)
+    H = hover_effectiveness(af)[:, [m - 1 for m in remaining]]
+    target = np.array([0.0, 0.0, 0.0, af.weight_N])
+    u0 = np.full(len(remaining), hover_u_rpm2(af))
+    u = u0 + H.T @ np.linalg.solve(H @ H.T, target - H @ u0)
+    if np.any(u < 0) or np.any(u > af.motor.omega_max_rpm ** 2):
+        raise ConfigError(f"no level hover within [0, omega_max] with motors {list(failed)} "
+                          f"failed (least-norm point {np.round(np.sqrt(np.abs(u))).tolist()} rpm)")
+    return u, remaining
+
+
+def seed003_lqr(af: Airframe, cost_set: str = "nominal", failed=()) -> Seed003Lqr:
+    """Seed 003's controller for ``af``: LQR on the reduced 12-state model linearised at
+    level hover (no motor dynamics, no gyroscopic or aerodynamic terms: Section II-C), with
+    u = n² inputs and Bryson's weights from Table 6 (``cost_set`` loose, nominal or tight).
+
+    The acceptable input deviation ū = 50 rad/s is on the speed n; on u = n² it is the
+    first-order image ``2 n_op ū`` at the hover speed ``n_op`` (converted to rpm²).
+    """
+    from hexcore.linearize import linearize_full
+
+    if cost_set not in SEED003_BRYSON:
+        raise ConfigError(f"cost set {cost_set!r} unknown (known: {', '.join(SEED003_BRYSON)})")
+    c = SEED003_BRYSON[cost_set]
+    u_op, remaining = seed003_hover_u_rpm2(af, failed)
+    failed = tuple(m for m in range(1, af.n_rotors + 1) if m not in remaining)
+    A, B, _order = linearize_full(af, failed, u_op, aero=False, gyroscopic=False)
+    d = np.radians
+    x_max = [c["r_xy_m"], c["r_xy_m"], c["r_z_m"], c["v_xy_m_s"], c["v_xy_m_s"], c["v_z_m_s"],
+             d(c["eta_xy_deg"]), d(c["eta_xy_deg"]), d(c["psi_deg"]),
+             d(c["omega_xy_deg_s"]), d(c["omega_xy_deg_s"]), d(c["omega_z_deg_s"])]
+    n_op_rpm = float(np.sqrt(np.mean(u_op)))
+    u_max = 2.0 * n_op_rpm * c["u_rad_s"] * 30.0 / np.pi
+    Q, R = bryson(x_max, [u_max], n_inputs=len(remaining))
+    res = lqr(A, B, Q, R)
+    return Seed003Lqr(cost_set=cost_set, failed=failed, remaining=remaining, u_op_rpm2=u_op,
+                      A=A, B=B, Q=Q, R=R, K=res.K,
+                      closed_loop_eigenvalues=res.closed_loop_eigenvalues, u_max_rpm2=u_max)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 __all__ = ["CircleScenario", "HoverScenario", "CIRCLE_SEED004", "CIRCLE_SEED004_FACING_CENTRE",
            "HOVER_SEED000", "SIM_HOVER", "SIM_FAILURE", "SIM_CIRCLE", "circle_center_N_m",
-           "orbit_yaw_behaviour"]
+           "orbit_yaw_behaviour", "WindCampaignScenario", "SEED003_FIG10"]
 
 
 def circle_center_N_m(radius_m: float, altitude_m: float,
@@ -104,3 +104,38 @@ def orbit_yaw_behaviour(circle: CircleScenario) -> int:
     centre, 3 front along the tangent, 1 hold the initial heading (a fixed yaw, which the
     flight turns to before it starts the orbit)."""
     return {"center": 0, "centre": 0, "tangent": 3}.get(str(circle.yaw).strip().lower(), 1)
+
+
+@dataclass(frozen=True)
+class WindCampaignScenario:
+    """Seed 003's wind-rejection campaign (Section II-E, IV-A; Fig. 10) as data.
+
+    Hover at the linearisation point for ``duration_s`` in a wind of mean speed from
+    ``wind_speeds_m_s`` (random horizontal direction per episode, the gust along it, from
+    the episode start: eq. 38 is written for ``0 < t < t_g``), first-order Gauss-Markov
+    turbulence (``turbulence_K``, ``turbulence_tau_s``) and a wandering drag application point
+    (``application_point_K``, ``application_point_tau_s``), both integrated by the paper with
+    explicit Euler at ``gauss_markov_dt_s``; the rotor-failure case fails ``fail_motor`` at
+    ``fail_at_s``.
+    """
+
+    name: str
+    duration_s: float
+    wind_speeds_m_s: tuple[float, ...]
+    turbulence_K: float
+    turbulence_tau_s: float
+    application_point_K: float
+    application_point_tau_s: float
+    gauss_markov_dt_s: float
+    gust_start_s: float
+    episodes_paper: int
+    fail_motor: int
+    fail_at_s: float
+
+
+SEED003_FIG10 = WindCampaignScenario(
+    name="seed003-fig10", duration_s=15.0,
+    wind_speeds_m_s=(0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0),
+    turbulence_K=100.0, turbulence_tau_s=10.0, application_point_K=20.0,
+    application_point_tau_s=20.0, gauss_markov_dt_s=0.01, gust_start_s=0.0,
+    episodes_paper=500, fail_motor=1, fail_at_s=2.0)

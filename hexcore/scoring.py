@@ -26,6 +26,7 @@ __all__ = [
     "tilt_deg", "tilt_from_euler_deg", "yaw_error_deg", "yaw_rate_deg_s",
     "altitude_loss_m", "impact_speed_m_s", "first_at_or_after", "detection_latency",
     "min_headroom_rpm",
+    "seed003_first_unstable", "seed003_episode", "seed003_aggregate",
 ]
 
 
@@ -178,3 +179,63 @@ def min_headroom_rpm(omega_rpm, omega_min_rpm: float, omega_max_rpm: float,
     top = omega_max_rpm - np.where(run, w, -np.inf).max(axis=1)
     bottom = np.where(run, w, np.inf).min(axis=1) - omega_min_rpm
     return float(np.min(np.minimum(top, bottom)))
+
+
+# --------------------------------------------------------------------------- seed 003
+def seed003_first_unstable(pos_err_N_m, tilt_rad, threshold_m: float,
+                           tilt_limit_rad: float = math.pi / 2) -> int | None:
+    """Index of the first sample at which seed 003's episode is unstable (Section IV-A): the
+    centre of mass ``threshold_m`` or more from its reference (15 m; 20 m for the Loose set),
+    or roll or pitch beyond π/2 — the tilt ``arccos(cos φ cos θ)`` (eq. 72) beyond π/2, which
+    is the same condition for ZYX angles. ``None`` when the window stays stable."""
+    e = np.asarray(pos_err_N_m, dtype=float).reshape(-1, 3)
+    t = np.asarray(tilt_rad, dtype=float).ravel()
+    bad = (np.linalg.norm(e, axis=1) >= threshold_m) | (t > tilt_limit_rad) | ~np.isfinite(t)
+    i = np.flatnonzero(bad)
+    return int(i[0]) if i.size else None
+
+
+def seed003_episode(t_s, pos_err_N_m, tilt_rad, yaw_err_rad, shaft_energy_J,
+                    threshold_m: float) -> dict:
+    """One episode's metrics, seed 003 eqs. 63-72, from samples over the episode.
+
+    ``pos_err_N_m``: (N, 3) position minus the reference (NED, m); ``tilt_rad`` eq. 72's
+    ``η_xy``; ``yaw_err_rad`` ``ψ − ψ_0`` wrapped; ``shaft_energy_J`` the cumulative
+    ``∫ Σ n τ dt`` (J). Returns ``stable`` (bool), ``power_W`` (eq. 64: energy over the
+    window's duration), ``r_xy_m`` (eq. 66, max horizontal distance), ``r_z_m`` (eq. 67),
+    ``eta_xy_deg`` (eq. 70), ``eta_z_deg`` (eq. 71) over the window, cut at the first unstable
+    sample when there is one."""
+    t = np.asarray(t_s, dtype=float).ravel()
+    e = np.asarray(pos_err_N_m, dtype=float).reshape(-1, 3)
+    tilt = np.asarray(tilt_rad, dtype=float).ravel()
+    yaw = np.asarray(yaw_err_rad, dtype=float).ravel()
+    en = np.asarray(shaft_energy_J, dtype=float).ravel()
+    k = seed003_first_unstable(e, tilt, threshold_m)
+    end = t.size if k is None else k + 1
+    nan = math.nan
+    if end < 1:
+        return {"stable": False, "power_W": nan, "r_xy_m": nan, "r_z_m": nan,
+                "eta_xy_deg": nan, "eta_z_deg": nan}
+    dur = t[end - 1] - t[0]
+    return {
+        "stable": k is None,
+        "power_W": float((en[end - 1] - en[0]) / dur) if dur > 0 else nan,
+        "r_xy_m": float(np.max(np.hypot(e[:end, 0], e[:end, 1]))),
+        "r_z_m": float(np.max(np.abs(e[:end, 2]))),
+        "eta_xy_deg": float(np.degrees(np.max(tilt[:end]))),
+        "eta_z_deg": float(np.degrees(np.max(np.abs(yaw[:end])))),
+    }
+
+
+def seed003_aggregate(episodes) -> dict:
+    """Seed 003 eqs. 63, 65, 69, 73 over a list of :func:`seed003_episode` dicts: the
+    stability percentage ``100 N_s / N_e`` and each metric's mean over the stable episodes
+    (NaN when none is stable), with ``n_episodes`` and ``n_stable``."""
+    eps = list(episodes)
+    stable = [e for e in eps if e["stable"]]
+    out = {"n_episodes": len(eps), "n_stable": len(stable),
+           "stability_pct": 100.0 * len(stable) / len(eps) if eps else math.nan}
+    for key in ("power_W", "r_xy_m", "r_z_m", "eta_xy_deg", "eta_z_deg"):
+        vals = [e[key] for e in stable]
+        out[key] = float(np.mean(vals)) if vals else math.nan
+    return out

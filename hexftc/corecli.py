@@ -117,13 +117,32 @@ def configure(name: str, parser) -> None:
         parser.add_argument("--bryson-du-rpm2", metavar="RPM2", default=None,
                             help="LQR: acceptable motor command change in rpm^2 (default: the "
                                  "smallest room any running motor has to a speed limit)")
+        parser.add_argument("--bryson", metavar="SET", choices=("loose", "nominal", "tight"),
+                            default=None,
+                            help="with --lqr: seed 003's controller, the 12-state reduced model "
+                                 "at level hover with Table 6's cost set loose|nominal|tight "
+                                 "(--failed optional; hexftc.seed003)")
         parser.add_argument("--json", action="store_true", help="print JSON")
     elif name == "reproduce":
         parser.add_argument("paper", metavar="PAPER", nargs="?",
-                            help="which seed paper to reproduce: seed000")
-        parser.add_argument("--out", metavar="DIR", default="runs/seed000",
+                            help="which seed paper to reproduce: seed000 or seed003")
+        parser.add_argument("--out", metavar="DIR", default=None,
                             help="output directory for PNGs and summary.json "
-                                 "(default runs/seed000)")
+                                 "(default runs/PAPER)")
+        s3 = parser.add_argument_group("seed003 (vehicle A, uam-seed003-a, unless --airframe "
+                                       "names another)")
+        s3.add_argument("--episodes", metavar="N", default=None,
+                        help="episodes per cost set and mean wind speed (default 8; the paper "
+                             "flew 500)")
+        s3.add_argument("--failure-episodes", metavar="N", default=None,
+                        help="rotor-failure episodes per controller (default min(N, 4))")
+        s3.add_argument("--wind", metavar="V[,V]", default=None,
+                        help="mean wind speeds, m/s (default 0,5,...,30)")
+        s3.add_argument("--jobs", metavar="N", default=None,
+                        help="local worker processes (default 2; 1 = this process)")
+        s3.add_argument("--dask", metavar="local|ADDRESS", default=None,
+                        help="run the episodes on Dask: a LocalCluster of --jobs workers, or "
+                             "an existing scheduler (as hexftc campaign --dask)")
     else:  # pragma: no cover - hexftc.cli only routes the three names above
         raise ValueError(f"hexftc.corecli does not provide {name!r}")
 
@@ -366,6 +385,8 @@ def gains_report(af, failed, poles=None, lqr: bool = False, method: str = "seed0
 
 def _run_gains(args) -> int:
     af = _load(args)
+    if getattr(args, "bryson", None) is not None:
+        return _run_gains_seed003(af, args)
     failed = _parse_motor_list(args.failed)
     poles = _parse_poles(args.poles) if args.poles is not None else None
     rep = gains_report(
@@ -402,12 +423,43 @@ def _run_gains(args) -> int:
     return 0
 
 
+def _run_gains_seed003(af, args) -> int:
+    """``--lqr --bryson SET``: seed 003's LQR (:func:`hexftc.seed003.gains_report`)."""
+    from hexftc.seed003 import gains_report as seed003_gains
+
+    if not args.lqr:
+        raise ConfigError("--bryson: seed 003's cost sets are for --lqr")
+    failed = _parse_motor_list(args.failed) if args.failed else []
+    rep = seed003_gains(af, args.bryson, failed)
+    if args.json:
+        print(dumps(rep, indent=2))
+        return 0
+    print(f"hexftc gains: {rep['airframe']}, seed 003 LQR, cost set {rep['cost_set']}, failed "
+          f"{rep['failed'] or 'none'}; delta_u = -K delta_x, K in {rep['K_units']}")
+    names = rep["state_order"]
+    print("  " + f"{'motor':<7}" + "".join(f"{s:>12}" for s in names))
+    for mm, row in zip(rep["motor_order"], rep["K"], strict=True):
+        print("  " + f"{mm:<7}" + "".join(f"{v:>12.4g}" for v in row))
+    print("  closed-loop eigenvalues: " + ", ".join(
+        f"{r:.4g}" if abs(i) < 1e-9 else f"{r:.4g}{i:+.4g}j"
+        for r, i in zip(rep["closed_loop_eigenvalues"], rep["closed_loop_eigenvalues_imag"],
+                        strict=True)) + (" (stable)" if rep["stable"] else " (NOT stable)"))
+    return 0
+
+
 # --------------------------------------------------------------------------- reproduce
 def _run_reproduce(args) -> int:
     if args.paper is None:
-        raise ConfigError("which paper? hexftc reproduce seed000")
+        raise ConfigError("which paper? hexftc reproduce seed000|seed003")
+    if args.paper == "seed003":
+        from hexftc.seed003 import run_reproduce
+
+        return run_reproduce(args)
     if args.paper != "seed000":
-        raise ConfigError(f"unknown paper {args.paper!r}: this build reproduces seed000")
+        raise ConfigError(f"unknown paper {args.paper!r}: this build reproduces seed000 and "
+                          f"seed003")
+    if args.out is None:
+        args.out = "runs/seed000"
     af = _load(args)
     if af.n_rotors != 6:
         raise ConfigError(f"seed 000's examples are for a hexarotor; {af.name!r} has "

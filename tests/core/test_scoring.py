@@ -102,3 +102,34 @@ def test_headroom_counts_only_running_motors():
     assert got == min(brute) == 1000.0
     assert math.isnan(scoring.min_headroom_rpm(w[1:2], 1000.0, 10000.0))
     assert math.isnan(scoring.min_headroom_rpm(np.zeros((0, 4)), 1000.0, 10000.0))
+
+
+# --------------------------------------------------------------------------- seed 003
+def test_seed003_episode_hand_derived():
+    from hexcore.scoring import seed003_aggregate, seed003_episode, seed003_first_unstable
+
+    t = np.array([0.0, 1.0, 2.0])
+    err = np.array([[0, 0, 0], [3.0, 4.0, -0.5], [0, 1.0, 0.2]])
+    tilt = np.radians([0.0, 10.0, 5.0])
+    yaw = np.radians([0.0, -20.0, 10.0])
+    E = np.array([0.0, 100.0, 300.0])
+    m = seed003_episode(t, err, tilt, yaw, E, 15.0)
+    assert m["stable"] is True
+    assert m["power_W"] == pytest.approx(150.0)  # 300 J over 2 s
+    assert m["r_xy_m"] == pytest.approx(5.0)  # the 3-4-5 sample
+    assert m["r_z_m"] == pytest.approx(0.5)
+    assert m["eta_xy_deg"] == pytest.approx(10.0)
+    assert m["eta_z_deg"] == pytest.approx(20.0)
+    # 15 m reached at sample 1 (9, 12, 0): unstable there, maxima up to it only
+    err2 = np.array([[0, 0, 0], [9.0, 12.0, 0.0], [0.0, 30.0, 0.0]])
+    assert seed003_first_unstable(err2, tilt, 15.0) == 1
+    assert seed003_first_unstable(err2, tilt, 20.0) == 2
+    m2 = seed003_episode(t, err2, tilt, yaw, E, 15.0)
+    assert m2["stable"] is False and m2["r_xy_m"] == pytest.approx(15.0)
+    # roll or pitch beyond pi/2: tilt > 90 deg
+    assert seed003_first_unstable(np.zeros((2, 3)), np.radians([89.0, 91.0]), 15.0) == 1
+    agg = seed003_aggregate([m, m2, {**m, "r_xy_m": 3.0}])
+    assert agg["n_episodes"] == 3 and agg["n_stable"] == 2
+    assert agg["stability_pct"] == pytest.approx(200 / 3)
+    assert agg["r_xy_m"] == pytest.approx(4.0)  # mean over the stable ones only
+    assert math.isnan(seed003_aggregate([m2])["r_xy_m"])

@@ -1,0 +1,83 @@
+"""Seed 003's LQR for vehicle A (hexcore.gains.seed003_lqr) and its companion controller."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from companion.control.controller import ControlInput, Strategy
+from companion.control.seed003_lqr import Seed003LqrController
+from hexcore.airframe import load_airframe
+from hexcore.effectiveness import hover_effectiveness
+from hexcore.errors import ConfigError
+from hexcore.gains import SEED003_BRYSON, seed003_hover_u_rpm2, seed003_lqr
+from tests.core._helpers import run_cli
+
+
+@pytest.fixture(scope="module")
+def af():
+    return load_airframe("uam-seed003-a")
+
+
+@pytest.mark.parametrize("cost_set", ["loose", "nominal", "tight"])
+def test_lqr_closed_loop_stable(af, cost_set):
+    d = seed003_lqr(af, cost_set)
+    assert d.K.shape == (16, 12)
+    assert np.all(d.closed_loop_eigenvalues.real < -0.1)
+    # Bryson's rule: q = 1/x^2 in the model's units (Table 6 in m, m/s, deg, deg/s)
+    c = SEED003_BRYSON[cost_set]
+    assert d.Q[0, 0] == pytest.approx(1 / c["r_xy_m"] ** 2)
+    assert d.Q[8, 8] == pytest.approx(1 / math.radians(c["psi_deg"]) ** 2)
+    # u_bar = 50 rad/s on n is 2 n_op u_bar on n^2, in rpm^2
+    n_op_rad_s = math.sqrt(d.u_op_rpm2[0]) * math.pi / 30
+    assert 1 / math.sqrt(d.R[0, 0]) == pytest.approx(2 * n_op_rad_s * 50 * (30 / math.pi) ** 2)
+
+
+def test_tighter_sets_weigh_position_more(af):
+    k = {c: np.abs(seed003_lqr(af, c).K[:, 0]).max() for c in ("loose", "nominal", "tight")}
+    assert k["loose"] < k["nominal"] < k["tight"]
+
+
+def test_failure_operating_point_is_a_hover(af):
+    u, remaining = seed003_hover_u_rpm2(af, (1,))
+    assert remaining == tuple(range(2, 17))
+    H = hover_effectiveness(af)[:, 1:]
+    assert np.allclose(H @ u, [0, 0, 0, af.weight_N], atol=1e-6 * af.weight_N)
+    d = seed003_lqr(af, "nominal", (1,))
+    assert d.K.shape == (15, 12) and np.all(d.closed_loop_eigenvalues.real < 0)
+    with pytest.raises(ConfigError, match="cost set"):
+        seed003_lqr(af, "medium")
+
+
+def _input(pos):
+    z = np.zeros(3)
+    return ControlInput(pos_N_m=np.asarray(pos, float), vel_N_m_s=z, R_NB=np.eye(3), omega_B_rad_s=z,
+                        pos_ref_N_m=z, vel_ref_N_m_s=z, yaw_ref_rad=0.0)
+
+
+def test_controller_hovers_at_reference_and_pushes_back(af):
+    c = Seed003LqrController(af, None, 0.001, "nominal", reconfigure=False)
+    out = c.step(_input([0, 0, 0]))
+    w = np.sqrt(out.u_rpm2)
+    assert np.allclose(w * math.pi / 30, 230.5235, atol=1e-3)
+    # 0.1 m too low (NED +z): more thrust on every rotor
+    out = c.step(_input([0, 0, 0.1]))
+    assert np.all(np.sqrt(out.u_rpm2) > w)
+    # a companion plug-in: the failed rotor is stopped and the gain has 15 rows
+    s = Strategy(name="seed003-lqr", failure_class="full", failed=(3,))
+    make = Seed003LqrController.factory("nominal")
+    r = make(af, s, 0.004)
+    out = r.step(_input([0, 0, 0]))
+    assert out.command[2] == -1.0 and r.K.shape == (15, 12)
+
+
+def test_gains_cli_prints_K_and_eigenvalues():
+    p = run_cli("gains", "--airframe", "uam-seed003-a", "--lqr", "--bryson", "nominal", "--json")
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert np.asarray(d["K"]).shape == (16, 12) and d["stable"] is True
+    assert max(d["closed_loop_eigenvalues"]) < 0
+    assert d["operating_point"]["rad_s"][0] == pytest.approx(230.5235, abs=1e-3)
