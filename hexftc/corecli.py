@@ -132,10 +132,12 @@ def configure(name: str, parser) -> None:
         s3 = parser.add_argument_group("seed003 (vehicle A, uam-seed003-a, unless --airframe "
                                        "names another)")
         s3.add_argument("--episodes", metavar="N", default=None,
-                        help="episodes per cost set and mean wind speed (default 8; the paper "
+                        help="episodes per cost set and mean wind speed (default 50; the paper "
                              "flew 500)")
         s3.add_argument("--failure-episodes", metavar="N", default=None,
-                        help="rotor-failure episodes per controller (default min(N, 4))")
+                        help="rotor-failure episodes per controller (default min(N, 10))")
+        s3.add_argument("--duration", metavar="S", default=None,
+                        help="episode length (default seed 003's 15 s; shorter only for tests)")
         s3.add_argument("--wind", metavar="V[,V]", default=None,
                         help="mean wind speeds, m/s (default 0,5,...,30)")
         s3.add_argument("--jobs", metavar="N", default=None,

@@ -33,9 +33,10 @@ __all__ = ["Seed003Episode", "seed003_wind", "fly_episode", "campaign_specs", "f
            "DEFAULT_AIRFRAME"]
 
 DEFAULT_AIRFRAME = "uam-seed003-a"
-#: Episodes per (cost set, wind speed) point by default: 3 x 7 x 8 = 168 episodes of 15 s,
-#: about 6 CPU-minutes (docs/seed003.md), well inside 20 minutes on 2 shared cores.
-DEFAULT_EPISODES = 8
+#: Episodes per (cost set, wind speed) point by default (a tenth of the paper's 500):
+#: 3 x 7 x 50 = 1050 episodes of 15 s, about 8 CPU-minutes at ~0.5 s each (unstable ones stop
+#: early), so about 4 minutes on 2 free cores and inside 20 on 2 shared ones (docs/seed003.md).
+DEFAULT_EPISODES = 50
 #: The paper's quoted figures for vehicle A (Section IV-A, Fig. 10), for the table.
 PAPER_VEHICLE_A = {
     "nominal_stability_pct_above_10_m_s": 92.36,
@@ -394,18 +395,25 @@ def plot(summary, out_dir: Path) -> Path:
     return p
 
 
+def _number(text, flag: str, kind=int, lo=1, hi=100000):
+    try:
+        v = kind(text)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{flag}: must be a number (got {text!r})") from None
+    if not lo <= v <= hi:
+        raise ConfigError(f"{flag}: must be in [{lo:g}, {hi:g}] (got {text})")
+    return v
+
+
 def run_reproduce(args) -> int:
     from hexcore.errors import make_output_dir
     from hexcore.jsonout import dumps
 
-    episodes = int(args.episodes) if args.episodes is not None else DEFAULT_EPISODES
-    if not 1 <= episodes <= 100000:
-        raise ConfigError(f"--episodes: must be in [1, 100000] (got {episodes})")
-    fail_eps = int(args.failure_episodes) if args.failure_episodes is not None else max(
-        1, min(episodes, 4))
-    jobs = int(args.jobs) if args.jobs is not None else 2
-    if jobs < 1:
-        raise ConfigError(f"--jobs: must be >= 1 (got {jobs})")
+    episodes = (_number(args.episodes, "--episodes") if args.episodes is not None
+                else DEFAULT_EPISODES)
+    fail_eps = (_number(args.failure_episodes, "--failure-episodes")
+                if args.failure_episodes is not None else max(1, min(episodes, 10)))
+    jobs = _number(args.jobs, "--jobs", hi=256) if args.jobs is not None else 2
     out = Path(args.out if args.out is not None else "runs/seed003")
     make_output_dir(str(out), "--out")
     af_ref = DEFAULT_AIRFRAME if args.airframe in (None, "hex-seed000") else args.airframe
@@ -416,14 +424,21 @@ def run_reproduce(args) -> int:
             winds = tuple(float(w) for w in str(args.wind).split(","))
         except ValueError:
             raise ConfigError(f"--wind: comma-separated speeds in m/s (got {args.wind!r})") from None
-    specs = campaign_specs(episodes, winds=winds, airframe=af_ref)
-    fspecs = failure_specs(fail_eps, motors=(SEED003_FIG10.fail_motor,), airframe=af_ref)
+    scenario = SEED003_FIG10
+    if args.duration is not None:
+        from dataclasses import replace
+
+        d = _number(args.duration, "--duration", float, 2.5, 600.0)
+        scenario = replace(scenario, duration_s=d)
+    specs = campaign_specs(episodes, winds=winds, airframe=af_ref, scenario=scenario)
+    fspecs = failure_specs(fail_eps, motors=(scenario.fail_motor,), airframe=af_ref,
+                           scenario=scenario)
     where = (f"Dask {args.dask}" if args.dask else
              ("this process" if jobs == 1 else f"a local pool of {jobs} workers"))
     print(f"hexftc reproduce seed003: vehicle A ({af.name}, {af.n_rotors} rotors, "
           f"{af.mass_kg:g} kg): {len(specs)} wind episodes ({episodes} per point: 3 cost sets x "
           f"{len(winds)} mean winds {', '.join(f'{w:g}' for w in winds)} m/s, "
-          f"{SEED003_FIG10.duration_s:g} s each; the paper flew 500) + {len(fspecs)} rotor-"
+          f"{scenario.duration_s:g} s each; the paper flew 500) + {len(fspecs)} rotor-"
           f"failure episodes, on {where}", flush=True)
     t0 = time.perf_counter()
     last = [0.0]

@@ -81,3 +81,23 @@ def test_gains_cli_prints_K_and_eigenvalues():
     assert np.asarray(d["K"]).shape == (16, 12) and d["stable"] is True
     assert max(d["closed_loop_eigenvalues"]) < 0
     assert d["operating_point"]["rad_s"][0] == pytest.approx(230.5235, abs=1e-3)
+
+
+def test_reproduce_seed003_tiny(tmp_path):
+    """The command end to end with one episode per point, one wind, 3 s episodes."""
+    out = tmp_path / "s3"
+    p = run_cli("reproduce", "seed003", "--episodes", "1", "--failure-episodes", "1", "--wind",
+                "10", "--duration", "3", "--jobs", "1", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "3 wind episodes (1 per point" in p.stdout and "ran 5 episodes" in p.stdout
+    d = json.loads((out / "summary.json").read_text())
+    assert d["episodes_total"] == 5 and len(d["summary"]) == 5
+    nominal = [s for s in d["summary"] if s["cost_set"] == "nominal" and s["fail_motor"] == 0]
+    assert nominal[0]["stability_pct"] == 100.0 and 0 < nominal[0]["r_xy_m"] < 1.0
+    assert (out / "fig10_vehicle_a.png").stat().st_size > 10000
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 5
+
+
+def test_reproduce_seed003_bad_option():
+    p = run_cli("reproduce", "seed003", "--episodes", "0")
+    assert p.returncode == 2 and "--episodes: must be in [1, 100000]" in p.stderr
