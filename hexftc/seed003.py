@@ -48,6 +48,11 @@ PAPER_VEHICLE_A = {
 }
 
 
+#: Mean winds of the rotor-failure comparison: still air (the paper's Fig. 12 shows no wind)
+#: and a moderate 10 m/s.
+FAILURE_WINDS_M_S = (0.0, 10.0)
+
+
 @dataclass(frozen=True)
 class Seed003Episode:
     cost_set: str
@@ -349,6 +354,11 @@ def paper_comparison(summary) -> dict:
         "nominal_r_xy_m_at_30_m_s": {"paper": 4.0, "here": a30["r_xy_m"] if a30 else math.nan},
         "nominal_r_z_m_at_30_m_s": {"paper": 1.2, "here": a30["r_z_m"] if a30 else math.nan},
         "by_cost_set": by_set,
+        "rotor_failure": [
+            {k: s[k] for k in ("wind_mean_m_s", "fail_motor", "controller", "n_episodes",
+                               "stability_pct", "r_xy_m", "r_z_m", "eta_xy_deg", "eta_z_deg",
+                               "power_W")}
+            for s in summary if s["fail_motor"] != 0],
     }
 
 
@@ -431,15 +441,17 @@ def run_reproduce(args) -> int:
         d = _number(args.duration, "--duration", float, 2.5, 600.0)
         scenario = replace(scenario, duration_s=d)
     specs = campaign_specs(episodes, winds=winds, airframe=af_ref, scenario=scenario)
-    fspecs = failure_specs(fail_eps, motors=(scenario.fail_motor,), airframe=af_ref,
-                           scenario=scenario)
+    fspecs = [f for w in FAILURE_WINDS_M_S
+              for f in failure_specs(fail_eps, motors=(scenario.fail_motor,), wind_m_s=w,
+                                     airframe=af_ref, scenario=scenario)]
     where = (f"Dask {args.dask}" if args.dask else
              ("this process" if jobs == 1 else f"a local pool of {jobs} workers"))
     print(f"hexftc reproduce seed003: vehicle A ({af.name}, {af.n_rotors} rotors, "
           f"{af.mass_kg:g} kg): {len(specs)} wind episodes ({episodes} per point: 3 cost sets x "
           f"{len(winds)} mean winds {', '.join(f'{w:g}' for w in winds)} m/s, "
           f"{scenario.duration_s:g} s each; the paper flew 500) + {len(fspecs)} rotor-"
-          f"failure episodes, on {where}", flush=True)
+          f"failure episodes (motor {scenario.fail_motor} off at {scenario.fail_at_s:g} s, "
+          f"{fail_eps} per controller and wind), on {where}", flush=True)
     t0 = time.perf_counter()
     last = [0.0]
 

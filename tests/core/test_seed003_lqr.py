@@ -89,15 +89,31 @@ def test_reproduce_seed003_tiny(tmp_path):
     p = run_cli("reproduce", "seed003", "--episodes", "1", "--failure-episodes", "1", "--wind",
                 "10", "--duration", "3", "--jobs", "1", "--out", str(out))
     assert p.returncode == 0, p.stderr
-    assert "3 wind episodes (1 per point" in p.stdout and "ran 5 episodes" in p.stdout
+    assert "3 wind episodes (1 per point" in p.stdout and "ran 7 episodes" in p.stdout
     d = json.loads((out / "summary.json").read_text())
-    assert d["episodes_total"] == 5 and len(d["summary"]) == 5
+    assert d["episodes_total"] == 7 and len(d["summary"]) == 7
     nominal = [s for s in d["summary"] if s["cost_set"] == "nominal" and s["fail_motor"] == 0]
     assert nominal[0]["stability_pct"] == 100.0 and 0 < nominal[0]["r_xy_m"] < 1.0
     assert (out / "fig10_vehicle_a.png").stat().st_size > 10000
-    assert len((out / "episodes.jsonl").read_text().splitlines()) == 5
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 7
+    assert {r["controller"] for r in d["paper_comparison"]["rotor_failure"]} == {"unchanged", "reconfigured"}
 
 
 def test_reproduce_seed003_bad_option():
     p = run_cli("reproduce", "seed003", "--episodes", "0")
     assert p.returncode == 2 and "--episodes: must be in [1, 100000]" in p.stderr
+
+
+@pytest.mark.slow
+def test_seed003_rows_same_on_dask_and_in_process():
+    """--dask local runs the same pure episode function: the same rows (wall time aside)."""
+    pytest.importorskip("distributed")
+    from hexftc.seed003 import Seed003Episode, run_specs
+
+    specs = [Seed003Episode(cost_set="tight", wind_mean_m_s=20.0, index=i, duration_s=3.0)
+             for i in range(2)]
+    a = run_specs(specs, jobs=1)
+    b = run_specs(specs, jobs=1, dask="local")
+    for x, y in zip(a, b, strict=True):
+        x.pop("wall_s"), y.pop("wall_s")
+        assert x == y
