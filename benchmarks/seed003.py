@@ -10,7 +10,13 @@ take on 2 free cores; the last line is the figure.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
+
+# benchmarks/companion.py would shadow the companion package
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 
 def main() -> None:
