@@ -117,3 +117,17 @@ def test_seed003_rows_same_on_dask_and_in_process():
     for x, y in zip(a, b, strict=True):
         x.pop("wall_s"), y.pop("wall_s")
         assert x == y
+
+
+@pytest.mark.slow
+def test_rotor_failure_unchanged_vs_reconfigured():
+    """Rotor 1 off at 2 s in still air (turbulence on): both survive; the reconfigured LQR
+    leaves a smaller stationary position error than the paper's unchanged gain."""
+    from hexftc.seed003 import failure_specs, run_specs
+
+    rows = run_specs([s.__class__(**{**s.__dict__, "duration_s": 6.0})
+                      for s in failure_specs(1, motors=(1,))])
+    by = {r["controller"]: r for r in rows}
+    assert by["unchanged"]["stable"] and by["reconfigured"]["stable"]
+    assert by["reconfigured"]["r_xy_m"] < 0.5 * by["unchanged"]["r_xy_m"]
+    assert by["unchanged"]["wind_from_deg"] == by["reconfigured"]["wind_from_deg"]  # same draws
