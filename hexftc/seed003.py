@@ -216,59 +216,23 @@ def failure_specs(episodes: int, motors=(1,), wind_m_s: float = 0.0, base_seed: 
 
 
 def run_specs(specs, jobs: int = 1, dask: str | None = None, progress=None) -> list[dict]:
-    """Fly every spec in this process (``jobs`` 1), a spawn pool, or on Dask; rows in spec
-    order."""
+    """Fly every spec in this process (``jobs`` 1), a spawn pool, or on Dask — the campaign's
+    executors (:func:`hexftc.campaign.executors.make_executor`) with :func:`fly_episode` as
+    the task; rows in spec order."""
+    from hexftc.campaign.executors import make_executor
+
     specs = list(specs)
     rows: dict[str, dict] = {}
-    done = 0
-
-    def note(row):
-        nonlocal done
-        rows[row["id"]] = row
-        done += 1
-        if progress is not None:
-            progress(done, len(specs))
-
-    if dask is not None:
-        from hexftc.campaign.executors import _no_sigint
-
-        try:
-            from distributed import Client, LocalCluster, as_completed
-        except ImportError as e:  # pragma: no cover - a dependency of the package
-            raise ConfigError(f"--dask: dask.distributed is not installed ({e})") from None
-        cluster = None
-        if dask == "local":
-            import logging
-
-            import dask as dask_mod
-
-            with dask_mod.config.set({"distributed.worker.profile.enabled": False}), _no_sigint():
-                cluster = LocalCluster(n_workers=max(1, jobs), threads_per_worker=1,
-                                       processes=True, dashboard_address=None,
-                                       silence_logs=logging.ERROR, host="127.0.0.1")
-            client = Client(cluster)
-        else:
-            try:
-                client = Client(dask, timeout="10s")
-            except (OSError, TimeoutError) as e:
-                raise ConfigError(f"--dask {dask}: no Dask scheduler answered ({e})") from None
-        try:
-            futs = client.map(fly_episode, specs, key=[f"seed003-{s.id}" for s in specs])
-            for f in as_completed(futs):
-                note(f.result())
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    elif jobs <= 1:
-        for s in specs:
-            note(fly_episode(s))
-    else:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(jobs) as pool:
-            for row in pool.imap_unordered(fly_episode, specs, chunksize=1):
-                note(row)
+    ex = make_executor(jobs, dask, n_tasks=len(specs), task=fly_episode)
+    try:
+        for row in ex.run(specs):
+            rows[row["id"]] = row
+            if progress is not None:
+                progress(len(rows), len(specs))
+    except BaseException:
+        ex.terminate()
+        raise
+    ex.close()
     return [rows[s.id] for s in specs]
 
 

@@ -64,12 +64,13 @@ class InProcess:
     description = "this process (--jobs 1)"
     workers = 1
 
-    def __init__(self, airframes=()):
+    def __init__(self, airframes=(), task=run_episode):
         worker_init(airframes, ignore_sigint=False)
+        self._task = task
 
     def run(self, specs: Iterable) -> Iterator[dict]:
         for s in specs:
-            yield run_episode(s)
+            yield self._task(s)
 
     def close(self) -> None:
         pass
@@ -78,16 +79,17 @@ class InProcess:
 
 
 class LocalPool:
-    def __init__(self, jobs: int, airframes=()):
+    def __init__(self, jobs: int, airframes=(), task=run_episode):
         import multiprocessing as mp
 
+        self._task = task
         self.workers = jobs
         self.description = f"local process pool, {jobs} workers"
         ctx = mp.get_context("spawn")
         self._pool = ctx.Pool(jobs, initializer=worker_init, initargs=(tuple(airframes), True))
 
     def run(self, specs: Iterable) -> Iterator[dict]:
-        yield from self._pool.imap_unordered(run_episode, list(specs), chunksize=1)
+        yield from self._pool.imap_unordered(self._task, list(specs), chunksize=1)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -124,7 +126,9 @@ def _worker_identity(airframes) -> str:
 
 
 class DaskExecutor:
-    def __init__(self, address: str, jobs: int, airframes=(), connect_timeout_s: float = 10.0):
+    def __init__(self, address: str, jobs: int, airframes=(), connect_timeout_s: float = 10.0,
+                 task=run_episode):
+        self._task = task
         try:
             from distributed import Client, LocalCluster
         except ImportError as e:  # pragma: no cover - a dependency of the package
@@ -173,8 +177,9 @@ class DaskExecutor:
         if not specs:
             return
         # one task per episode, keyed by its id (the same episode submitted twice is one task)
-        self._futures = self._client.map(run_episode, specs,
-                                         key=[f"hexftc-episode-{s.id}" for s in specs])
+        prefix = "hexftc-episode" if self._task is run_episode else self._task.__qualname__
+        self._futures = self._client.map(self._task, specs,
+                                         key=[f"{prefix}-{s.id}" for s in specs])
         for fut in as_completed(self._futures):
             row = fut.result()
             fut.release()
@@ -195,13 +200,17 @@ class DaskExecutor:
     terminate = close
 
 
-def make_executor(jobs: int | None, dask: str | None, airframes=(), n_tasks: int | None = None):
-    """The executor for ``--jobs``/``--dask``; local workers are no more than ``n_tasks``."""
+def make_executor(jobs: int | None, dask: str | None, airframes=(), n_tasks: int | None = None,
+                  task=run_episode):
+    """The executor for ``--jobs``/``--dask``; local workers are no more than ``n_tasks``.
+    ``task`` is what each spec is handed to (a module-level function, so that it pickles):
+    the campaign's :func:`~hexftc.campaign.episode.run_episode` by default; seed 003's
+    reproduction passes its own (``hexftc.seed003.fly_episode``)."""
     jobs = default_jobs() if jobs is None else jobs
     if n_tasks is not None and dask in (None, "local"):
         jobs = max(1, min(jobs, n_tasks))
     if dask is not None:
-        return DaskExecutor(dask, jobs, airframes)
+        return DaskExecutor(dask, jobs, airframes, task=task)
     if jobs == 1:
-        return InProcess(airframes)
-    return LocalPool(jobs, airframes)
+        return InProcess(airframes, task=task)
+    return LocalPool(jobs, airframes, task=task)
