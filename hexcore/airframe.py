@@ -165,6 +165,10 @@ class Airframe:
     aero: Aero
     sensors: Sensors
     rotors: tuple[Rotor, ...] = field(default_factory=tuple)
+    #: Non-empty: the file reproduces a paper whose body is outside the physical bounds of
+    #: :func:`check_airframe` (which bound, and why it is kept), e.g. seed 004's 1.24 kg·m²
+    #: on a 0.1 m arm. Only ``"gyration"`` is recognised; every other bound still applies.
+    paper_exemption: str = ""
 
     @property
     def n_rotors(self) -> int:
@@ -314,7 +318,7 @@ _SECTION_FIELDS: dict[str, list[tuple[str, Any, Any]]] = {
 }
 
 _TOP_KEYS = {"schema", "name", "description", "gravity_m_s2", "body", "motor", "aero",
-             "sensors", "rotor"}
+             "sensors", "rotor", "paper_exemption"}
 _SENSOR_KEYS = ("imu", "mag", "baro", "gps", "rpm")
 
 
@@ -428,6 +432,10 @@ def _parse(data: dict, source: str, physics_rate_hz: float | None,
     if not isinstance(description, str):
         ctx.fail("description", "must be a string")
     g = _as_float(ctx, "gravity_m_s2", data["gravity_m_s2"])
+    exemption = data.get("paper_exemption", "")
+    if not isinstance(exemption, str) or (exemption and not exemption.startswith("gyration:")):
+        ctx.fail("paper_exemption", 'must be "gyration: <why>" (the only bound a paper may '
+                 "lift) or absent")
 
     body_t = _read_section(ctx, "body", data["body"])
     if "inertia_kg_m2" not in data["body"]:
@@ -463,7 +471,8 @@ def _parse(data: dict, source: str, physics_rate_hz: float | None,
     rotors = tuple(Rotor(number=i + 1, **_read_section(ctx, f"rotor[{i + 1}]", rt, "rotor"))
                    for i, rt in enumerate(rotors_t))
     af = Airframe(name=name, description=description, source=source, gravity_m_s2=g,
-                  body=body, motor=motor, aero=aero, sensors=sensors, rotors=rotors)
+                  body=body, motor=motor, aero=aero, sensors=sensors, rotors=rotors,
+                  paper_exemption=exemption)
     check_airframe(af, physics_rate_hz, control_rate_hz)
     return af
 
@@ -569,7 +578,8 @@ def check_airframe(af: Airframe, physics_rate_hz: float | None = PHYSICS_RATE_HZ
     # body: a plausible radius of gyration about every principal axis
     lo, hi = GYRATION_BAND
     k = np.sqrt(eig / m)
-    if not (k.min() >= lo * L and k.max() <= hi * L):
+    exempt = getattr(af, "paper_exemption", "").startswith("gyration:")
+    if not exempt and not (k.min() >= lo * L and k.max() <= hi * L):
         bad = k.min() if k.min() < lo * L else k.max()
         ctx.fail(f"body.inertia_kg_m2 / body.mass_kg / {arm_key}",
                  f"radius of gyration sqrt(I/m) = {bad:.3g} m is {bad / L:.3g} arm lengths "

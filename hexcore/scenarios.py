@@ -17,7 +17,8 @@ from dataclasses import dataclass, replace
 
 __all__ = ["CircleScenario", "HoverScenario", "CIRCLE_SEED004", "CIRCLE_SEED004_FACING_CENTRE",
            "HOVER_SEED000", "SIM_HOVER", "SIM_FAILURE", "SIM_CIRCLE", "circle_center_N_m",
-           "orbit_yaw_behaviour"]
+           "orbit_yaw_behaviour", "PathFollowScenario", "PATH_SEED004_ALPHA3",
+           "PATH_SEED004_ALPHA15"]
 
 
 def circle_center_N_m(radius_m: float, altitude_m: float,
@@ -104,3 +105,60 @@ def orbit_yaw_behaviour(circle: CircleScenario) -> int:
     centre, 3 front along the tangent, 1 hold the initial heading (a fixed yaw, which the
     flight turns to before it starts the orbit)."""
     return {"center": 0, "centre": 0, "tangent": 3}.get(str(circle.yaw).strip().lower(), 1)
+
+
+# --------------------------------------------------------------------------- seed 004's paper
+@dataclass(frozen=True)
+class PathFollowScenario:
+    """Seed 004 section V as it flies: a horizontal circle about ``center_N_m`` (NED about
+    home), tangential speed ``speed_m_s`` (α), yaw ``yaw_deg`` (β), and the vehicle's initial
+    state (position, velocity, ZYX Euler angles), flown for ``duration_s``.
+
+    The paper writes (x, y, z) = (0, 10, 20) m, (u, v, w) = (−1, 0, 0) m/s, ζ = mg, ζ̇ = 0;
+    its frame's orientation is not stated. Here the circle's centre is 20 m above home and
+    the vehicle starts 10 m east of it moving south at 1 m/s: clockwise seen from above, so
+    the initial velocity lies along the direction of travel (|h3(0)| = α − 1). The initial
+    angles are unreadable in the seed's OCR; roll and pitch start level (a 5.5° peak at
+    α = 3 m/s leaves no room for a tilted start), yaw at β.
+    """
+
+    name: str
+    radius_m: float
+    speed_m_s: float
+    altitude_m: float
+    clockwise: bool = True
+    yaw_deg: float = 0.0
+    initial_pos_N_m: tuple[float, float, float] = (0.0, 10.0, -20.0)
+    initial_vel_N_m_s: tuple[float, float, float] = (-1.0, 0.0, 0.0)
+    initial_euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  # roll, pitch, yaw
+    duration_s: float = 40.0
+    paper_peak_tilt_deg: float = float("nan")  # max |roll|, |pitch| the paper reports
+
+    @property
+    def center_N_m(self) -> tuple[float, float, float]:
+        return (0.0, 0.0, -self.altitude_m)
+
+    @property
+    def centripetal_m_s2(self) -> float:
+        """α²/r: the acceleration on the path-following manifold (max ‖V̇‖ on Γ*, §V)."""
+        return self.speed_m_s ** 2 / self.radius_m
+
+    def within_bound(self, gravity_m_s2: float = 9.81) -> bool:
+        """Seed 004's sufficient condition (Remark 4.3, §V): α²/r < g."""
+        return self.centripetal_m_s2 < gravity_m_s2
+
+    def steady_tilt_deg(self, gravity_m_s2: float = 9.81) -> float:
+        """Tilt of the thrust on the manifold (point mass, level circle): atan(α²/(r g))."""
+        return math.degrees(math.atan2(self.centripetal_m_s2, gravity_m_s2))
+
+    def steady_thrust_factor(self, gravity_m_s2: float = 9.81) -> float:
+        """Thrust on the manifold over the weight: √(1 + (α²/(r g))²)."""
+        return math.hypot(1.0, self.centripetal_m_s2 / gravity_m_s2)
+
+
+#: Seed 004 case 1: α = 3 m/s on r = 10 m at 20 m, yaw 0 (α²/r = 0.9 < g; paper: 5.5°).
+PATH_SEED004_ALPHA3 = PathFollowScenario(name="seed004-alpha3", radius_m=10.0, speed_m_s=3.0,
+                                         altitude_m=20.0, paper_peak_tilt_deg=5.5)
+#: Seed 004 case 2: α = 15 m/s, beyond the bound (α²/r = 22.5 > g; paper: about 45°).
+PATH_SEED004_ALPHA15 = replace(PATH_SEED004_ALPHA3, name="seed004-alpha15", speed_m_s=15.0,
+                               duration_s=20.0, paper_peak_tilt_deg=45.0)
