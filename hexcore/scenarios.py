@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 __all__ = ["CircleScenario", "HoverScenario", "CIRCLE_SEED004", "CIRCLE_SEED004_FACING_CENTRE",
            "HOVER_SEED000", "SIM_HOVER", "SIM_FAILURE", "SIM_CIRCLE", "circle_center_N_m",
            "orbit_yaw_behaviour", "PathFollowScenario", "PATH_SEED004_ALPHA3",
-           "PATH_SEED004_ALPHA15"]
+           "PATH_SEED004_ALPHA15", "WaypointScenario", "SQUARE_SEED002"]
 
 
 def circle_center_N_m(radius_m: float, altitude_m: float,
@@ -162,3 +162,39 @@ PATH_SEED004_ALPHA3 = PathFollowScenario(name="seed004-alpha3", radius_m=10.0, s
 #: Seed 004 case 2: α = 15 m/s, beyond the bound (α²/r = 22.5 > g; paper: about 45°).
 PATH_SEED004_ALPHA15 = replace(PATH_SEED004_ALPHA3, name="seed004-alpha15", speed_m_s=15.0,
                                duration_s=20.0, paper_peak_tilt_deg=45.0)
+
+
+# --------------------------------------------------------------------------- seed 002's paper
+@dataclass(frozen=True)
+class WaypointScenario:
+    """Seed 002 section V: waypoints reached one per ``leg_s`` from a start at rest, an
+    initial yaw, and a payload added at ``payload_at_s`` (mass ``payload_kg``, inertia scaled
+    with the mass: "increased proportional mass and inertia").
+
+    The paper's (x, y, z) are read as (north, west, up) (docs/seed004-002.md), so its
+    waypoints (0,0,2), (2,0,2), (2,2,2), (0,2,2), (0,0,2) are NED (0,0,−2), (2,0,−2),
+    (2,−2,−2), (0,−2,−2), (0,0,−2), and ψ0 = 0.5 rad is a NED yaw of −0.5 rad.
+    """
+
+    name: str
+    waypoints_N_m: tuple[tuple[float, float, float], ...]
+    leg_s: float
+    start_N_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_yaw_rad: float = 0.0
+    yaw_ref_rad: float = 0.0
+    payload_kg: float = 0.0
+    payload_at_s: float | None = None
+    duration_s: float = 30.0
+
+    @property
+    def end_s(self) -> float:
+        """When the last waypoint is due."""
+        return self.leg_s * len(self.waypoints_N_m)
+
+
+#: Seed 002's square at 2 m, 5 s per waypoint, ψ0 = 0.5 rad, +1 kg at 13.5 s.
+SQUARE_SEED002 = WaypointScenario(
+    name="seed002-square",
+    waypoints_N_m=((0.0, 0.0, -2.0), (2.0, 0.0, -2.0), (2.0, -2.0, -2.0), (0.0, -2.0, -2.0),
+                   (0.0, 0.0, -2.0)),
+    leg_s=5.0, initial_yaw_rad=-0.5, payload_kg=1.0, payload_at_s=13.5, duration_s=30.0)

@@ -30,6 +30,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "seed 003's metrics, a table and report.html"),
     "stress": ("hexftc.stress", "real-time MAVSDK flights with motor failures under a CPU hog "
                "and SIGSTOP stalls, scored from the truth log (issue 10)"),
+    "compare": ("hexftc.compare", "cascade vs seed 004 (FL path following) vs seed 002 "
+                "(backstepping + super-twisting observer) on the same in-process flights"),
 }
 
 

@@ -77,10 +77,13 @@ def _input_from_truth(v: Vehicle) -> ControlInput:
 def fly(controller_factory, airframe: Airframe | str | None, initial: InitialState,
         duration_s: float, *, plant: PlantConfig | None = None, seed: int = 0,
         state: str = "truth", actions=(), record_info=None, failure=None,
-        strategy: str = "auto") -> PaperFlight:
+        strategy: str = "auto", reference=None) -> PaperFlight:
     """Fly ``controller_factory(airframe)`` (a callable returning an object with
     ``step(ControlInput) -> ControlOutput``) for ``duration_s`` from ``initial``.
 
+    ``reference(t_s) -> (pos_N_m, vel_N_m_s, yaw_rad)``: the path target handed to the
+    controller every tick (a tracking controller's; seed 004's ignores it). A start at or
+    below 0.5 m is on the ground at rest: armed, the controller takes off.
     ``record_info(out) -> dict`` picks what of each ``ControlOutput.info`` to keep.
     ``failure=(t_s, motor, isolate_after_s)``: the motor fails (ground truth, the plant's
     event) at ``t_s`` and ``isolate_after_s`` later the controller is reconfigured
@@ -94,12 +97,14 @@ def fly(controller_factory, airframe: Airframe | str | None, initial: InitialSta
         raise ConfigError(f"state source must be truth or ekf (got {state!r})")
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
     alt = -float(initial.pos_N_m[2])
-    if alt <= 0.5:
-        raise ConfigError(f"initial height must be above 0.5 m (got {alt:g} m)")
+    on_ground = alt <= 0.5
+    if on_ground and (state == "ekf" or any(initial.vel_N_m_s) or any(initial.euler_deg[:2])):
+        raise ConfigError("a ground start is at rest and level, on the truth state")
     base = plant or PlantConfig()
     from dataclasses import replace
 
-    pc = replace(base, initial_altitude_m=alt, initial_yaw_deg=float(initial.euler_deg[2]))
+    pc = replace(base, initial_altitude_m=0.0 if on_ground else alt,
+                 initial_yaw_deg=float(initial.euler_deg[2]))
     v = Vehicle(af, pc, seed=seed)
     ekf = None
     if state == "ekf":
@@ -114,6 +119,10 @@ def fly(controller_factory, airframe: Airframe | str | None, initial: InitialSta
                 break
         if not ekf.status.converged:
             raise SimulationError("EKF did not converge within 30 s")
+    elif on_ground:
+        res = v.arm()
+        if res.result != 0:
+            raise SimulationError(f"the plant refused to arm: {res.reason}")
     else:
         r, p, y = (math.radians(a) for a in initial.euler_deg)
         v.physics.reset(pos_N_m=initial.pos_N_m, vel_N_m_s=initial.vel_N_m_s,
@@ -140,13 +149,20 @@ def fly(controller_factory, airframe: Airframe | str | None, initial: InitialSta
     for _ in range(n):
         while pending and pending[0][0] <= v.time_s + 1e-9:
             pending.pop(0)[2](v)
+        if reference is not None:
+            pr, vr, yr = reference(v.time_s - t0)
+        else:
+            pr, vr, yr = np.full(3, np.nan), np.zeros(3), float("nan")
         if ekf is None:
             x = _input_from_truth(v)
         else:
             e = ekf
             x = ControlInput(pos_N_m=e.pos_N_m.copy(), vel_N_m_s=e.vel_N_m_s.copy(),
                              R_NB=e.R_NB.copy(), omega_B_rad_s=e.omega_B_rad_s.copy(),
-                             pos_ref_N_m=np.full(3, np.nan), vel_ref_N_m_s=np.zeros(3))
+                             pos_ref_N_m=np.zeros(3), vel_ref_N_m_s=np.zeros(3))
+        x.pos_ref_N_m = np.asarray(pr, float)
+        x.vel_ref_N_m_s = np.asarray(vr, float)
+        x.yaw_ref_rad = float(yr)
         out = ctrl.step(x)
         cmd = np.asarray(out.command, float)
         if not v.submit_override(cmd):

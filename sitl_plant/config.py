@@ -32,8 +32,11 @@ __all__ = [
     "seed003_turbulence_sigma",
 ]
 
-#: External disturbance profiles (besides wind): "none", or seed 002's time-varying sinusoid.
-DISTURBANCE_PROFILES = ("none", "seed002")
+#: External disturbance profiles (besides wind): "none", or seed 002's time-varying sinusoid:
+#: "seed002" the earlier reconstruction (forces in N, moments ÷100), "seed002-paper" the
+#: paper's eq. 4 reading (accelerations on the airframe's own mass and inertia;
+#: docs/seed004-002.md).
+DISTURBANCE_PROFILES = ("none", "seed002", "seed002-paper")
 #: Motor fault kinds: complete failure, partial loss of effectiveness, stuck at its speed.
 FAULT_KINDS = ("off", "partial", "stuck")
 #: Seed 003 integrates its Gauss-Markov processes with explicit Euler at this step (s).
@@ -248,7 +251,7 @@ class PlantConfig:
     home_lon_deg: float = 8.545594
     home_alt_m: float = 488.0
     wind: WindConfig = field(default_factory=WindConfig)
-    disturbance: str = "none"  # "none" | "seed002"
+    disturbance: str = "none"  # "none" | "seed002" | "seed002-paper"
     disturbance_scale: float = 1.0
     sensor_noise: bool = True
     aero: bool = True  # body drag, rotor drag, yaw damping

@@ -58,6 +58,7 @@ from .wind_model import (
     gust_shape,
     gust_speed_m_s,
     seed002_disturbance,
+    seed002_paper_disturbance,
     total_wind_N,
 )
 
@@ -105,7 +106,9 @@ _P_WMAX = 52  # motor top speed (rpm): commands are saturated to [0, ω_max]
 _P_JMOT = 53  # rotor inertia J_r of the motor ODE (kg m², always the airframe's)
 _P_TAUMAX = 54  # motor torque limit τ_max (N m)
 _P_BRAKE = 55  # largest braking torque (N m, ≥ 0): τ_m ≥ −_P_BRAKE; 0 = no braking
-_P_SIZE = 56
+_P_DIST_M = 56  # seed 002 as written: the mass and principal inertia its accelerations act on
+_P_DIST_I = 57  # 3 entries
+_P_SIZE = 60
 
 # rotor table R[i, ...]
 _R_POS = 0  # 3
@@ -335,6 +338,10 @@ def disturbance_force_moment(P, t, fext_N, mext_B):
         for k in range(3):
             fext_N[k] = 0.0
             mext_B[k] = 0.0
+        return
+    if P[_P_DIST] > 1.5:
+        seed002_paper_disturbance(t, P[_P_DIST_SCALE], P[_P_DIST_M], P[_P_DIST_I],
+                                  P[_P_DIST_I + 1], P[_P_DIST_I + 2], fext_N, mext_B)
         return
     seed002_disturbance(t, P[_P_DIST_SCALE], fext_N, mext_B)
 
@@ -719,8 +726,10 @@ class Physics:
             P[_P_GUST_DIR] = -math.cos(gust_direction_rad)
             P[_P_GUST_DIR + 1] = -math.sin(gust_direction_rad)
         self.gust_direction_rad = gust_direction_rad
-        P[_P_DIST] = 1.0 if disturbance == "seed002" else 0.0
+        P[_P_DIST] = {"seed002": 1.0, "seed002-paper": 2.0}.get(disturbance, 0.0)
         P[_P_DIST_SCALE] = disturbance_scale
+        P[_P_DIST_M] = af.body.mass_kg  # the vehicle the paper's accelerations describe
+        P[_P_DIST_I:_P_DIST_I + 3] = np.diag(I_B)
         dt_imu = dt * self.imu_decimation
         if imu_noise:
             P[_P_GYRO_N:_P_ACC_RW + 1] = imu_sigmas_per_sample(imu, dt_imu)
@@ -777,6 +786,30 @@ class Physics:
         self._A[_A_ONGROUND] = 1.0 if on_ground else 0.0
         self._A[_A_ENERGY] = 0.0
         self._A[_A_PSHAFT] = motor_torques(self.x, self._P, self._R, self._A[_A_TAUM:_A_TAUM + self.n])
+
+    def set_mass_properties(self, mass_kg: float, inertia_B_kg_m2) -> None:
+        """Change the rigid body's mass and inertia from now on (a payload picked up or
+        dropped: seed 002's +1 kg). Ground truth; the caller logs it. Rotor, drag and
+        disturbance parameters are unchanged."""
+        I = np.asarray(inertia_B_kg_m2, dtype=float)
+        if not (math.isfinite(mass_kg) and mass_kg > 0):
+            raise ConfigError(f"mass must be > 0 kg (got {mass_kg})")
+        if I.shape != (3, 3) or not np.all(np.isfinite(I)) or np.linalg.eigvalsh(
+                0.5 * (I + I.T)).min() <= 0:
+            raise ConfigError("inertia must be a finite, positive definite 3x3 matrix")
+        self._P[_P_MASS] = float(mass_kg)
+        self._P[_P_I:_P_I + 9] = I.ravel()
+        self._P[_P_IINV:_P_IINV + 9] = np.linalg.inv(I).ravel()
+
+    @property
+    def mass_kg(self) -> float:
+        """The rigid body's mass now (kg)."""
+        return float(self._P[_P_MASS])
+
+    @property
+    def inertia_B_kg_m2(self) -> np.ndarray:
+        """The rigid body's inertia now (kg m², FRD; a copy)."""
+        return self._P[_P_I:_P_I + 9].reshape(3, 3).copy()
 
     def set_imu_bias(self, gyro_B_rad_s, accel_B_m_s2) -> None:
         self._A[_A_BG:_A_BG + 3] = gyro_B_rad_s

@@ -195,6 +195,7 @@ class Vehicle:
         self._pending_faults = sorted(cfg.faults, key=lambda f: f.at_s)
         self._faults: dict[int, tuple[str, float]] = {}
         self._pending_sensor_faults = sorted(cfg.sensor_faults, key=lambda f: f.at_s)
+        self._pending_payloads: list = []  # (at_s, mass_kg, inertia or None): schedule_payload
         # kernel event counters already seen
         self._seen_td = 0
         self._seen_lo = 0
@@ -594,6 +595,30 @@ class Vehicle:
             data["effectiveness"] = eff
         self._events.append(PlantEvent(self.time_us, "fault", data))
 
+    # ------------------------------------------------------------------ payload
+    def add_payload(self, mass_kg: float, inertia_B_kg_m2=None) -> CommandResult:
+        """Add (or, negative, drop) ``mass_kg`` at the centre of mass now (ground truth,
+        logged as a ``mass_change`` event). ``inertia_B_kg_m2`` is the new inertia; None
+        scales the current one with the mass ("proportional mass and inertia", seed 002)."""
+        ph = self.physics
+        m0 = ph.mass_kg
+        try:
+            m1 = m0 + float(mass_kg)
+            I1 = (ph.inertia_B_kg_m2 * (m1 / m0) if inertia_B_kg_m2 is None
+                  else np.asarray(inertia_B_kg_m2, float))
+            ph.set_mass_properties(m1, I1)
+        except (ConfigError, TypeError, ValueError) as e:
+            return CommandResult(MAV_RESULT.DENIED, str(e))
+        self._events.append(PlantEvent(self.time_us, "mass_change", {
+            "added_kg": float(mass_kg), "mass_kg": m1,
+            "inertia_kg_m2": [float(v) for v in np.diag(I1)]}))
+        return CommandResult(MAV_RESULT.ACCEPTED)
+
+    def schedule_payload(self, at_s: float, mass_kg: float, inertia_B_kg_m2=None) -> None:
+        """:meth:`add_payload` at a simulation time."""
+        self._pending_payloads.append((float(at_s), mass_kg, inertia_B_kg_m2))
+        self._pending_payloads.sort(key=lambda p: p[0])
+
     # ------------------------------------------------------------------ tick
     def _commands_to_rpm(self, c: np.ndarray) -> np.ndarray:
         return command_to_rpm(c, self._w_min, self._w_max)
@@ -608,6 +633,9 @@ class Vehicle:
             self._apply_fault(f.motor, f.kind, f.effectiveness, "scheduled")
         while self._pending_sensor_faults and self._pending_sensor_faults[0].at_s <= t_s + 1e-9:
             self._apply_sensor_fault(self._pending_sensor_faults.pop(0), "scheduled")
+        while self._pending_payloads and self._pending_payloads[0][0] <= t_s + 1e-9:
+            _, dm, inertia = self._pending_payloads.pop(0)
+            self.add_payload(dm, inertia)
         est = self.estimator.estimate(ph.x)
         # while a fresh, valid override drives the motors the autopilot keeps its modes and
         # setpoints but does not run its inner loops and mixer (their output would be dropped)

@@ -21,7 +21,7 @@ from hexcore.jit import njit
 from .config import WindConfig
 
 __all__ = ["gust_shape", "gust_speed_m_s", "total_wind_N", "gauss_markov_step",
-           "seed002_disturbance"]
+           "seed002_disturbance", "seed002_paper_accelerations", "seed002_paper_disturbance"]
 
 
 def gust_shape(wind: WindConfig) -> tuple[float, float]:
@@ -75,3 +75,40 @@ def seed002_disturbance(t_s, scale, fext_N, mext_B):
     mext_B[0] = s * 0.02
     mext_B[1] = s * 0.005 * math.cos(0.3 * t_s)
     mext_B[2] = 0.0
+
+
+@njit
+def seed002_paper_accelerations(t_s, acc_out):
+    """Seed 002 Section V as the paper writes it, in its own frame and units (eq. 4):
+    ``acc_out = (A_x, A_y, A_z, A_φ, A_θ, A_ψ)`` with ``A_x = 1 + 0.5 sin 0.2t``,
+    ``A_y = 0.2 + 0.1 sin 0.2t``, ``A_z = 0.4 + 0.2 sin 0.2t`` (m/s², earth frame, z up:
+    eq. 4 defines them as ``(1/m) R(Θ) F_aero``) and ``A_φ = 2``, ``A_θ = 0.5 cos 0.3t``
+    (rad/s², eq. 4 ``J⁻¹ M_aero``); the sixth term (``4.5…``) is unreadable in the seed and
+    is 0 here (docs/seed004-002.md)."""
+    sn = math.sin(0.2 * t_s)
+    acc_out[0] = 1.0 + 0.5 * sn
+    acc_out[1] = 0.2 + 0.1 * sn
+    acc_out[2] = 0.4 + 0.2 * sn
+    acc_out[3] = 2.0
+    acc_out[4] = 0.5 * math.cos(0.3 * t_s)
+    acc_out[5] = 0.0
+
+
+@njit
+def seed002_paper_disturbance(t_s, scale, mass_kg, ixx, iyy, izz, fext_N, mext_B):
+    """The paper's accelerations (:func:`seed002_paper_accelerations`) as the physical
+    force and moment on the vehicle it describes (``mass_kg``, principal inertia), × scale.
+
+    Frames: the paper's earth frame is read as right-handed with z up and x north, i.e.
+    (x, y, z)_paper = (N, W, Up), body (forward, left, up); so ``F_N = m (A_x, −A_y, −A_z)``
+    and ``M_B = (I_xx A_φ, −I_yy A_θ, −I_zz A_ψ)`` in FRD."""
+    a0 = 1.0 + 0.5 * math.sin(0.2 * t_s)
+    a1 = 0.2 + 0.1 * math.sin(0.2 * t_s)
+    a2 = 0.4 + 0.2 * math.sin(0.2 * t_s)
+    s = scale
+    fext_N[0] = s * mass_kg * a0
+    fext_N[1] = -s * mass_kg * a1
+    fext_N[2] = -s * mass_kg * a2
+    mext_B[0] = s * ixx * 2.0
+    mext_B[1] = -s * iyy * 0.5 * math.cos(0.3 * t_s)
+    mext_B[2] = -s * izz * 0.0
