@@ -91,8 +91,22 @@ def _sat(f) -> dict:
     return {"saturation_mean": float(np.mean(s)), "saturated_ticks": float(np.mean(s > 0))}
 
 
+def with_top_speed(airframe: str, omega_max_rpm: float):
+    """``airframe`` with stronger motors (its top speed raised; the torque limit derived
+    again), named ``<name>@<rpm>rpm``: what α = 15 m/s would need of the motors."""
+    from dataclasses import replace
+
+    from hexcore.airframe import check_airframe, load_airframe
+
+    af = load_airframe(airframe)
+    af = replace(af, name=f"{af.name}@{omega_max_rpm:.0f}rpm",
+                 motor=replace(af.motor, omega_max_rpm=float(omega_max_rpm), torque_max_Nm=None))
+    check_airframe(af)
+    return af
+
+
 def fly_circle(controller: str, scenario: PathFollowScenario = PATH_SEED004_ALPHA3, *,
-               airframe: str = "quad-seed004", aero: bool = True, wind: WindConfig | None = None,
+               airframe="quad-seed004", aero: bool = True, wind: WindConfig | None = None,
                failure=None, duration_s: float | None = None, seed: int = 0) -> dict:
     """Seed 004's circle with ``controller``; figures over the flight and its last 10 s."""
     s = scenario
@@ -121,7 +135,7 @@ def fly_circle(controller: str, scenario: PathFollowScenario = PATH_SEED004_ALPH
     late = t >= t[-1] - 10.0 if len(t) else np.zeros(0, bool)
     speed = np.linalg.norm(f.vel_N_m_s[:, :2], axis=1)
     out = {"flight": "circle", "scenario": s.name, "controller": controller,
-           "airframe": airframe, "aero": aero, "wind_m_s": (wind.mean_speed_m_s if wind else 0.0),
+           "airframe": f.airframe, "aero": aero, "wind_m_s": (wind.mean_speed_m_s if wind else 0.0),
            "state": f.state_source, "aborted": f.aborted, "crashed": f.crashed,
            "sim_s": float(t[-1]) if len(t) else 0.0,
            "peak_roll_pitch_deg": float(np.abs(f.euler_deg[:, :2]).max()) if len(t) else math.nan,
@@ -218,6 +232,9 @@ def compare(quick: bool = False, out=print) -> list[dict]:
     rows.append(fly_circle("seed004", PATH_SEED004_ALPHA3, aero=False, duration_s=40.0 * k))
     rows.append(fly_circle("seed004", PATH_SEED004_ALPHA15, aero=False, duration_s=20.0 * k))
     rows.append(fly_circle("cascade", PATH_SEED004_ALPHA15, aero=False, duration_s=20.0 * k))
+    # what the motors would need: 12000 rpm (thrust-to-weight 5.3 instead of 1.79)
+    rows.append(fly_circle("seed004", PATH_SEED004_ALPHA15, aero=False, duration_s=20.0 * k,
+                           airframe=with_top_speed("quad-seed004", 12000.0)))
     for c in ("cascade", "seed004-integral"):
         rows.append(fly_circle(c, replace(circ, duration_s=40.0 * k), airframe="hex-seed000",
                                failure=(25.0 * k, 1, 0.016)))
@@ -234,7 +251,7 @@ def compare(quick: bool = False, out=print) -> list[dict]:
 
 
 def table(rows) -> str:
-    lines = [f"{'flight':7s} {'scenario':16s} {'controller':17s} {'airframe':12s} {'cond':14s} "
+    lines = [f"{'flight':7s} {'scenario':16s} {'controller':17s} {'airframe':21s} {'cond':14s} "
              f"{'err m':>7s} {'err2 m':>7s} {'rec s':>6s} {'tilt°':>6s} {'sat':>5s} end"]
     for r in rows:
         cond = []
@@ -257,7 +274,7 @@ def table(rows) -> str:
             cond.append(f"wind{r['wind_m_s']:g}")
         end = "crash" if r["crashed"] else ("aborted" if r["aborted"] else "ok")
         lines.append(f"{r['flight']:7s} {r['scenario']:16s} {r['controller']:17s} "
-                     f"{r['airframe']:12s} {','.join(cond):14s} {e1:7.3f} {e2:7.3f} {rec:>6s} "
+                     f"{r['airframe']:21s} {','.join(cond):14s} {e1:7.3f} {e2:7.3f} {rec:>6s} "
                      f"{tilt:6.1f} {r['saturation_mean']:5.2f} {end}")
     return "\n".join(lines)
 
