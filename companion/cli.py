@@ -24,6 +24,16 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
                         choices=("auto", "yaw-relaxed", "yaw-held", "paper"),
                         help="reconfiguration strategy (default auto; 'paper' flies seed 000's "
                              "eq. 4.6 gain with real limits)")
+    from .control.plugins import CONTROLLER_CHOICES
+
+    parser.add_argument("--controller", default="cascade", choices=CONTROLLER_CHOICES,
+                        help="the controller that flies when the companion overrides (default "
+                             "cascade; seed004/seed002: the seeds' controllers, "
+                             "docs/seed004-002.md)")
+    parser.add_argument("--engage-height", type=float, default=None, metavar="M",
+                        help="with a seed controller: also fly the healthy vehicle, from when "
+                             "the estimate has converged and the vehicle is M m above home "
+                             "(default: only after a failure)")
     parser.add_argument("--on-failure", default="continue", choices=("continue", "hold", "land"),
                         help="what the mission does after a failure (default continue)")
     parser.add_argument("--land-on-gps-loss", default=None, metavar="SECONDS|off",
@@ -77,8 +87,13 @@ def run(name: str, args: argparse.Namespace) -> int:
     af = load_airframe(args.airframe)
     cfg = CompanionConfig(strategy=args.strategy, on_failure=args.on_failure,
                           enable_override=not args.shadow, ekf=EkfConfig(backend=args.ekf),
-                          nav=parse_land_on_gps_loss(args.land_on_gps_loss))
-    loop = CompanionLoop(af, cfg)
+                          nav=parse_land_on_gps_loss(args.land_on_gps_loss),
+                          plugin_engage_height_m=args.engage_height)
+    from .control.plugins import controller_factory
+
+    if args.engage_height is not None and args.controller == "cascade":
+        raise ConfigError("--engage-height needs a seed controller (--controller seed004|seed002)")
+    loop = CompanionLoop(af, cfg, controller_factory=controller_factory(args.controller))
     def _ready(line: str) -> None:
         if args.ready_file:
             tmp = f"{args.ready_file}.tmp{os.getpid()}"
@@ -105,6 +120,8 @@ def run(name: str, args: argparse.Namespace) -> int:
     land = cfg.nav.land_after_s
     print(f"hexftc companion: {af.name}, {args.connect}, "
           f"{'signed' if key else 'unsigned'}, strategy {args.strategy}, "
+          f"controller {args.controller}"
+          f"{'' if args.engage_height is None else f' from {args.engage_height:g} m'}, "
           f"on failure {args.on_failure}, EKF {args.ekf}, "
           f"land on GPS loss {'off' if land is None else f'after {land:g} s'}", flush=True)
     from hexcore.realtime import raise_priority, settle

@@ -84,6 +84,10 @@ class CompanionConfig:
     precompute_plans: bool = True  # analyse every 1- and 2-motor set at start-up (~1 s, once)
     nav: NavHealthConfig = field(default_factory=NavHealthConfig)  # GPS loss, land-on-loss
     shape_reference: bool = True  # False: fly the autopilot's setpoints unshaped (A/B runs)
+    #: None: a plug-in controller (controller_factory) flies only after an isolation, as the
+    #: cascade. A height (m over home): the plug-in also flies the healthy vehicle, engaged
+    #: once the EKF has converged and the armed vehicle is above it (seeds 004 and 002).
+    plugin_engage_height_m: float | None = None
 
     def __post_init__(self):
         if self.strategy not in STRATEGY_CHOICES:
@@ -94,6 +98,9 @@ class CompanionConfig:
                               f"(known: {', '.join(ON_FAILURE_CHOICES)})")
         if not 0.01 <= self.link_loss_s <= 10:
             raise ConfigError(f"link loss timeout must be in [0.01, 10] s (got {self.link_loss_s})")
+        h = self.plugin_engage_height_m
+        if h is not None and not (isinstance(h, (int, float)) and 0.0 <= h <= 1000.0):
+            raise ConfigError(f"plug-in engage height must be in [0, 1000] m (got {h!r})")
 
 
 class CompanionLoop:
@@ -329,6 +336,7 @@ class CompanionLoop:
                                         airborne, rpm)
             for d in dets:
                 self._on_detection(d, frame)
+        self._maybe_start_plugin(frame)
         # ---- control
         cmd = None
         if self.controller is not None and not self._released:
@@ -399,6 +407,27 @@ class CompanionLoop:
                             omega_B_rad_s=z.copy(), pos_ref_N_m=z.copy(),
                             vel_ref_N_m_s=z.copy()))
 
+    def _maybe_start_plugin(self, frame: SensorFrame) -> None:
+        """A nominal plug-in (``plugin_engage_height_m``): take the healthy vehicle over once
+        converged, armed and above the height; once per flight (a release stays a release)."""
+        h = self.cfg.plugin_engage_height_m
+        if (h is None or self._factory is None or self.controller is not None
+                or getattr(self, "_plugin_started", False) or not self.cfg.enable_override
+                or not frame.armed or not self.converged
+                or -float(self.ekf.pos_N_m[2]) < h):
+            return
+        self._plugin_started = True
+        n = self.af.n_rotors
+        s = Strategy(name="plugin", failure_class="full", effectiveness=np.ones(n),
+                     yaw_mode="held", note="plug-in controller on the healthy vehicle")
+        self.strategy = s
+        self.controller = self._factory(self.af, s, self._tick_s)
+        self._released = False
+        self.state = "overriding"
+        if self._hold_N_m is None:
+            self._hold_N_m = self.ekf.pos_N_m.copy()
+        self._say(SEV_NOTICE, "companion: plug-in controller engaged")
+
     def _on_detection(self, d: Detection, frame: SensorFrame) -> None:
         det = self.detector
         failed = tuple(sorted(det.failed))
@@ -416,7 +445,10 @@ class CompanionLoop:
         if s.name == "paper":
             self.controller = PaperController(self.af, s, self._tick_s)
         elif self._factory is not None:
-            self.controller = self._factory(self.af, s, self._tick_s)
+            if hasattr(self.controller, "reconfigure"):  # a plug-in already flying: its
+                self.controller.reconfigure(s)  # law's states carry on, new allocator
+            else:
+                self.controller = self._factory(self.af, s, self._tick_s)
         else:
             old = self.controller
             self.controller = CascadeController(self.af, s, self._tick_s)

@@ -28,8 +28,9 @@ import math
 import numpy as np
 
 from companion.control.controller import CascadeController, Strategy
-from companion.control.seed002 import Seed002Controller, Seed002Gains
-from companion.control.seed004 import Seed004Circle, Seed004Controller, Seed004Gains
+from companion.control.plugins import SEED002_RETUNED, SEED004_INTEGRAL
+from companion.control.seed002 import Seed002Controller
+from companion.control.seed004 import Seed004Circle, Seed004Controller
 from hexcore import scoring
 from hexcore.scenarios import (
     PATH_SEED004_ALPHA3,
@@ -44,11 +45,6 @@ from sitl_plant.config import PlantConfig, WindConfig
 __all__ = ["fly_circle", "fly_square", "compare", "configure", "run"]
 
 NOMINAL = Strategy(name="nominal", failure_class="full", yaw_mode="held")
-#: Seed 002 with the y loop at the x loop's gains (c11 = c12 = 3, ours): the paper's
-#: c11 = 10, c12 = 23 put the y loop above the attitude loop's bandwidth, which the 30 ms
-#: motor lag turns into a roll oscillation (docs/seed004-002.md).
-SEED002_RETUNED = Seed002Gains(c=(5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 0.9, 3.0, 3.0, 3.0, 3.0, 3.0))
-SEED004_INTEGRAL = Seed004Gains(integral_pole=-0.4)
 
 
 class _Cascade:

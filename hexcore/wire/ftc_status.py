@@ -21,7 +21,7 @@ STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, 
 CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
 #: ``FTC_STRAT``: the strategy flown
 STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
-                  "partial": 5, "lqr-yaw-held": 6}
+                  "partial": 5, "lqr-yaw-held": 6, "plugin": 7}
 
 #: ``FTC_NAV``: navigation health (companion.navhealth.NAV_STATES)
 NAV_CODES = {"ok": 0, "gps-lost": 1, "gps-rejected": 2, "degraded": 3}
