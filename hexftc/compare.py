@@ -12,8 +12,9 @@ only by the controller.
   at 25 s (each controller on its companion strategy's motors, isolated after 16 ms).
 * **square** (seed 002 §V): the waypoint square at 2 m, 5 s legs, ψ0 = 0.5 rad, +1 kg at
   13.5 s, with seed 002's disturbance as the paper writes it, on ``hex-seed002``.
-* **wind**: the square without payload in seed 003 wind (8 m/s mean, turbulence, gust) and
-  the circle in the same wind.
+* **wind**: the circle (seed 000 hexarotor, and the paper's quadrotor) and the square
+  without payload, in a steady 5 m/s wind and in seed 003's wind (8 m/s mean, its
+  turbulence σ 2.24 m/s per axis with τ 10 s, and its gust).
 
 Figures: position error (cross-track for circles), peak tilt / roll-pitch, saturation (the
 mean fraction of running motors on a limit), crash. ``--out DIR`` writes ``compare.json``
@@ -132,6 +133,7 @@ def fly_circle(controller: str, scenario: PathFollowScenario = PATH_SEED004_ALPH
     speed = np.linalg.norm(f.vel_N_m_s[:, :2], axis=1)
     out = {"flight": "circle", "scenario": s.name, "controller": controller,
            "airframe": f.airframe, "aero": aero, "wind_m_s": (wind.mean_speed_m_s if wind else 0.0),
+           "turbulent": bool(wind and wind.turbulence_sigma_m_s > 0),
            "state": f.state_source, "aborted": f.aborted, "crashed": f.crashed,
            "sim_s": float(t[-1]) if len(t) else 0.0,
            "peak_roll_pitch_deg": float(np.abs(f.euler_deg[:, :2]).max()) if len(t) else math.nan,
@@ -180,6 +182,7 @@ def fly_square(controller: str, scenario: WaypointScenario = SQUARE_SEED002, *,
     out = {"flight": "square", "scenario": s.name, "controller": controller,
            "airframe": airframe, "ideal_actuators": ideal, "payload": tp is not None,
            "wind_m_s": (wind.mean_speed_m_s if wind else 0.0), "disturbance": disturbance,
+           "turbulent": bool(wind and wind.turbulence_sigma_m_s > 0),
            "state": f.state_source, "aborted": f.aborted, "crashed": f.crashed,
            "sim_s": float(t[-1]) if len(t) else 0.0,
            "max_err_before_payload_m": float(err[before].max()) if np.any(before) else math.nan,
@@ -234,14 +237,19 @@ def compare(quick: bool = False, out=print) -> list[dict]:
     for c in ("cascade", "seed004-integral"):
         rows.append(fly_circle(c, replace(circ, duration_s=40.0 * k), airframe="hex-seed000",
                                failure=(25.0 * k, 1, 0.016)))
+    steady = WindConfig(mean_speed_m_s=5.0, from_direction_deg=30.0)
+    for w in (steady, wind):
+        for c in ("cascade", "seed004-integral"):
+            rows.append(fly_circle(c, circ, airframe="hex-seed000", wind=w))
     for c in ("cascade", "seed004-integral"):
         rows.append(fly_circle(c, circ, wind=wind))
     sq = replace(SQUARE_SEED002, duration_s=36.0 if not quick else 20.0)
     for c in ("cascade", "seed002", "seed002-retuned"):
         rows.append(fly_square(c, sq))
     rows.append(fly_square("seed002", sq, ideal=True))
-    for c in ("cascade", "seed002-retuned"):
-        rows.append(fly_square(c, sq, payload=False, wind=wind))
+    for w in (steady, wind):
+        for c in ("cascade", "seed002-retuned"):
+            rows.append(fly_square(c, sq, payload=False, wind=w))
     out(table(rows))
     return rows
 
@@ -267,7 +275,7 @@ def table(rows) -> str:
             rec = "never" if rv is None else (f"{rv:.1f}" if rv != "" else "")
             tilt = r["peak_tilt_deg"]
         if r["wind_m_s"]:
-            cond.append(f"wind{r['wind_m_s']:g}")
+            cond.append(f"wind{r['wind_m_s']:g}" + ("t" if r.get("turbulent") else ""))
         end = "crash" if r["crashed"] else ("aborted" if r["aborted"] else "ok")
         lines.append(f"{r['flight']:7s} {r['scenario']:16s} {r['controller']:17s} "
                      f"{r['airframe']:21s} {','.join(cond):14s} {e1:7.3f} {e2:7.3f} {rec:>6s} "
@@ -287,7 +295,8 @@ def plot(rows, path) -> None:
               ("circle, hex-seed000, motor 1 fails", lambda r: "failure" in r),
               ("square, +1 kg at 13.5 s (error to reference)",
                lambda r: r["flight"] == "square" and r["payload"]),
-              ("wind 8 m/s", lambda r: bool(r["wind_m_s"]))]
+              ("steady wind 5 m/s", lambda r: bool(r["wind_m_s"]) and not r["turbulent"]),
+              ("seed 003 wind 8 m/s (turbulence, gust)", lambda r: bool(r["turbulent"]))]
     has_obs = [r for r in rows if "_observer" in r and r["payload"] and not r["ideal_actuators"]]
     n = len(groups) + (1 if has_obs else 0)
     fig, axs = plt.subplots(n, 1, figsize=(9, 2.6 * n))
