@@ -55,8 +55,10 @@ def configure(name: str, parser) -> None:
     parser.add_argument("--turbulence", action="store_true",
                         help="add seed 003 turbulence (K_t 100, tau_t 10 s) and wandering application point")
     parser.add_argument("--gust", action="store_true", help="add seed 003's extreme operating gust at 5 s")
-    parser.add_argument("--disturbance", default="none", choices=("none", "seed002"),
-                        help="extra external disturbance profile")
+    parser.add_argument("--disturbance", default="none",
+                        choices=("none", "seed002", "seed002-paper"),
+                        help="extra external disturbance profile (seed002-paper: seed 002 as its "
+                             "eq. 4 writes it, docs/seed004-002.md)")
     parser.add_argument("--mixer", default="desat", choices=("desat", "clip"),
                         help="nominal mixer: bounded allocation with desaturation (default) or "
                              "pseudo-inverse with clipping")
