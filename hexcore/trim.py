@@ -24,7 +24,8 @@ an LP feasibility tolerance of ~1e-9 on u/ω_hi² corresponds to a few rpm near 
 
 :func:`classify` names the best robust hover:
 ``full`` (yaw held, rank 4, margin > 0) › ``yaw-relaxed`` (roll/pitch/thrust held, rank 3,
-margin > 0) › ``boundary`` (a hover exists only with some motor on a limit) › ``uncontrollable``
+margin > 0) › ``spin`` (only with ``spin=True``: a spinning hover with margin, :mod:`hexcore.spin`)
+› ``boundary`` (a hover exists only with some motor on a limit) › ``uncontrollable``
 (no hover in the range). :func:`analyze_failures` runs all of it over every set of 1…k failed
 motors.
 
@@ -66,7 +67,7 @@ __all__ = [
 #: Margins below this (rpm) count as zero (see the module docstring).
 MARGIN_TOL_RPM = 10.0
 #: Classes from best to worst.
-CLASSES = ("full", "yaw-relaxed", "boundary", "uncontrollable")
+CLASSES = ("full", "yaw-relaxed", "spin", "boundary", "uncontrollable")
 #: Rows of the hover effectiveness [Mx, My, Mz, T].
 ROWS_YAW_HELD = (0, 1, 2, 3)
 ROWS_YAW_RELAXED = (0, 1, 3)
@@ -134,6 +135,9 @@ class FailureCase:
     theorem3: Theorem3Solution
     yaw_held: HoverSolution
     yaw_relaxed: HoverSolution
+    #: the spinning hover (:mod:`hexcore.spin`), searched when asked (``spin=True``) for sets
+    #: with no robust level hover; a feasible one makes the class ``spin``
+    spin: object | None = None
 
 
 # --------------------------------------------------------------------------- helpers
@@ -465,19 +469,33 @@ def classify(yaw_held: HoverSolution, yaw_relaxed: HoverSolution) -> str:
 
 
 def analyze_failure(af: Airframe, failed, omega_min_rpm=None, omega_max_rpm=None,
-                    margin_tol_rpm: float = MARGIN_TOL_RPM) -> FailureCase:
-    """Theorem 3, the yaw-held and yaw-relaxed hovers and the class of one failure set."""
+                    margin_tol_rpm: float = MARGIN_TOL_RPM, spin: bool = False) -> FailureCase:
+    """Theorem 3, the yaw-held and yaw-relaxed hovers and the class of one failure set.
+
+    ``spin``: for a set that is ``boundary`` or ``uncontrollable`` level, also search the
+    spinning hover (:func:`hexcore.spin.spin_equilibrium`, ~1 s a set); one with margin makes
+    the class ``spin`` (between ``yaw-relaxed`` and ``boundary``)."""
     failed, remaining = _remaining(af, failed)
     yh = yaw_held_hover(af, failed, omega_min_rpm, omega_max_rpm, margin_tol_rpm)
     yr = yaw_relaxed_hover(af, failed, omega_min_rpm, omega_max_rpm, margin_tol_rpm)
-    return FailureCase(failed=failed, remaining=remaining, classification=classify(yh, yr),
-                       theorem3=theorem3(af, failed), yaw_held=yh, yaw_relaxed=yr)
+    cls = classify(yh, yr)
+    sp = None
+    if spin and cls in ("boundary", "uncontrollable"):
+        from hexcore.spin import spin_equilibrium
+
+        sp = spin_equilibrium(af, failed, omega_min_rpm, omega_max_rpm,
+                              margin_tol_rpm=margin_tol_rpm)
+        if sp.feasible:
+            cls = "spin"
+    return FailureCase(failed=failed, remaining=remaining, classification=cls,
+                       theorem3=theorem3(af, failed), yaw_held=yh, yaw_relaxed=yr, spin=sp)
 
 
 def analyze_failures(af: Airframe, omega_min_rpm: float | None = None,
                      omega_max_rpm: float | None = None, max_failed: int = 2,
-                     margin_tol_rpm: float = MARGIN_TOL_RPM) -> list[FailureCase]:
+                     margin_tol_rpm: float = MARGIN_TOL_RPM,
+                     spin: bool = False) -> list[FailureCase]:
     """:func:`analyze_failure` for every set of 1…max_failed failed motors (21 for a hexarotor)."""
     analysis_range(af, omega_min_rpm, omega_max_rpm)  # validate once, before any work
-    return [analyze_failure(af, f, omega_min_rpm, omega_max_rpm, margin_tol_rpm)
+    return [analyze_failure(af, f, omega_min_rpm, omega_max_rpm, margin_tol_rpm, spin)
             for f in failure_sets(af.n_rotors, max_failed)]

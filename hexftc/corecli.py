@@ -91,6 +91,10 @@ def configure(name: str, parser) -> None:
                             help="analyse every set of 1..K failed motors (default 2)")
         parser.add_argument("--margin-tol", metavar="RPM", default=None,
                             help="margins below this count as zero (default 10 rpm)")
+        parser.add_argument("--spin", choices=("auto", "on", "off"), default="auto",
+                            help="search the spinning hover (hexcore.spin, ~1 s a set) for sets "
+                                 "with no robust level hover: auto = single failures only "
+                                 "(default), on = every such set, off = none")
     elif name == "gains":
         parser.add_argument("--failed", metavar="M[,M]",
                             help="failed motor number(s), 1-based, e.g. 1 or 1,4 (required)")
@@ -143,15 +147,33 @@ def run(name: str, args) -> int:
 
 
 # --------------------------------------------------------------------------- analyze
+def _spin_dict(sp):
+    """JSON of a :class:`hexcore.spin.SpinSolution` (None when not searched)."""
+    if sp is None:
+        return None
+    vec = (lambda a, nd=6: None if a is None else [round(float(v), nd) for v in a])
+    return {"exists": sp.exists, "feasible": sp.feasible, "margin_rpm": _num(sp.margin_rpm, 3),
+            "omega_needed_rpm": _num(sp.omega_needed_rpm, 3), "rpm": _rpm_list(sp.omega_rpm),
+            "yaw_rate_rad_s": _num(sp.yaw_rate_rad_s, 4), "tilt_deg": _num(sp.tilt_deg, 4),
+            "omega_B_rad_s": vec(sp.omega_B_rad_s), "down_B": vec(sp.down_B),
+            "vel_B_m_s": vec(sp.vel_B_m_s), "circle_radius_m": _num(sp.circle_radius_m, 5),
+            "thrust_N": _num(sp.thrust_N, 4), "sink_rate_m_s": sp.sink_rate_m_s,
+            "residual": None if sp.residual is None else float(f"{sp.residual:.3g}"),
+            "note": sp.reason}
+
+
 def analysis_report(af, omega_min_rpm=None, omega_max_rpm=None, max_failed: int = 2,
-                    margin_tol_rpm: float | None = None) -> dict:
-    """The JSON document of ``hexftc analyze`` (plain data)."""
+                    margin_tol_rpm: float | None = None, spin: str = "auto") -> dict:
+    """The JSON document of ``hexftc analyze`` (plain data). ``spin``: which sets with no
+    robust level hover get the spinning-hover search (``auto``: single failures)."""
     from hexcore.effectiveness import hover_rpm
-    from hexcore.trim import MARGIN_TOL_RPM, analysis_range, analyze_failures
+    from hexcore.trim import MARGIN_TOL_RPM, analysis_range, analyze_failure, failure_sets
 
     tol = MARGIN_TOL_RPM if margin_tol_rpm is None else margin_tol_rpm
     lo, hi = analysis_range(af, omega_min_rpm, omega_max_rpm)
-    cases = analyze_failures(af, omega_min_rpm, omega_max_rpm, max_failed, tol)
+    want = {"on": lambda f: True, "off": lambda f: False, "auto": lambda f: len(f) == 1}[spin]
+    cases = [analyze_failure(af, f, omega_min_rpm, omega_max_rpm, tol, spin=want(f))
+             for f in failure_sets(af.n_rotors, max_failed)]
 
     def hover(h):
         d = {"feasible": h.feasible, "rank": h.rank, "margin_rpm": _num(h.margin_rpm, 3),
@@ -174,13 +196,15 @@ def analysis_report(af, omega_min_rpm=None, omega_max_rpm=None, max_failed: int 
                          "add_on_rows": t3.addon_rows.tolist()},
             "yaw_held": hover(c.yaw_held),
             "yaw_relaxed": hover(c.yaw_relaxed),
+            "spin": _spin_dict(c.spin),
         })
     counts = {k: sum(1 for c in cases if c.classification == k)
-              for k in ("full", "yaw-relaxed", "boundary", "uncontrollable")}
+              for k in ("full", "yaw-relaxed", "spin", "boundary", "uncontrollable")}
     return {"airframe": af.name, "airframe_file": af.source, "n_rotors": af.n_rotors,
             "omega_min_rpm": lo, "omega_max_rpm": hi,
             "airframe_idle_rpm": af.motor.omega_min_rpm,
             "hover_rpm": round(hover_rpm(af), 4), "margin_tolerance_rpm": tol,
+            "spin_search": spin,
             "class_counts": counts, "cases": out_cases}
 
 
@@ -235,7 +259,34 @@ def _print_table(rep: dict, out) -> None:
     print(f"{len(rep['cases'])} failure sets: {counts}", file=out)
     print("Mz: yaw torque left by the max-margin yaw-relaxed hover. Classes: full = yaw held "
           "with margin; yaw-relaxed = roll/pitch/thrust held with margin (the vehicle turns); "
+          "spin = a steady spinning hover with margin (hexcore.spin); "
           "boundary = hover only with a motor on a limit; uncontrollable = no hover.", file=out)
+    _print_spin_table(rep, out)
+
+
+def _print_spin_table(rep: dict, out) -> None:
+    rows = [c for c in rep["cases"] if c.get("spin") is not None]
+    if not rows:
+        return
+    n = rep["n_rotors"]
+    print("", file=out)
+    print("Spinning hover (hexcore.spin: constant body rates, thrust axis tilted about the "
+          "vertical spin axis; rotor drag and yaw damping of the airframe):", file=out)
+    speeds_hdr = " ".join(f"{'m' + str(i):>7}" for i in range(1, n + 1))
+    hdr = (f"{'failed':<8}{'ok':<4}{'margin':>9}{'needs':>8}{'yaw r/s':>9}{'tilt°':>7}"
+           f"  {speeds_hdr}  note")
+    print(hdr, file=out)
+    print("-" * len(hdr), file=out)
+    for c in rows:
+        sp = c["spin"]
+        fmt = (lambda v, w, nd: f"{'-':>{w}}" if v is None else f"{v:{w}.{nd}f}")
+        speeds = (" ".join(f"{v:7.0f}" for v in sp["rpm"]) if sp["rpm"] is not None
+                  else f"{'-':<{8 * n - 1}}")
+        note = "" if sp["feasible"] else sp["note"]
+        print(f"{','.join(map(str, c['failed'])):<8}{'yes' if sp['feasible'] else 'no':<4}"
+              f"{fmt(sp['margin_rpm'], 9, 1)}{fmt(sp['omega_needed_rpm'], 8, 0)}"
+              f"{fmt(sp['yaw_rate_rad_s'], 9, 2)}{fmt(sp['tilt_deg'], 7, 2)}  {speeds}  {note}"
+              .rstrip(), file=out)
 
 
 def _run_analyze(args) -> int:
@@ -248,7 +299,8 @@ def _run_analyze(args) -> int:
     if tol is not None and tol < 0:
         raise ConfigError(f"--margin-tol: must be >= 0 rpm (got {args.margin_tol})")
     rep = analysis_report(af, _parse_float(args.omega_min, "--omega-min"),
-                          _parse_float(args.omega_max, "--omega-max"), max_failed, tol)
+                          _parse_float(args.omega_max, "--omega-max"), max_failed, tol,
+                          spin=args.spin)
     if args.json:
         print(dumps(rep, indent=2))  # NaN/inf as null: always valid JSON
     else:
