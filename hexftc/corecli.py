@@ -151,7 +151,8 @@ def _spin_dict(sp):
     """JSON of a :class:`hexcore.spin.SpinSolution` (None when not searched)."""
     if sp is None:
         return None
-    vec = (lambda a, nd=6: None if a is None else [round(float(v), nd) for v in a])
+    def vec(a, nd=6):
+        return (None if a is None else [round(float(v), nd) for v in a])
     return {"exists": sp.exists, "feasible": sp.feasible, "margin_rpm": _num(sp.margin_rpm, 3),
             "omega_needed_rpm": _num(sp.omega_needed_rpm, 3), "rpm": _rpm_list(sp.omega_rpm),
             "yaw_rate_rad_s": _num(sp.yaw_rate_rad_s, 4), "tilt_deg": _num(sp.tilt_deg, 4),
@@ -279,7 +280,8 @@ def _print_spin_table(rep: dict, out) -> None:
     print("-" * len(hdr), file=out)
     for c in rows:
         sp = c["spin"]
-        fmt = (lambda v, w, nd: f"{'-':>{w}}" if v is None else f"{v:{w}.{nd}f}")
+        def fmt(v, w, nd):
+            return (f"{'-':>{w}}" if v is None else f"{v:{w}.{nd}f}")
         speeds = (" ".join(f"{v:7.0f}" for v in sp["rpm"]) if sp["rpm"] is not None
                   else f"{'-':<{8 * n - 1}}")
         note = "" if sp["feasible"] else sp["note"]
