@@ -415,6 +415,10 @@ class CompanionLoop:
         self.counters["reconfigurations"] += 1
         if s.name == "paper":
             self.controller = PaperController(self.af, s, self._tick_s)
+        elif s.name == "spin" and self._factory is None:
+            from .control.spin import SpinController  # seed 001's spinning hover
+
+            self.controller = SpinController(self.af, s, self._tick_s)
         elif self._factory is not None:
             self.controller = self._factory(self.af, s, self._tick_s)
         else:

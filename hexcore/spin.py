@@ -53,6 +53,8 @@ __all__ = [
     "SpinSolution",
     "SpinModel",
     "spin_equilibrium",
+    "spin_up_points",
+    "SpinRegulator",
     "SPIN_MARGIN_TOL_RPM",
 ]
 
@@ -291,6 +293,56 @@ def spin_equilibrium(af: Airframe, failed, omega_min_rpm: float | None = None,
                         radius, thrust, float(sink_rate_m_s), resid, reason)
 
 
+def spin_up_points(af: Airframe, sol: SpinSolution, fractions=(0.0, 0.25, 0.5, 0.75)):
+    """Quasi-steady points of the spin-up towards ``sol``: for each fraction f of its spin rate,
+    the rotor speeds, tilt and velocity that balance force and roll/pitch moments at the rate
+    ``f r0`` about the vertical, the yaw left free (it accelerates the spin). Among the family
+    the one nearest the final equilibrium (speeds, tilt) is taken, by continuation from it.
+    Returns ``[(r_rad_s, down_B, omega_B, vel_B, omega_rpm)]`` from the slowest, the final
+    equilibrium last. At ``f = 0`` with one rotor of a quadrotor gone this is the level hover on
+    the two rotors beside it with the opposite one stopped."""
+    model = SpinModel(af)
+    n = af.n_rotors
+    rem_idx = np.array([m - 1 for m in sol.remaining])
+    k = len(rem_idx)
+    w_scale = af.motor.omega_max_rpm
+    d0 = np.asarray(sol.down_B, float)
+    r0 = float(sol.yaw_rate_rad_s)
+    _, e1, e2 = _frame(d0[0] / d0[2], d0[1] / d0[2])
+    v0 = np.asarray(sol.vel_B_m_s, float)
+    z_eq = np.concatenate([[d0[0] / d0[2], d0[1] / d0[2], v0 @ e1, v0 @ e2],
+                           np.asarray(sol.omega_rpm)[rem_idx] / w_scale])
+    scale = np.array([model.m * model.g] * 3 + [1.0] * 2)
+    out = [(r0, d0, np.asarray(sol.omega_B_rad_s, float), v0, np.asarray(sol.omega_rpm, float))]
+    z = z_eq.copy()
+    for f in sorted(fractions, reverse=True):
+        r = f * r0
+
+        def parts(zz, r=r):
+            d, b1, b2 = _frame(zz[0], zz[1])
+            w = np.zeros(n)
+            w[rem_idx] = zz[4:] * w_scale
+            return w, r * d, zz[2] * b1 + zz[3] * b2, d
+
+        def res(zz):
+            w, om, v, d = parts(zz)
+            return model.residual(w, om, v, d)[:5] / scale
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol_k = minimize(lambda zz: float(np.sum((zz - z_eq) ** 2)), z, method="SLSQP",
+                             constraints=[{"type": "eq", "fun": res}],
+                             bounds=[(None, None)] * 4 + [(0.0, 1.0)] * k,
+                             options={"maxiter": 300, "ftol": 1e-12})
+        if np.max(np.abs(res(sol_k.x) * scale)) > 1e-5:
+            raise AirframeError(f"failure set {sol.failed}: no quasi-steady spin-up point at "
+                                f"{r:.2f} rad/s")
+        z = sol_k.x
+        w, om, v, d = parts(z)
+        out.append((r, d, om, v, w))
+    return out[::-1]
+
+
 # --------------------------------------------------------------------------- regulation
 #: State of the spin regulator, all in body axes about the equilibrium: body rates (3), the
 #: world's down axis' deviation along the equilibrium's two tangent directions (2), the body
@@ -314,7 +366,7 @@ class SpinRegulator:
 
     def __init__(self, af: Airframe, sol: SpinSolution, max_rate_rad_s: float = 1.0,
                  max_tilt_rad: float = 0.05, max_vel_m_s: float = 0.5, max_dz_m: float = 0.3,
-                 max_rpm: float = 400.0, lag: bool = True):
+                 max_rpm: float = 400.0, lag: bool = True, schedule=None):
         import scipy.linalg
 
         from hexcore.gains import bryson
@@ -333,27 +385,35 @@ class SpinRegulator:
         self.tau = af.motor.time_constant_s
         self.lag = lag
         k = len(self.rem_idx)
-        x0 = np.concatenate([self.om0, [0.0, 0.0], self.v0, [0.0], self.w0[self.rem_idx]])
-        u0 = self.w0[self.rem_idx]
-        A, B = self._jacobians(x0, u0)
         nx = 9 + (k if lag else 0)
-        if not lag:
-            A, B = A[:9, :9] + 0.0, A[:9, 9:] + 0.0  # speeds are the inputs
         xs = [max_rate_rad_s] * 3 + [max_tilt_rad] * 2 + [max_vel_m_s] * 3 + [max_dz_m]
         xs += [10.0 * max_rpm] * (nx - 9)
         Q, R = bryson(xs, max_rpm, k)
-        # hexcore.gains.lqr's Kalman-rank test fails numerically here (the lag's -33/s poles
-        # raised to the 11th power); the Riccati solution and its closed loop are the check
-        P = scipy.linalg.solve_continuous_are(A, B, Q, R)
-        K = np.linalg.solve(R, B.T @ P)
-        eig = np.linalg.eigvals(A - B @ K)
-        if not np.all(eig.real < 0):
-            raise AirframeError(f"failure set {sol.failed}: the spin regulator is not "
-                                f"stabilising (closed-loop eigenvalue {eig[np.argmax(eig.real)]})")
-        self.A, self.B, self.K = A, B, K
-        self.eigenvalues = eig
-        self.x0 = x0[:nx]
-        self.u0 = u0
+        # operating points: the equilibrium, and with ``schedule`` (fractions of its spin rate)
+        # the quasi-steady spin-up points below it, one gain each, interpolated on the rate
+        pts = (spin_up_points(af, sol, tuple(schedule)) if schedule else
+               [(float(sol.yaw_rate_rad_s), self.d0, self.om0, self.v0, self.w0)])
+        self.points = []
+        for r_k, d_k, om_k, v_k, w_k in pts:
+            x_k = np.concatenate([om_k, [d_k @ self.e1, d_k @ self.e2], v_k, [0.0],
+                                  w_k[self.rem_idx]])
+            u_k = w_k[self.rem_idx]
+            A, B = self._jacobians(x_k, u_k)
+            if not lag:
+                A, B = A[:9, :9] + 0.0, A[:9, 9:] + 0.0  # speeds are the inputs
+            # hexcore.gains.lqr's Kalman-rank test fails numerically here (the lag's -33/s
+            # poles raised to the 11th power); the Riccati solution and its closed loop are
+            # the check
+            P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+            K = np.linalg.solve(R, B.T @ P)
+            eig = np.linalg.eigvals(A - B @ K)
+            if not np.all(eig.real < 0):
+                raise AirframeError(
+                    f"failure set {sol.failed}: the spin regulator is not stabilising at "
+                    f"{r_k:.2f} rad/s (closed-loop eigenvalue {eig[np.argmax(eig.real)]})")
+            self.points.append((r_k, x_k[:nx], u_k, K, A, B, eig))
+        _, self.x0, self.u0, self.K, self.A, self.B, self.eigenvalues = self.points[-1]
+        self.rates = np.array([p[0] for p in self.points])
 
     def _f(self, x, u):
         m = self.model
@@ -388,6 +448,28 @@ class SpinRegulator:
             B[:, j] = (self._f(x0, u0 + e) - self._f(x0, u0 - e)) / (2 * h)
         return A, B
 
+    def _scheduled(self, r: float):
+        """Operating point and gain at the body z rate ``r``, linear between the points."""
+        if len(self.points) == 1:
+            return self.x0, self.u0, self.K
+        f = r / self.rates[-1]  # fraction of the final spin rate (same sign)
+        fr = self.rates / self.rates[-1]
+        if f >= fr[-1]:
+            return self.x0, self.u0, self.K
+        # below the spin rate the rate is the schedule's variable, not regulated: the
+        # operating points' inputs leave a yaw torque that spins the vehicle up by itself
+        if f <= fr[0]:
+            p = self.points[0]
+            x0, u0, K = p[1].copy(), p[2], p[3]
+        else:
+            j = int(np.searchsorted(fr, f)) - 1
+            t = (f - fr[j]) / (fr[j + 1] - fr[j])
+            a, b = self.points[j], self.points[j + 1]
+            x0 = (1 - t) * a[1] + t * b[1]
+            u0, K = (1 - t) * a[2] + t * b[2], (1 - t) * a[3] + t * b[3]
+        x0[2] = r
+        return x0, u0, K
+
     def state(self, omega_B_rad_s, down_B, vel_B_m_s, dz_m, omega_rpm=None) -> np.ndarray:
         """The regulator's state from body rates, the world's down axis and velocity in body
         axes, the height error (down, m: below the set point positive) and the rotor speeds."""
@@ -402,11 +484,13 @@ class SpinRegulator:
         """Rotor speed commands (rpm, every motor; failed 0), saturated to [0, ω_max].
         ``down_ref_B``: a set point of the down axis other than the equilibrium's (an outer
         position loop tilts it), as a deviation along the tangent directions."""
-        dx = np.asarray(x, float) - self.x0
+        x = np.asarray(x, float)
+        x0, u0, K = self._scheduled(float(x[2]))
+        dx = x - x0
         if down_ref_B is not None:
             dx[3] -= float(np.asarray(down_ref_B) @ self.e1)
             dx[4] -= float(np.asarray(down_ref_B) @ self.e2)
-        u = self.u0 - self.K @ dx
+        u = u0 - K @ dx
         out = np.zeros(self.af.n_rotors)
         out[self.rem_idx] = np.clip(u, 0.0, self.af.motor.omega_max_rpm)
         return out

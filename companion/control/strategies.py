@@ -9,6 +9,8 @@
   the opposite motor stopped, Theorem 3's operating point) the alternative ``yaw-held`` strategy
   flies it; ``--strategy auto`` picks the default measured to keep more margin
   (see docs/companion.md);
+* ``spin`` (single failures whose only hover is a steady spin, :mod:`hexcore.spin`) → the
+  spinning-hover double loop of seed 001 §3.2 (:class:`companion.control.spin.SpinController`);
 * ``boundary`` / ``uncontrollable`` → controlled descent (attitude first, thrust second, a slow
   sink rate), which minimises touchdown speed where hover is impossible;
 * partial losses → the motor stays in use with its column scaled by the estimated
@@ -39,7 +41,14 @@ AUTO_SINGLE_FAILURE = "yaw-held"
 def _analysis(af: Airframe, failed: tuple[int, ...]):
     from hexcore.trim import analyze_failure
 
-    return analyze_failure(af, failed)
+    # the spinning hover is searched for single failures only (~1 s a set; as `hexftc
+    # analyze --spin auto`)
+    return analyze_failure(af, failed, spin=len(failed) == 1)
+
+
+def spin_solution(af: Airframe, failed):
+    """The core's spinning equilibrium of ``failed`` (cached with the analysis)."""
+    return _analysis(af, tuple(sorted(int(m) for m in failed))).spin
 
 
 def warm_up(af: Airframe, max_failed: int = 2) -> int:
@@ -51,6 +60,21 @@ def warm_up(af: Airframe, max_failed: int = 2) -> int:
     for f in sets:
         _analysis(af, tuple(f))
     return len(sets)
+
+
+#: A quadrotor motor isolated below this effectiveness is flown as lost when that loss is a spin.
+SPIN_PARTIAL_BELOW = 0.6
+
+
+def _spin_strategy(case, failed, e, why: str = "") -> Strategy:
+    sp = case.spin
+    e = e.copy()
+    for m in failed:
+        e[m - 1] = 0.0
+    return Strategy(name="spin", failure_class="spin", failed=tuple(failed), effectiveness=e,
+                    u_pref_rpm2=np.asarray(sp.omega_rpm, float) ** 2, yaw_mode="none",
+                    note=f"{why}seed 001 spin: {sp.yaw_rate_rad_s:.1f} rad/s, tilt "
+                         f"{sp.tilt_deg:.1f} deg")
 
 
 def opposite(af: Airframe, motor: int) -> int:
@@ -69,6 +93,15 @@ def plan(af: Airframe, failed, effectiveness=None, preference: str = "auto") -> 
     e = e.copy()
     for m in failed:
         e[m - 1] = 0.0
+    if not failed and n <= 4 and float(np.min(e)) < SPIN_PARTIAL_BELOW:
+        # a deep loss on a quadrotor whose complete loss of that motor is a spin: fly the spin
+        # now (a rotor spinning down is first isolated as a partial loss, ~20 ms before it is
+        # confirmed failed, and a quadrotor pitches over in that time: every 10 ms of delay
+        # costs height, docs/seed001.md)
+        m = int(np.argmin(e)) + 1
+        case = _analysis(af, (m,))
+        if case.classification == "spin":
+            return _spin_strategy(case, (m,), e, "deep partial loss flown as lost: ")
     if not failed:
         # partial losses only: keep every motor, scaled; yaw held while the motors allow
         return Strategy(name="partial", failure_class="full", effectiveness=e, yaw_mode="held",
@@ -96,6 +129,8 @@ def plan(af: Airframe, failed, effectiveness=None, preference: str = "auto") -> 
         return Strategy(name="yaw-relaxed", failure_class=cls, failed=failed, effectiveness=e,
                         u_pref_rpm2=yr.u_rpm2, yaw_mode="relaxed",
                         yaw_rate_max_rad_s=1.5 if len(failed) == 1 else 4.0)
+    if cls == "spin":
+        return _spin_strategy(case, failed, e)
     # boundary / uncontrollable: no robust hover — descend under control
     return Strategy(name="descent", failure_class=cls, failed=failed, effectiveness=e,
                     yaw_mode="none", descend=True, descent_speed_m_s=1.0, allow_stop=True,
