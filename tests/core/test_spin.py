@@ -127,3 +127,22 @@ def test_analyze_cli_reports_the_spin_of_each_quad_single():
         assert 10 < sp["tilt_deg"] < 13 and sp["rpm"][c["failed"][0] - 1] == 0.0
     p = run_cli("analyze", "--airframe", "quad-seed000", "--max-failed", "1", "--spin", "off")
     assert p.returncode == 0 and "Spinning hover" not in p.stdout
+
+
+@pytest.mark.slow  # ~2 s: five SLSQP solves and LQRs
+def test_spin_up_starts_from_the_two_rotor_level_hover():
+    """The quasi-steady spin-up at zero rate: motors beside the lost one carry the weight
+    equally, u = m g / (2 kF), the opposite one stopped, level."""
+    from hexcore.spin import spin_up_points
+
+    af = quad(8000.0)
+    s = spin_equilibrium(af, [1])
+    pts = spin_up_points(af, s, (0.0, 0.5))
+    r, d, om, v, w = pts[0]
+    assert r == 0.0 and np.allclose(om, 0.0)
+    assert w[1] == pytest.approx(math.sqrt(af.weight_N / (2 * 1.79e-7)), rel=1e-3)
+    assert w[3] == pytest.approx(w[1], rel=1e-6) and w[2] < 1.0
+    assert math.degrees(math.acos(d[2])) < 0.5
+    assert pts[-1][0] == pytest.approx(s.yaw_rate_rad_s)
+    reg = SpinRegulator(af, s, schedule=(0.25, 0.5, 0.75))
+    assert len(reg.points) == 4 and all(np.all(p[6].real < 0) for p in reg.points)
