@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hexcore.airframe import load_airframe
+from hexcore.effectiveness import hover_rpm
 from hexcore.frames import quat_to_dcm
 from hexcore.spin import SpinRegulator, spin_equilibrium
 from sitl_plant.physics import Physics
@@ -58,7 +59,7 @@ def test_ideal_regulator_captures_the_predicted_spin_from_level_hover():
     assert s.feasible
     reg = SpinRegulator(af, s)
     ph = Physics(af, imu_noise=False)
-    ph.reset(pos_N_m=(0, 0, -5.0), omega_rpm=np.full(4, 4273.4), on_ground=False)
+    ph.reset(pos_N_m=(0, 0, -5.0), omega_rpm=np.full(4, hover_rpm(af)), on_ground=False)
     ph.set_fault(1, "off")
     rows = []
     for _ in range(8 * 250):
@@ -71,6 +72,10 @@ def test_ideal_regulator_captures_the_predicted_spin_from_level_hover():
                                                        (R @ x[10:13])[2]]]))
     a = np.array(rows)
     tail = a[-500:]  # the last 2 s
+    print(f"height lost {np.max(a[:, 2] + 5.0):.4f} m, drift {np.max(np.hypot(a[:, 0], a[:, 1])):.3f}"
+          f" m, yaw rate {tail[:, 8].mean():.3f} (predicted {s.yaw_rate_rad_s:.3f}) rad/s, tilt "
+          f"{tail[:, 7].mean():.3f} ({s.tilt_deg:.3f}) deg, rpm {tail[:, 3:7].mean(axis=0).round(1)}"
+          f" ({s.omega_rpm.round(1)})")
     assert np.max(a[:, 2] + 5.0) < 0.1  # height lost
     assert np.max(np.hypot(a[:, 0], a[:, 1])) < 1.0
     assert tail[:, 8].mean() == pytest.approx(s.yaw_rate_rad_s, rel=0.03)
