@@ -418,7 +418,9 @@ class CompanionLoop:
         elif s.name == "spin" and self._factory is None:
             from .control.spin import SpinController  # seed 001's spinning hover
 
-            self.controller = SpinController(self.af, s, self._tick_s)
+            old = self.controller  # a partial loss confirmed complete: the same spin flies on
+            if not (isinstance(old, SpinController) and old.s.failed == s.failed):
+                self.controller = SpinController(self.af, s, self._tick_s)
         elif self._factory is not None:
             self.controller = self._factory(self.af, s, self._tick_s)
         else:

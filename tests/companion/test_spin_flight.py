@@ -10,7 +10,7 @@ from companion.control.strategies import plan
 from hexcore.airframe import load_airframe
 
 
-@pytest.mark.slow  # four spin searches, ~7 s
+@pytest.mark.slow  # two spin searches
 def test_spin_strategy_only_where_the_core_finds_a_spin():
     q1 = load_airframe("quad-seed001")
     s = plan(q1, (2,))
@@ -19,10 +19,10 @@ def test_spin_strategy_only_where_the_core_finds_a_spin():
     assert plan(load_airframe("quad-seed000"), (2,)).name == "descent"
     # a deep partial loss on the quadrotor (a rotor spinning down, first isolated partial)
     e = np.ones(4)
-    e[2] = 0.5
+    e[1] = 0.5
     s = plan(q1, (), e)
-    assert s.name == "spin" and s.failed == (3,)
-    e[2] = 0.8
+    assert s.name == "spin" and s.failed == (2,)
+    e[1] = 0.8
     assert plan(q1, (), e).name == "partial"
     # the hexarotor's single failures are untouched (level yaw-relaxed hovers exist)
     assert plan(load_airframe("hex-seed000"), (1,)).name != "spin"
