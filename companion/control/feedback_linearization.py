@@ -51,7 +51,7 @@ from hexcore.wire.motor_command import rpm_to_command
 
 from .controller import ControlInput, ControlOutput, Strategy
 
-__all__ = ["FlGains", "FeedbackLinearizingController", "fl_terms", "chain_gains",
+__all__ = ["FlGains", "FeedbackLinearizingController", "fl_terms", "chain_gains", "controller_factory",
            "drag_coefficients"]
 
 _E3 = np.array([0.0, 0.0, 1.0])
@@ -254,3 +254,19 @@ class FeedbackLinearizingController:
         ref = (x.pos_ref_N_m, vr if np.all(np.isfinite(vr)) else z, self._aref, z, z,
                psid, 0.0, 0.0)
         return self.step_reference(x.pos_N_m, x.vel_N_m_s, x.R_NB, x.omega_B_rad_s, ref)
+
+
+def controller_factory(af: Airframe, strategy: Strategy, tick_s: float = 0.004):
+    """A ``CompanionLoop(controller_factory=...)`` that flies seed 001 throughout: the §3.1
+    controller while all four motors run (partial losses), the §3.2 spin
+    (:class:`companion.control.spin.SpinController`) for a ``spin`` strategy, the cascade for
+    anything else (it never raises inside the loop)."""
+    from .controller import CascadeController
+
+    if strategy.name == "spin":
+        from .spin import SpinController
+
+        return SpinController(af, strategy, tick_s)
+    if af.n_rotors == 4 and not strategy.failed and not strategy.stopped:
+        return FeedbackLinearizingController(af, strategy, tick_s)
+    return CascadeController(af, strategy, tick_s)

@@ -109,3 +109,20 @@ def test_circle_cross_track_within_twice_the_cascade(quad):
     assert fl["cross_track_rms_m"] <= 2.0 * cascade["cross_track_rms_m"]
     step = fly_tracking(quad, "fl", "step")
     assert step["final_err_m"] < 0.05 and step["overshoot_pct"] < 15.0
+
+
+def test_companion_factory_never_refuses(quad):
+    from companion.control.controller import CascadeController, Strategy
+    from companion.control.feedback_linearization import controller_factory
+    from companion.loop import CompanionConfig, CompanionLoop
+
+    e = np.ones(4)
+    e[0] = 0.8
+    c = controller_factory(quad, Strategy(name="partial", failure_class="full", effectiveness=e))
+    assert isinstance(c, FeedbackLinearizingController)
+    c = controller_factory(quad, Strategy(name="descent", failure_class="uncontrollable",
+                                          failed=(1,), descend=True))
+    assert isinstance(c, CascadeController)
+    # accepted as a plug-in (no start-up analysis: the spin searches are the slow tests')
+    CompanionLoop(quad, CompanionConfig(precompute_plans=False),
+                  controller_factory=controller_factory)
