@@ -358,10 +358,12 @@ class SpinRegulator:
     ``ω̇ = I⁻¹(M − ω × Iω)``, ``ḋ = d × ω`` (the world's down axis seen in the turning body),
     ``v̇ = F/m + g d − ω × v``, ``ż = d · v`` (height, down), and the rotors' first-order lag
     ``ω̇_i = (ω_cmd,i − ω_i)/τ``. It is linearised by central differences at the equilibrium
-    and :func:`hexcore.gains.lqr` (Bryson's rule on the deviations below) gives ``K``;
+    and the continuous Riccati equation (Bryson's rule on the deviations below) gives ``K``;
     :meth:`command` returns the rotor speed commands (rpm, every motor, failed ones 0) from the
     state. Horizontal position is not in it (world-frame; an outer loop moves the set point of
-    ``d`` for that). Pure maths.
+    ``d`` for that). ``schedule`` (fractions of the spin rate) adds gains at the quasi-steady
+    spin-up points of :func:`spin_up_points`, interpolated on the measured rate (tried for the
+    capture after a failure; not used by the companion: it did not help). Pure maths.
     """
 
     def __init__(self, af: Airframe, sol: SpinSolution, max_rate_rad_s: float = 1.0,
