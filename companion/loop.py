@@ -450,6 +450,12 @@ class CompanionLoop:
         self.counters["reconfigurations"] += 1
         if s.name == "paper":
             self.controller = PaperController(self.af, s, self._tick_s)
+        elif s.name == "spin" and self._factory is None:
+            from .control.spin import SpinController  # seed 001's spinning hover
+
+            old = self.controller  # a partial loss confirmed complete: the same spin flies on
+            if not (isinstance(old, SpinController) and old.s.failed == s.failed):
+                self.controller = SpinController(self.af, s, self._tick_s)
         elif self._factory is not None:
             if hasattr(self.controller, "reconfigure"):  # a plug-in already flying: its
                 self.controller.reconfigure(s)  # law's states carry on, new allocator
