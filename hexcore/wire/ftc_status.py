@@ -18,10 +18,11 @@ __all__ = ["STATE_CODES", "CLASS_CODES", "STRATEGY_CODES", "STATE_NAMES", "CLASS
 STATE_CODES = {"converging": 0, "monitoring": 1, "overriding": 2, "landing": 3, "link-lost": 4,
                "engaging": 5}
 #: ``FTC_CLASS``: the core's class of the failure set
-CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4}
+CLASS_CODES = {"": 0, "full": 1, "yaw-relaxed": 2, "boundary": 3, "uncontrollable": 4,
+               "spin": 5}
 #: ``FTC_STRAT``: the strategy flown
 STRATEGY_CODES = {"": 0, "yaw-relaxed": 1, "yaw-held": 2, "descent": 3, "paper": 4,
-                  "partial": 5, "lqr-yaw-held": 6, "plugin": 7}
+                  "partial": 5, "lqr-yaw-held": 6, "plugin": 7, "spin": 8}
 
 #: ``FTC_NAV``: navigation health (companion.navhealth.NAV_STATES)
 NAV_CODES = {"ok": 0, "gps-lost": 1, "gps-rejected": 2, "degraded": 3}
