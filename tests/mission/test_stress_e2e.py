@@ -91,7 +91,7 @@ def test_stress_short_runs_every_flight_and_records_consistently(stress_run):
 
 @pytest.mark.xfail(strict=False, reason=(
     "issue 10: at 2x a busy neighbour plus a 300 ms companion stall can still lose the vehicle "
-    "(docs/stress.md, 6/8 at 2x on 2026-12-24); passes on most runs"))
+    "(docs/stress.md: 6/8 flights at 2x pass on 2026-12-24)"))
 def test_stress_short_acceptance(stress_run):
     _r, _out, doc = stress_run
     a = doc["acceptance"]
