@@ -7,6 +7,9 @@ are the seeds' controllers with the factory :class:`~companion.loop.CompanionLoo
   ``hexcore.scenarios.CIRCLE_SEED004`` (r 10 m, 3 m/s clockwise, 20 m, yaw 0; home on its
   southern point), the law as printed; ``seed004-integral`` with the integral on each output
   (ours: the printed law loses speed to drag, docs/seed004-002.md);
+* ``seed001``: seed 001 throughout (companion/control/feedback_linearization.py): §3.1's
+  feedback-linearising tracker on the healthy quadrotor, §3.2's spin
+  (companion/control/spin.py) after a failure whose class is ``spin``, the cascade otherwise;
 * ``seed002``: seed 002's backstepping + super-twisting observer (companion/control/seed002.py)
   following the autopilot's path target, the paper's gains; ``seed002-retuned`` with the y
   loop at the x loop's gains (ours: the paper's need lag-free motors).
@@ -25,7 +28,8 @@ from .seed004 import Seed004Circle, Seed004Gains, seed004_factory
 __all__ = ["CONTROLLER_CHOICES", "SEED002_RETUNED", "SEED004_INTEGRAL", "controller_factory",
            "seed004_circle"]
 
-CONTROLLER_CHOICES = ("cascade", "seed004", "seed004-integral", "seed002", "seed002-retuned")
+CONTROLLER_CHOICES = ("cascade", "seed001", "seed004", "seed004-integral", "seed002",
+                      "seed002-retuned")
 #: Seed 002 with the y loop at the x loop's gains (c11 = c12 = 3): the paper's c11 = 10,
 #: c12 = 23 put the y loop above the attitude loop's bandwidth, which the 30 ms motor lag
 #: turns into a roll oscillation (docs/seed004-002.md).
@@ -50,6 +54,10 @@ def controller_factory(name: str):
     """The ``controller_factory`` for ``name`` (None for the cascade)."""
     if name == "cascade":
         return None
+    if name == "seed001":
+        from .feedback_linearization import controller_factory as seed001_factory
+
+        return seed001_factory
     if name == "seed004":
         return seed004_factory(seed004_circle())
     if name == "seed004-integral":

@@ -71,3 +71,29 @@ def test_without_engage_height_a_plugin_waits_for_a_failure():
     h.run_until_converged()
     h.run(1.0)
     assert h.loop.controller is None and not h.vehicle.override_engaged
+
+
+@pytest.mark.slow
+def test_seed001_flies_the_quadrotor_from_the_engage_height_and_spins_after_a_failure():
+    """seed001 as the companion's controller on the quadrotor that can spin: §3.1's
+    feedback linearisation holds the healthy vehicle from 2 m up, and when motor 2 fails the
+    loop's next controller is §3.2's spin (class spin), which keeps it in the air."""
+    from companion.control.feedback_linearization import FeedbackLinearizingController
+    from companion.control.spin import SpinController
+    from hexftc.harness import Harness
+    from sitl_plant.config import PlantConfig
+
+    h = Harness("quad-seed001", plant=PlantConfig(initial_altitude_m=5.0),
+                companion=CompanionConfig(plugin_engage_height_m=2.0),
+                controller_factory=controller_factory("seed001"), seed=4)
+    assert h.run_until_converged()
+    h.run(3.0)
+    assert isinstance(h.loop.controller, FeedbackLinearizingController)
+    assert h.loop.plant_engaged and h.loop.status.strategy == "plugin"
+    z0 = h.vehicle.truth.altitude_m
+    assert abs(z0 - 5.0) < 0.3
+    h.vehicle.schedule_motor_failure(2, h.vehicle.time_s + 0.2)
+    h.run(6.0)
+    assert h.loop.failed == (2,) and isinstance(h.loop.controller, SpinController)
+    assert not h.vehicle.crashed
+    assert h.vehicle.truth.altitude_m > z0 - 1.0
