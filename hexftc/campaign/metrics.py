@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from hexcore.frames import euler_from_quat, wrap_pi
-from hexcore.scoring import tilt_deg
+from hexcore.scoring import seed003_first_unstable, tilt_deg
 
 __all__ = ["position_unstable", "episode_metrics", "mean_power_W", "RPM_TO_RAD_S"]
 
@@ -65,14 +65,14 @@ def episode_metrics(flight, failed_motors, instability_position_m: float = 15.0,
     ev = np.asarray(flight.err_vertical_m, float)
     q = np.asarray(flight.q_NB, float)
     tilt = np.radians(tilt_deg(q)) if len(q) else np.zeros(0)
-    bad_pos = np.hypot(eh, ev) >= instability_position_m
-    bad_att = tilt > math.radians(instability_tilt_deg)
-    bad = bad_pos | bad_att
+    # seed 003's rule, hexcore.scoring's (the horizontal and vertical errors as a vector)
+    k = seed003_first_unstable(np.column_stack([eh, np.zeros_like(eh), ev]), tilt,
+                               instability_position_m, math.radians(instability_tilt_deg))
     out: dict = {}
-    if np.any(bad):
-        k = int(np.argmax(bad))
+    if k is not None:
         out["unstable"] = True
-        out["unstable_reason"] = "attitude" if bad_att[k] else "position"
+        att = not tilt[k] <= math.radians(instability_tilt_deg)  # beyond the limit, or NaN
+        out["unstable_reason"] = "attitude" if att else "position"
         out["unstable_t_s"] = float(t[k])
         end = k  # inclusive: the violating sample is the episode's last
     else:
