@@ -20,6 +20,8 @@ stops on purpose, the preferred operating point and how yaw is treated:
   motor range [ω_min, ω_max], priorities roll/pitch → thrust → yaw.
 
 Gains are computed once per reconfiguration (never per tick). Pure maths: no I/O, no clock.
+The tick itself is one compiled call, ``cascade_kernel.cascade_tick``: this class holds the
+gains, the allocator and the state arrays the kernel updates in place.
 """
 
 from __future__ import annotations
