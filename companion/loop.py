@@ -30,6 +30,7 @@ GPS dropouts (the EKF dead-reckons and widens its covariance; reported as ``gps_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -357,14 +358,19 @@ class CompanionLoop:
             self.state = "landing"
 
     def _tick_dts(self) -> np.ndarray:
+        """The tick's IMU sample intervals (s), clipped to [0.1, 5] ms; the first is taken equal
+        to the second. Sets ``_tick_s`` (their unclipped sum). Scalar Python: four samples."""
         t = getattr(self.ekf, "last_imu_time_us", None)
         if t is None or len(t) == 0:
             return np.full(4, 1e-3)
-        dts = np.empty(len(t))
-        dts[1:] = np.diff(t) * 1e-6
-        dts[0] = dts[1] if len(t) > 1 else 1.0 / self.af.sensors.imu.rate_hz
-        self._tick_s = float(np.sum(dts))
-        return np.clip(dts, 1e-4, 5e-3)
+        t = [int(x) for x in t]
+        d = [(t[i] - t[i - 1]) * 1e-6 for i in range(1, len(t))]
+        d.insert(0, d[0] if d else 1.0 / self.af.sensors.imu.rate_hz)
+        total = 0.0
+        for x in d:
+            total += x
+        self._tick_s = total
+        return np.array([min(max(x, 1e-4), 5e-3) for x in d])
 
     def _answer(self, t: int, cmd) -> OverrideCommand:
         if cmd is None or not self.cfg.enable_override:
@@ -497,11 +503,11 @@ class CompanionLoop:
     # ------------------------------------------------------------------ control
     def _target(self, frame: SensorFrame):
         tg = frame.target
-        ok = tg is not None and np.all(np.isfinite(tg.pos_N_m))
+        ok = tg is not None and _finite3(tg.pos_N_m)
         if ok:
             pos = np.asarray(tg.pos_N_m, float)
             vel = np.asarray(tg.vel_N_m_s, float)
-            if not np.all(np.isfinite(vel)):
+            if not _finite3(vel):
                 vel = np.zeros(3)
             self._hold_N_m = pos.copy()
             yaw = tg.yaw_rad
@@ -511,7 +517,7 @@ class CompanionLoop:
             pos = self._hold_N_m if self._hold_N_m is not None else self.ekf.pos_N_m.copy()
             vel = np.zeros(3)
             yaw = float("nan")
-            if tg is not None and np.all(np.isfinite(tg.vel_N_m_s)):
+            if tg is not None and _finite3(tg.vel_N_m_s):
                 # a velocity setpoint (PX4's land and offboard velocity): integrate it
                 vel = np.asarray(tg.vel_N_m_s, float)
                 self._hold_N_m = pos + vel * self._tick_s
@@ -615,3 +621,8 @@ class CompanionLoop:
             self.counters["controller_invalid"] = self.counters.get("controller_invalid", 0) + 1
             return self._last_cmd
         return cmd
+
+
+def _finite3(v) -> bool:
+    """Every element of a short vector finite (the per-tick checks: cheaper than numpy's)."""
+    return all(math.isfinite(x) for x in v)
