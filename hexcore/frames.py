@@ -206,6 +206,11 @@ def tilt_angle_rad(q):
     return math.acos(max(-1.0, min(1.0, R22)))
 
 
+def tilt_from_dcm_rad(R_NB) -> float:
+    """:func:`tilt_angle_rad` from the rotation matrix: acos(R_NB[2, 2])."""
+    return math.acos(max(-1.0, min(1.0, float(R_NB[2][2]))))
+
+
 def tilt_from_euler_rad(roll_rad, pitch_rad):
     """:func:`tilt_angle_rad` from ZYX Euler angles (scalars or arrays, NaN passes through):
     R22 = cos φ cos θ, so the tilt is acos(cos φ cos θ), whatever the yaw."""

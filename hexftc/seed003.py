@@ -106,7 +106,7 @@ def fly_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_F
     :func:`hexcore.scoring.seed003_episode`, the wind direction and the wall time."""
     from companion.control.controller import ControlInput, Strategy
     from companion.control.seed003_lqr import Seed003LqrController
-    from hexcore.frames import quat_to_dcm
+    from hexcore.frames import quat_to_dcm, tilt_from_dcm_rad
     from hexcore.gains import SEED003_BRYSON
     from hexcore.scoring import seed003_episode, seed003_first_unstable
     from hexcore.wire.motor_command import command_to_rpm
@@ -149,7 +149,7 @@ def fly_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_F
             yaw0 = yaw
         t[k] = ph.time_s
         err[k] = x[0:3] - pos0
-        tilt[k] = math.acos(max(-1.0, min(1.0, R[2, 2])))
+        tilt[k] = tilt_from_dcm_rad(R)
         yaw_err[k] = math.atan2(math.sin(yaw - yaw0), math.cos(yaw - yaw0))
         energy[k] = ph.shaft_energy_J
         if k % 100 == 0 and seed003_first_unstable(err[k:k + 1], tilt[k:k + 1],

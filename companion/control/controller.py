@@ -36,11 +36,12 @@ from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
 from hexcore.gains import bryson, lqr
+from hexcore.wire.motor_command import rpm_to_command
 
 from .cascade_kernel import TICK_BAD_WRENCH, TICK_CUTOFF, YAW_CODES, YAW_NONE, cascade_tick
 
 __all__ = ["Strategy", "ControlInput", "ControlOutput", "CascadeController", "attitude_gains",
-           "position_gains"]
+           "position_gains", "allocated_commands"]
 
 
 @dataclass
@@ -83,6 +84,17 @@ class ControlOutput:
     saturation: float  # fraction of usable motors on a limit
     tilt_err_rad: float
     info: dict = field(default_factory=dict)
+
+
+def allocated_commands(af: Airframe, alloc: Allocator, res) -> tuple[np.ndarray, float]:
+    """A plug-in controller's allocation (:class:`hexcore.allocation.AllocationResult`) as
+    normalised motor commands (motors the allocator does not run: ``MOTOR_STOP``) and the
+    fraction of running motors on a limit."""
+    w = np.sqrt(np.maximum(res.u_rpm2, 0.0))
+    run = alloc.running
+    cmd = rpm_to_command(w, af.motor.omega_min_rpm, af.motor.omega_max_rpm, stopped=~run)
+    n_run = max(int(run.sum()), 1)
+    return cmd, float(np.sum(res.saturated_low | res.saturated_high)) / n_run
 
 
 def attitude_gains(tau_s: float, max_angle_rad=0.08, max_rate_rad_s=0.8,

@@ -47,9 +47,9 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness
-from hexcore.wire.motor_command import rpm_to_command
+from hexcore.frames import tilt_from_dcm_rad
 
-from .controller import ControlInput, ControlOutput, Strategy
+from .controller import ControlInput, ControlOutput, Strategy, allocated_commands
 
 __all__ = ["FlGains", "FeedbackLinearizingController", "fl_terms", "chain_gains", "controller_factory",
            "drag_coefficients"]
@@ -227,11 +227,8 @@ class FeedbackLinearizingController:
         req = np.array([M[0], M[1], M[2], self.U])
         res = self.alloc.allocate(req)
         u = res.u_rpm2
-        wr = np.sqrt(np.maximum(u, 0.0))
-        lo, hi = self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm
-        cmd = rpm_to_command(wr, lo, hi)
-        sat = float(np.mean(res.saturated_low | res.saturated_high))
-        tilt = math.acos(max(-1.0, min(1.0, R[2, 2])))
+        cmd, sat = allocated_commands(self.af, self.alloc, res)
+        tilt = tilt_from_dcm_rad(R)
         return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=self.B @ u,
                              saturation=sat, tilt_err_rad=tilt,
                              info={"U_N": self.U, "U_dot_N_s": self.U_dot, "v": v})

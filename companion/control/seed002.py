@@ -49,9 +49,9 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
-from hexcore.wire.motor_command import rpm_to_command
+from hexcore.frames import tilt_from_dcm_rad
 
-from .controller import ControlInput, ControlOutput, Strategy
+from .controller import ControlInput, ControlOutput, Strategy, allocated_commands
 
 __all__ = ["Seed002Gains", "SuperTwistingObserver", "Seed002Controller", "seed002_factory",
            "to_paper_frame"]
@@ -298,15 +298,9 @@ class Seed002Controller:
         w_rad = w * (2.0 * math.pi / 60.0)
         # Ω̄ (paper: −Ω1 + Ω2 − …): rotor angular momentum sign per the FLU z axis
         self.Omega_bar = float(np.sum(self.yaw_sign * w_rad))
-        lo, hi = self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm
-        run = self.alloc.running
-        cmd = rpm_to_command(w, lo, hi, stopped=~run)
-        n_run = max(int(run.sum()), 1)
-        sat = float(np.sum(res.saturated_low | res.saturated_high)) / n_run
-        z_B = x.R_NB[:, 2]
+        cmd, sat = allocated_commands(self.af, self.alloc, res)
         return ControlOutput(command=cmd, u_rpm2=u, wrench_req=req, wrench_ach=ach,
-                             saturation=sat,
-                             tilt_err_rad=float(math.acos(max(-1.0, min(1.0, z_B[2])))),
+                             saturation=sat, tilt_err_rad=tilt_from_dcm_rad(x.R_NB),
                              info={"A_hat": A.copy(), "phi_d": phi_d, "theta_d": theta_d,
                                    "U1": U1})
 

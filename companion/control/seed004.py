@@ -54,9 +54,9 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
-from hexcore.wire.motor_command import rpm_to_command
+from hexcore.frames import tilt_from_dcm_rad
 
-from .controller import ControlInput, ControlOutput, Strategy
+from .controller import ControlInput, ControlOutput, Strategy, allocated_commands
 
 __all__ = ["Seed004Gains", "Seed004Circle", "Seed004Controller", "seed004_factory",
            "hurwitz_coefficients"]
@@ -293,16 +293,9 @@ class Seed004Controller:
         if self.zeta in (self.zeta_min_N, self.T_max_N):
             self.xi = 0.0  # the extension stopped at a bound: do not wind it up
         uu = res.u_rpm2
-        wr = np.sqrt(np.maximum(uu, 0.0))
-        lo, hi = self.af.motor.omega_min_rpm, self.af.motor.omega_max_rpm
-        run = self.alloc.running
-        cmd = rpm_to_command(wr, lo, hi, stopped=~run)
-        n_run = max(int(run.sum()), 1)
-        sat = float(np.sum(res.saturated_low | res.saturated_high)) / n_run
-        z_B = x.R_NB[:, 2]
+        cmd, sat = allocated_commands(self.af, self.alloc, res)
         return ControlOutput(command=cmd, u_rpm2=uu, wrench_req=req, wrench_ach=self.B @ uu,
-                             saturation=sat,
-                             tilt_err_rad=float(math.acos(max(-1.0, min(1.0, z_B[2])))),
+                             saturation=sat, tilt_err_rad=tilt_from_dcm_rad(x.R_NB),
                              info={"h": o["h"], "u1_bar": u1_bar, "zeta_N": T,
                                    "singular": singular, "det_D": float(np.linalg.det(D))})
 
