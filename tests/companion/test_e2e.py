@@ -9,6 +9,7 @@ STATUSTEXT.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import os
@@ -52,10 +53,13 @@ def _stop(p):
             p.wait(timeout=5)
 
 
-async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
+@contextlib.asynccontextmanager
+async def airborne(api_port: int, companion_lines: list[str], altitude_m: float = 5.0):
+    """A MAVSDK client on the API link, failure injection enabled, the autopilot armable and
+    the companion's estimate converged, armed and taken off to ``altitude_m`` (4 s settled):
+    yields (system, action, track); the client is destroyed on the way out."""
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
-    from mavsdk.asyncio.plugins.failure import FailureAsync, FailureType, FailureUnit
     from mavsdk.asyncio.plugins.param import ParamAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -76,11 +80,21 @@ async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
                     break
             while not any("estimate converged" in s for s in companion_lines):
                 await asyncio.sleep(0.2)
-        await action.set_takeoff_altitude(5.0)
+        await action.set_takeoff_altitude(altitude_m)
         await action.arm()
         await action.takeoff()
-        await track.until(lambda t, p: -p[2] >= 4.7, 40.0, "take-off to 5 m")
+        await track.until(lambda t, p: -p[2] >= altitude_m - 0.3, 40.0,
+                          f"take-off to {altitude_m:g} m")
         await track.sleep_sim(4.0)
+        yield system, action, track
+    finally:
+        mavsdk.destroy()
+
+
+async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
+    from mavsdk.asyncio.plugins.failure import FailureAsync, FailureType, FailureUnit
+
+    async with airborne(api_port, companion_lines) as (system, _action, track):
         result["alt_before"] = float(-track.pos[2])
         await FailureAsync(system).inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
         t_inj = track.t
@@ -89,8 +103,6 @@ async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
         result["alt_min"], result["alt_max"] = float(min(after)), float(max(after))
         result["after_s"] = track.t - t_inj
         await track.stop()
-    finally:
-        mavsdk.destroy()
 
 
 def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):

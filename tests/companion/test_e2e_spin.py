@@ -10,9 +10,8 @@ import secrets
 
 import pytest
 
-from tests.companion.test_e2e import _start, _stop
+from tests.companion.test_e2e import _start, _stop, airborne
 from tests.conftest import free_udp_port
-from tests.link.test_e2e_mavsdk import Track
 
 pytestmark = pytest.mark.e2e
 
@@ -20,32 +19,9 @@ AIRFRAME = "quad-seed001"
 
 
 async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-    from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.failure import FailureAsync, FailureType, FailureUnit
-    from mavsdk.asyncio.plugins.param import ParamAsync
-    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    try:
-        await mavsdk.add_any_connection(f"udpin://0.0.0.0:{api_port}")
-        system = await mavsdk.first_autopilot(timeout_s=120.0)  # bounds waiting only
-        assert system is not None, "no autopilot heard"
-        action, telemetry = ActionAsync(system), TelemetryAsync(system)
-        track = Track(system)  # LOCAL_POSITION_NED in simulation time
-        await track.start()
-        await ParamAsync(system).set_param_int("SYS_FAILURE_EN", 1)
-        async with asyncio.timeout(180):  # bounds waiting only (start-up on a busy machine)
-            async for h in telemetry.subscribe_health():
-                if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
-                    break
-            while not any("estimate converged" in s for s in companion_lines):
-                await asyncio.sleep(0.2)
-        await action.set_takeoff_altitude(5.0)
-        await action.arm()
-        await action.takeoff()
-        await track.until(lambda t, p: -p[2] >= 4.7, 40.0, "take-off to 5 m")
-        await track.sleep_sim(4.0)
+    async with airborne(api_port, companion_lines) as (system, action, track):
         result["before"] = track.pos.copy()
         await FailureAsync(system).inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
         t_inj = track.t
@@ -59,8 +35,6 @@ async def _fly(api_port: int, companion_lines: list[str], result: dict) -> None:
         await track.until(lambda t, p: -p[2] < 0.1, 40.0, "landing")
         await track.sleep_sim(2.0)
         await track.stop()
-    finally:
-        mavsdk.destroy()
 
 
 def test_quadrotor_loses_a_rotor_spins_over_mavlink_and_lands(tmp_path):
