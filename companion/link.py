@@ -57,6 +57,18 @@ M = mavlink
 SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
 #: While working through a backlog, answer (the newest frame so far) at least this often.
 ANSWER_EVERY_S = 0.02
+#: Datagrams waiting at once that make a backlog whose newest frame is looked at first.
+BACKLOG_DATAGRAMS = 3
+_AHEAD_IDS = (M.MAVLINK_MSG_ID_HIGHRES_IMU, M.MAVLINK_MSG_ID_NAMED_VALUE_INT)
+
+
+class _AheadFrame:
+    """What answer_messages needs of the frame an engage-ahead answer is stamped with."""
+
+    motors = None
+
+    def __init__(self, time_us: int):
+        self.time_us = time_us
 
 # PX4 custom modes → PathTarget.kind
 _KINDS = {MODE.AUTO_TAKEOFF: "takeoff", MODE.AUTO_LOITER: "hold", MODE.AUTO_MISSION: "mission",
@@ -175,6 +187,7 @@ class CompanionLink:
         self.clock = clock
         self.checker = FrameChecker(signing_key)
         self.dec = make_decoder()
+        self._peek_dec = make_decoder()  # _engage_ahead's, apart from the stream's decoder
         self.enc = make_encoder(SYSID, COMPID)
         self.signer = Signer(signing_key) if signing_key is not None else None
         self.reject_watch = RejectionWatch("plant")
@@ -329,6 +342,34 @@ class CompanionLink:
             if self.on_converged is not None:
                 self.on_converged(line)
 
+    def _engage_ahead(self, data: bytes) -> None:
+        """The newest datagram of a backlog, looked at (checked, not recorded) before the
+        older ones are stepped: if the plant reports there that it took the motors back while
+        the companion wants them, ask for them now (CompanionLoop.engage_ahead), not after
+        stepping the whole backlog."""
+        if not self.loop.overriding or self.peer is None or not self.frames.armed:
+            return
+        t_us = since_us = None
+        for f in self.checker.peek(data):
+            if f.sysid != PLANT_SYSID or f.compid != PLANT_COMPID or f.msgid not in _AHEAD_IDS:
+                continue
+            try:
+                m = self._peek_dec.decode(bytearray(f.buf))
+            except Exception:  # pymavlink raises MAVError and struct errors
+                continue
+            if f.msgid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
+                t_us = max(t_us or 0, int(m.time_usec))
+            elif _text(m.name) == wire_engagement.NAME:
+                since_us = wire_engagement.decode_since_us(m.value)
+        if t_us is None or since_us is None:
+            return
+        ans = self.loop.engage_ahead(t_us, since_us >= 0)
+        if ans is None:
+            return
+        self.counters["engaged_ahead"] += 1
+        self._last_answer = self.clock()
+        self._send(self.answer_messages(_AheadFrame(t_us), ans))
+
     def _watch_signing(self) -> None:
         """A plant stream rejected (old, replayed, unsigned, badly signed) for more than a
         second: a warning on stderr and a STATUSTEXT (hexcore.wire.signing.RejectionWatch)."""
@@ -370,14 +411,20 @@ class CompanionLink:
             # commands, and one engagement request per frame a flood. A long backlog (a
             # companion slower than the plant) is still answered every ANSWER_EVERY_S, or
             # its silence would trip the plant's watchdog while it works through it
+            # its silence would trip the plant's watchdog while it works through it. Before
+            # stepping a backlog, its newest frame may ask for the override back (_engage_ahead)
+            backlog = []
             for _ in range(256):
                 try:
-                    data, addr = self.sock.recvfrom(65535)
+                    backlog.append(self.sock.recvfrom(65535))
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError:  # e.g. ICMP port unreachable before the plant is up
                     self.counters["rx_errors"] += 1
                     break
+            if len(backlog) >= BACKLOG_DATAGRAMS:
+                self._engage_ahead(backlog[-1][0])
+            for data, addr in backlog:
                 self._ingest(data, addr)
                 if self._owed is not None and self.clock() - self._last_answer >= ANSWER_EVERY_S:
                     self._answer_owed()

@@ -213,8 +213,12 @@ class CompanionLoop:
         eng = bool(frame.override_engaged)
         since = int(frame.override_since_us)
         if eng:
-            if not self._plant_engaged or since != self._plant_since_us:
-                self._engage_req_us = None  # honoured
+            req = self._engage_req_us
+            # honoured: an engagement that began at or after our request (ms resolution on
+            # the wire); one older than it is a backlog frame from before engage_ahead asked
+            if (not self._plant_engaged or since != self._plant_since_us) and (
+                    req is None or since + 1000 > req):
+                self._engage_req_us = None
                 self._engage_wait_us = ENGAGE_WAIT_US
             self._had_engagement = True
         elif self._plant_engaged and self.overriding and frame.armed:
@@ -246,6 +250,28 @@ class CompanionLoop:
                                    f"{self.counters['reengagements']})")
         self._had_engagement = False
         return True
+
+    def engage_ahead(self, time_us: int, plant_engaged: bool) -> OverrideCommand | None:
+        """Ask for the override from the newest frame of a backlog, before the older frames
+        are stepped (``companion.link``; after a stall of this process that outlived the
+        plant's override watchdog, stepping 150 frames first cost 11 ticks without the
+        motors at 2x speed).
+
+        ``time_us`` and ``plant_engaged`` are that frame's time and the plant's report in
+        it. When the companion wants the motors and the plant reports that it has them, the
+        answer asks for the override (the usual back-off and STATUSTEXT) with the last
+        command; ``None`` when there is nothing to send ahead. The older frames are then
+        stepped as usual: their engagement reports precede this request and do not cancel
+        it, nor ask again."""
+        t = int(time_us)
+        if (plant_engaged or not self.overriding or self._last_cmd is None
+                or t <= self._last_time_us):
+            return None
+        self._plant_engaged = False  # the newest report, ahead of the ones in between
+        if not self._want_engage(t):
+            return None
+        self.counters["engaged_ahead"] = self.counters.get("engaged_ahead", 0) + 1
+        return OverrideCommand(time_us=t, command=self._last_cmd, engage=True)
 
     def _time_reset(self, t: int) -> None:
         """The plant's simulation time started again (a restarted plant): a new flight.

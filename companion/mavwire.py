@@ -60,6 +60,16 @@ class FrameChecker:
         self.last_accepted = len(out)
         return out
 
+    def peek(self, data: bytes) -> list:
+        """The frames of a datagram that :meth:`split` would pass now (as
+        :class:`hexcore.mavframe.RawFrame`), counting and recording nothing: the newest
+        datagram of a backlog looked at before the older ones are split."""
+        out = []
+        for f in split_frames(data, Counter()):
+            if f.v2 and (self.verifier is None or self.verifier.verdict(f) is None):
+                out.append(f)
+        return out
+
 
 class Signer:
     """Signs the companion's outgoing frames with the link key and clock-following

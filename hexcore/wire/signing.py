@@ -126,22 +126,31 @@ class SignatureVerifier:
     def key(self) -> bytes:
         return self._key
 
-    def check(self, frame: RawFrame) -> str | None:
+    def verdict(self, frame: RawFrame) -> str | None:
+        """What :meth:`check` would say of ``frame``, recording nothing: a look at a later
+        frame before the earlier ones are checked (which recording its timestamp would make
+        replays)."""
         if not frame.signed:
-            return self._reject("unsigned")
+            return "unsigned"
         buf = frame.buf
         if not hmac.compare_digest(signature_of(self._key, memoryview(buf)[:-6]), buf[-6:]):
-            return self._reject("bad_signature")
+            return "bad_signature"
         ts = int.from_bytes(buf[-12:-6], "little")
-        stream = (frame.sysid, frame.compid, buf[-13])
-        last = self._streams.get(stream)
+        last = self._streams.get((frame.sysid, frame.compid, buf[-13]))
         if last is not None:
             if ts <= last:
-                return self._reject("replayed")
-        else:
-            now = max(self._local_ts, signing_time_now(self._clock))
-            if ts + NEW_STREAM_WINDOW < now:
-                return self._reject("old_timestamp")
+                return "replayed"
+        elif ts + NEW_STREAM_WINDOW < max(self._local_ts, signing_time_now(self._clock)):
+            return "old_timestamp"
+        return None
+
+    def check(self, frame: RawFrame) -> str | None:
+        reason = self.verdict(frame)
+        if reason is not None:
+            return self._reject(reason)
+        buf = frame.buf
+        ts = int.from_bytes(buf[-12:-6], "little")
+        stream = (frame.sysid, frame.compid, buf[-13])
         self._streams[stream] = ts
         if ts > self._local_ts:
             self._local_ts = ts

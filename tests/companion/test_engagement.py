@@ -145,6 +145,48 @@ def test_a_companion_stall_releases_at_the_plant_and_it_re_engages_in_its_first_
     assert fl.loop.counters["reengagements"] == 1
 
 
+def test_a_backlog_after_a_stall_is_engaged_ahead_from_its_newest_frame(hexa):
+    """A 300 ms companion stall: 75 frames queue while the plant's watchdog takes the motors
+    back. engage_ahead on the newest asks at once (with the last command); stepping the
+    backlog afterwards neither cancels that request nor asks again."""
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    last_cmd = fl.loop._last_cmd.copy()
+    backlog = [fl.tick(deliver=False)[0] for _ in range(75)]
+    newest = backlog[-1]
+    assert not newest.override_engaged and backlog[0].override_engaged
+    # frames the loop has stepped already are not ahead of anything
+    assert fl.loop.engage_ahead(fl.answers[-1][0], False) is None
+    ans = fl.loop.engage_ahead(newest.time_us, newest.override_engaged)
+    assert ans.engage and ans.time_us == newest.time_us
+    np.testing.assert_array_equal(ans.command, last_cmd)
+    assert fl.loop.engage_ahead(newest.time_us, False) is None  # asked: not twice
+    fl.v.engage_override(True)
+    fl.v.submit_override(ans.command)
+    asks = [a for a in (fl.loop.step(f) for f in backlog) if a.engage]
+    assert asks == []  # the backlog's "engaged" and "released" reports are older
+    assert fl.loop.counters["override_lapses"] == 1
+    fl.run(0.5)
+    c = fl.loop.counters
+    assert c["engagements"] == 2 and c["reengagements"] == 1 and c["engaged_ahead"] == 1
+    assert fl.loop._engage_req_us is None  # the plant's engagement honoured the request
+    assert fl.v.override_engaged and fl.loop.status.state == "overriding"
+    assert sum("re-engaging" in t for t in fl.texts) == 1
+    assert not fl.v.crashed
+
+
+def test_engage_ahead_does_nothing_when_the_plant_has_the_override_or_none_is_wanted(hexa):
+    fl = Flight(hexa)
+    for _ in range(500):
+        fl.tick()
+    t = fl.v.time_us + 4000
+    assert fl.loop.engage_ahead(t, False) is None  # monitoring: nothing isolated
+    fl.converge_and_fail()
+    t = fl.v.time_us + 4000
+    assert fl.loop.engage_ahead(t, True) is None  # still engaged at the plant
+    assert fl.loop.counters["engagements"] == 1
+
+
 def test_an_engagement_the_companion_does_not_want_is_handed_back(hexa):
     fl = Flight(hexa)
     for _ in range(500):

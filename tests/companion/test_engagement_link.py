@@ -7,12 +7,15 @@ from __future__ import annotations
 import os
 import socket
 
+import numpy as np
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 
 from companion.link import CompanionLink, FrameDecoder, status_messages  # noqa: E402
 from companion.loop import CompanionConfig, CompanionLoop  # noqa: E402
 from companion.mavwire import make_decoder, make_encoder, mavlink  # noqa: E402
-from hexcore.messages import CompanionStatus  # noqa: E402
+from hexcore.messages import CompanionStatus, OverrideCommand  # noqa: E402
 from tests.companion.test_link import _tick_msgs  # noqa: E402
 from tests.conftest import free_udp_port  # noqa: E402
 
@@ -100,6 +103,55 @@ def test_a_long_backlog_is_still_answered_every_20_ms(hexa):
                    if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
         # answered after the 3rd, 6th, 9th frame (24 ms each) and the newest at the end
         assert answers == [16000, 28000, 40000, 44000]
+    finally:
+        lk.close()
+
+
+def test_the_newest_datagram_of_a_signed_backlog_asks_for_the_override_first(hexa):
+    """After a stall the plant's newest frame says it took the motors back: the engage
+    request goes out before the backlog is stepped, and looking at the newest datagram
+    first leaves every older one acceptable (no signature recorded: no replays)."""
+    key = bytes(range(32))
+    loop = CompanionLoop(hexa, CompanionConfig(precompute_plans=False))
+    lk = CompanionLink(hexa, loop, f"udpin:127.0.0.1:{free_udp_port()}", key, log=lambda _m: None,
+                       clock=Clock())
+    sent, stepped = [], []
+    lk._send = lambda msgs: sent.append(msgs)
+    loop.controller = object()  # a failure isolated: the companion wants the motors
+    loop._last_cmd = np.full(6, 0.55)
+    loop._last_time_us = 4000
+    loop._plant_engaged = True
+
+    def step(frame):  # records the order; the plant's report synced as the loop does
+        stepped.append(frame.time_us)
+        loop._last_time_us = frame.time_us
+        loop._sync_engagement(frame)
+        return OverrideCommand(time_us=frame.time_us, command=loop._last_cmd,
+                               engage=loop._want_engage(frame.time_us))
+
+    loop.step = step
+    try:
+        port = lk.sock.getsockname()[1]
+        enc = make_encoder(1, 1, key)
+        lk.frames.armed = True  # what the frames before the stall said
+        lk.peer = ("127.0.0.1", 9)  # and where they came from
+        times = [8000 + 4000 * k for k in range(20)]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
+            for t in times:  # engaged (since 4 ms) for 10 frames, then the watchdog's release
+                plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) +
+                                      [_ovr(t, 4 if t < 48000 else -1)]), ("127.0.0.1", port))
+            lk.poll(0.5)
+        assert stepped == times  # every frame stepped, in order, none rejected
+        assert lk.checker.counters["replayed"] == 0 and loop.counters["frames"] == 0
+        first = next(msgs for msgs in sent  # the first answer (after the heartbeat)
+                     if any(m.get_type() == "SET_ACTUATOR_CONTROL_TARGET" for m in msgs))
+        kinds = [m.get_type() for m in first]
+        assert kinds[0] == "COMMAND_LONG" and first[0].command == M.MAV_CMD_NAV_GUIDED_ENABLE
+        act = next(m for m in first if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET")
+        assert act.time_usec == times[-1] and act.controls[:6] == pytest.approx([0.55] * 6)
+        engages = [m for msgs in sent for m in msgs if m.get_type() == "COMMAND_LONG"
+                   and m.command == M.MAV_CMD_NAV_GUIDED_ENABLE and m.param1 == 1.0]
+        assert len(engages) == 1 and lk.counters["engaged_ahead"] == 1
     finally:
         lk.close()
 

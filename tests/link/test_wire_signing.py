@@ -4,6 +4,7 @@ signing over a long run (minutes of a simulated clock) across a plant restart.""
 
 from __future__ import annotations
 
+import dataclasses
 import secrets
 
 import pytest
@@ -192,3 +193,25 @@ def test_the_companion_links_own_frames_are_clock_signed(hexa):
         assert abs(f.sign_timestamp - ws.signing_time_now(clk)) <= 400 + 1
     finally:
         lk.close()
+
+
+def test_a_verdict_records_nothing_and_says_what_check_would():
+    """The companion looks at the newest datagram of a backlog first (verdict), then checks
+    the older ones in order: the look must not make them replays."""
+    clk = FakeClock()
+    v = ws.SignatureVerifier(KEY, clk)
+    signer = mavwire.Signer(KEY, clock=clk)
+    enc = mavwire.make_encoder(1, 1)
+    frames = []
+    for _ in range(3):
+        clk.t += 0.004
+        frames.append(split_frames(signer.sign(M.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+                                               .pack(enc)))[0])
+    assert v.verdict(frames[2]) is None and v.verdict(frames[2]) is None
+    assert sum(v.counters.values()) == 0
+    assert [v.check(f) for f in frames] == [None, None, None]  # in order: all accepted
+    assert v.verdict(frames[1]) == "replayed" and v.verdict(frames[2]) == "replayed"
+    assert v.counters["accepted"] == 3 and v.counters["replayed"] == 0
+    f = frames[0]
+    forged = dataclasses.replace(f, buf=f.buf[:-1] + bytes([f.buf[-1] ^ 1]))
+    assert v.verdict(forged) == "bad_signature"
