@@ -432,12 +432,20 @@ class CompanionLoop:
         time that delayed the first command by several ticks. The reference shaper's kernel
         is loaded too (its first call took 0.14 s: at 2x speed a 0.3 s gap in the commands
         right after a failure, and a crash in a stress flight)."""
+        self.ekf.R_NB  # noqa: B018 - the attitude every control tick reads: a numba kernel
+        # first loaded in the isolating tick (6 ms)
         z = np.zeros(3)
         w = ReferenceShaper()
         w.step(z, z, self._tick_s)
         w.step(z, z, self._tick_s)
         if self._factory is not None or self.af.n_rotors < 4:
             return
+        if self.cfg.strategy != "paper":
+            from .control.spin import warm_spin
+
+            for m in range(1, self.af.n_rotors + 1):  # the sets a spin flies (quadrotors)
+                if plan(self.af, (m,), None, self.cfg.strategy).name == "spin":
+                    warm_spin(self.af, (m,), self._tick_s)
         s = plan(self.af, (1,), None, "auto" if self.cfg.strategy == "paper" else self.cfg.strategy)
         c = CascadeController(self.af, s, self._tick_s)
         z = np.zeros(3)

@@ -24,6 +24,7 @@ Pure maths: no I/O, no clock.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -33,11 +34,33 @@ from hexcore.wire.motor_command import rpm_to_command
 
 from .controller import ControlInput, ControlOutput, Strategy
 
-__all__ = ["SpinController", "SPIN_REGULATOR"]
+__all__ = ["SpinController", "SPIN_REGULATOR", "warm_spin"]
 
 #: The inner loop's Bryson weights (:class:`hexcore.spin.SpinRegulator` arguments).
 SPIN_REGULATOR = {"max_rate_rad_s": 0.5, "max_tilt_rad": 0.1, "max_rpm": 1600.0,
                   "max_dz_m": 1.0}
+
+
+@lru_cache(maxsize=32)
+def _regulator(af: Airframe, failed: tuple[int, ...], reg: tuple) -> SpinRegulator:
+    """The regulator about the core's (cached) spin of ``failed``."""
+    from .strategies import spin_solution
+
+    return SpinRegulator(af, spin_solution(af, failed), **dict(reg))
+
+
+def warm_spin(af: Airframe, failed: tuple[int, ...], tick_s: float = 0.004) -> None:
+    """Build (cached) and step once the spin controller of ``failed`` now: its regulator's
+    linearisation and Riccati solves took 13 ms in the isolating tick, in real time 6 ticks
+    at 2x speed without an answer while the spin was being caught (companion.loop warms
+    every single failure whose class is ``spin`` at start-up)."""
+    from .strategies import plan
+
+    c = SpinController(af, plan(af, tuple(failed)), tick_s)
+    z = np.zeros(3)
+    c.step(ControlInput(pos_N_m=z.copy(), vel_N_m_s=z.copy(), R_NB=np.eye(3),
+                        omega_B_rad_s=np.asarray(c.reg.om0, float).copy(), pos_ref_N_m=z.copy(),
+                        vel_ref_N_m_s=z.copy()))
 
 
 class SpinController:
@@ -45,20 +68,18 @@ class SpinController:
 
     def __init__(self, af: Airframe, strategy: Strategy, tick_s: float = 0.004,
                  solution: SpinSolution | None = None, regulator: dict | None = None):
-        if solution is None:
-            from .strategies import spin_solution
-
-            solution = spin_solution(af, strategy.failed)
         self.af = af
         self.s = strategy
-        self.sol = solution
         self.tick_s = tick_s
         # Bryson's rule on the deviations (chosen by a grid over the capture of all four
         # single failures, docs/seed001.md): rates weighted hardest (0.5 rad/s), the spin axis
         # and height loosely (0.1 rad, 1 m), rotor speed steps of 1600 rpm
         reg = dict(SPIN_REGULATOR)
         reg.update(regulator or {})
-        self.reg = SpinRegulator(af, solution, **reg)
+        # a regulator is its gains, no state: one per (airframe, set, solution, weights)
+        self.reg = (_regulator(af, tuple(sorted(strategy.failed)), tuple(sorted(reg.items())))
+                    if solution is None else SpinRegulator(af, solution, **reg))
+        self.sol = self.reg.sol
         self.g = af.gravity_m_s2
         self.n = af.n_rotors
         self.running = np.ones(self.n, bool)
