@@ -41,3 +41,26 @@ def test_quad_loses_motor_3_in_wind_spins_holds_and_lands():
     assert r["touchdown_m_s"] is not None and r["touchdown_m_s"] <= 1.5
     assert not r["touchdown_crash"]
     assert abs(r["yaw_rate_B_rad_s"]) > 10.0  # it flew the spin, not a level hover
+
+
+@pytest.mark.slow  # the start-up analysis of the quadrotor's sets
+def test_the_spin_regulators_are_built_at_start_up_not_in_the_isolating_tick():
+    """Building a spin regulator (linearisation, Riccati solves) took 13 ms inside the tick
+    that confirmed the failure: in real time 6 unanswered ticks at 2x while the spin was
+    being caught. The loop builds every single failure's regulator at start-up."""
+    from companion.control import spin
+    from companion.loop import CompanionConfig, CompanionLoop
+
+    q1 = load_airframe("quad-seed001")
+    spin._regulator.cache_clear()
+    CompanionLoop(q1, CompanionConfig())
+    built = spin._regulator.cache_info()
+    assert built.currsize == 4  # motors 1-4: each single failure of quad-seed001 spins
+    c = spin.SpinController(q1, plan(q1, (3,)))
+    after = spin._regulator.cache_info()
+    assert after.misses == built.misses and after.hits == built.hits + 1
+    assert c.sol.remaining == (1, 2, 4)
+    # without the plans precomputed nothing is built ahead (tests that want a cold start)
+    spin._regulator.cache_clear()
+    CompanionLoop(q1, CompanionConfig(precompute_plans=False))
+    assert spin._regulator.cache_info().currsize == 0
