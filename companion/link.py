@@ -287,9 +287,10 @@ class CompanionLink:
             self._last_answer = self.clock()
             self._send(self.answer_messages(frame, ans))
 
-    def _ingest(self, data: bytes, addr) -> None:
-        """Check, decode and step one datagram; its answer is owed (merged with the
-        engage/release of frames before it that were not answered)."""
+    def _ingest(self, data: bytes, addr, control: bool = True) -> None:
+        """Check, decode and step one datagram (``control``: CompanionLoop.step's); its
+        answer is owed (merged with the engage/release of frames before it that were not
+        answered)."""
         frames = self.checker.split(data)
         self._watch_signing()
         msgs = []
@@ -317,7 +318,7 @@ class CompanionLink:
             self._first_rx = (self._last_rx, frame.time_us)
         self._last_frame_us = frame.time_us
         self.counters["frames"] += 1
-        ans = self.loop.step(frame)
+        ans = self.loop.step(frame) if control else self.loop.step(frame, control=False)
         if self._owed is not None:  # an earlier frame of this burst was not answered
             self.counters["answers_skipped"] += 1
             prev = self._owed[1]
@@ -422,11 +423,15 @@ class CompanionLink:
                 except OSError:  # e.g. ICMP port unreachable before the plant is up
                     self.counters["rx_errors"] += 1
                     break
-            if len(backlog) >= BACKLOG_DATAGRAMS:
+            # In a backlog only the frames that will be answered (the newest, and one every
+            # ANSWER_EVERY_S) are flown: the others go to the estimator and the detector
+            n = len(backlog)
+            if n >= BACKLOG_DATAGRAMS:
                 self._engage_ahead(backlog[-1][0])
-            for data, addr in backlog:
-                self._ingest(data, addr)
-                if self._owed is not None and self.clock() - self._last_answer >= ANSWER_EVERY_S:
+            for i, (data, addr) in enumerate(backlog):
+                answer = i == n - 1 or self.clock() - self._last_answer >= ANSWER_EVERY_S
+                self._ingest(data, addr, control=answer or n < BACKLOG_DATAGRAMS)
+                if answer and self._owed is not None:
                     self._answer_owed()
             self._answer_owed()
         if (self._last_rx is not None and self.clock() - self._last_rx > self.loop.cfg.link_loss_s

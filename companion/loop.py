@@ -318,7 +318,14 @@ class CompanionLoop:
         self.detector.reset_history()
 
     # ------------------------------------------------------------------ main entry
-    def step(self, frame: SensorFrame) -> OverrideCommand:
+    def step(self, frame: SensorFrame, control: bool = True) -> OverrideCommand:
+        """One tick: estimate, detect, reconfigure, and (``control``) fly.
+
+        ``control=False`` is for the older frames of a backlog that will not be answered
+        (``companion.link`` after a stall of this process): the estimator and the detector
+        take the frame, the controller does not run, the answer carries no command. A
+        command computed from a state hundreds of milliseconds old would reach the motors
+        only after the backlog, at the wrong time; the newest frame gets the command."""
         c = self.counters
         t = int(frame.time_us)
         if t <= self._last_time_us:
@@ -369,6 +376,9 @@ class CompanionLoop:
         if self.controller is not None and not self._released:
             if not frame.armed:
                 self._release(t, "disarmed")
+            elif not control:
+                c["control_skipped"] = c.get("control_skipped", 0) + 1
+                return OverrideCommand(time_us=t)
             else:
                 cmd = self._control(frame)
         return self._answer(t, cmd)

@@ -163,9 +163,16 @@ def test_a_backlog_after_a_stall_is_engaged_ahead_from_its_newest_frame(hexa):
     assert fl.loop.engage_ahead(newest.time_us, False) is None  # asked: not twice
     fl.v.engage_override(True)
     fl.v.submit_override(ans.command)
-    asks = [a for a in (fl.loop.step(f) for f in backlog) if a.engage]
-    assert asks == []  # the backlog's "engaged" and "released" reports are older
+    t_ekf = fl.loop.ekf.time_us
+    # as companion.link steps a backlog: the estimator takes every frame, only the newest
+    # (the one answered) is flown
+    answers = [fl.loop.step(f, control=False) for f in backlog[:-1]]
+    assert all(a.command is None and not a.engage and not a.release for a in answers)
+    assert fl.loop.ekf.time_us > t_ekf and fl.loop.counters["control_skipped"] == 74
+    last = fl.loop.step(backlog[-1])
+    assert last.command is not None and not last.engage  # asked already (ahead)
     assert fl.loop.counters["override_lapses"] == 1
+    fl.v.submit_override(last.command)
     fl.run(0.5)
     c = fl.loop.counters
     assert c["engagements"] == 2 and c["reengagements"] == 1 and c["engaged_ahead"] == 1

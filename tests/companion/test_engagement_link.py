@@ -93,16 +93,17 @@ def test_a_long_backlog_is_still_answered_every_20_ms(hexa):
                              ("127.0.0.1", port))
             real_ingest = lk._ingest
 
-            def slow_ingest(data, addr):  # each frame takes 8 ms to step
-                real_ingest(data, addr)
+            def slow_ingest(data, addr, control=True):  # each frame takes 8 ms to step
+                real_ingest(data, addr, control)
                 clk.t += 0.008
 
             lk._ingest = slow_ingest
             lk.poll(0.5)
         answers = [m.time_usec for msgs in sent for m in msgs
                    if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
-        # answered after the 3rd, 6th, 9th frame (24 ms each) and the newest at the end
-        assert answers == [16000, 28000, 40000, 44000]
+        # the first frame read 20 ms or more after the last answer is answered (the 4th and
+        # the 8th: 24 ms), and the newest at the end
+        assert answers == [20000, 36000, 44000]
     finally:
         lk.close()
 
@@ -115,15 +116,16 @@ def test_the_newest_datagram_of_a_signed_backlog_asks_for_the_override_first(hex
     loop = CompanionLoop(hexa, CompanionConfig(precompute_plans=False))
     lk = CompanionLink(hexa, loop, f"udpin:127.0.0.1:{free_udp_port()}", key, log=lambda _m: None,
                        clock=Clock())
-    sent, stepped = [], []
+    sent, stepped, controls = [], [], []
     lk._send = lambda msgs: sent.append(msgs)
     loop.controller = object()  # a failure isolated: the companion wants the motors
     loop._last_cmd = np.full(6, 0.55)
     loop._last_time_us = 4000
     loop._plant_engaged = True
 
-    def step(frame):  # records the order; the plant's report synced as the loop does
-        stepped.append(frame.time_us)
+    def step(frame, control=True):  # records the order; the plant's report synced as the
+        stepped.append(frame.time_us)  # loop does
+        controls.append(control)
         loop._last_time_us = frame.time_us
         loop._sync_engagement(frame)
         return OverrideCommand(time_us=frame.time_us, command=loop._last_cmd,
@@ -142,6 +144,7 @@ def test_the_newest_datagram_of_a_signed_backlog_asks_for_the_override_first(hex
                                       [_ovr(t, 4 if t < 48000 else -1)]), ("127.0.0.1", port))
             lk.poll(0.5)
         assert stepped == times  # every frame stepped, in order, none rejected
+        assert controls == [False] * 19 + [True]  # only the answered (newest) one flown
         assert lk.checker.counters["replayed"] == 0 and loop.counters["frames"] == 0
         first = next(msgs for msgs in sent  # the first answer (after the heartbeat)
                      if any(m.get_type() == "SET_ACTUATOR_CONTROL_TARGET" for m in msgs))
