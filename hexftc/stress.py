@@ -573,7 +573,7 @@ class _Quiet:
 
 
 def fly(plan: FlightPlan, d: Path, *, airframe: str, lockstep: bool, timeout_s: float,
-        verbose: bool = False) -> FlightRecord:
+        verbose: bool = False, ca_failure_mode: int = 1) -> FlightRecord:
     """Fly one planned flight with real processes; logs in ``d``."""
     from hexftc.run import (
         COMPANION_READY,
@@ -627,7 +627,8 @@ def fly(plan: FlightPlan, d: Path, *, airframe: str, lockstep: bool, timeout_s: 
                        "--orbit-radius", repr(plan.orbit_radius_m),
                        "--orbit-speed", repr(plan.orbit_speed_m_s),
                        "--fail-motor", str(plan.motor), "--fail-after", repr(plan.fail_after_s),
-                       "--post-failure", repr(plan.post_failure_s)]
+                       "--post-failure", repr(plan.post_failure_s),
+                       "--ca-failure-mode", str(int(ca_failure_mode))]
         procs["mission"] = Proc("mission", mission_cmd, d / "mission.log", lines)
         t_end = time.monotonic() + timeout_s
         while True:
@@ -845,6 +846,10 @@ def configure(name: str, parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--altitude", default="3,20", metavar="LO,HI",
                         help="take-off altitude range, m (default 3,20)")
     add_airframe_argument(parser)
+    parser.add_argument("--ca-failure-mode", type=int, choices=(0, 1), default=1,
+                        help="the plant's CA_FAILURE_MODE in every flight (default 1: after an "
+                             "override timeout its mixer drops the motor the companion "
+                             "reported failed; 0: it flies on counting on the dead motor)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run the plant in lockstep with the companion (default: real time)")
     parser.add_argument("--flight-timeout", type=float, default=400.0, metavar="S",
@@ -893,7 +898,7 @@ def run(name: str, args: argparse.Namespace) -> int:
             print(f"flight {p.index}/{len(plan)}: {p.label()}", flush=True)
             rec = fly(p, out / f"flight-{p.index:02d}", airframe=args.airframe,
                       lockstep=args.lockstep, timeout_s=args.flight_timeout,
-                      verbose=args.verbose)
+                      verbose=args.verbose, ca_failure_mode=args.ca_failure_mode)
             score(rec)
             records.append(rec)
             print(flight_line(rec) + f" ({rec.wall_s:.0f} s wall, load average "

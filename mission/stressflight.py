@@ -1,6 +1,6 @@
 """One stress flight as a user flies it: ``python -m mission.stressflight`` (``hexftc stress``).
 
-    connect → wait until ready → SYS_FAILURE_EN = 1 → arm → take off to ``--altitude`` →
+    connect → wait until ready → SYS_FAILURE_EN = 1, CA_FAILURE_MODE → arm → take off to ``--altitude`` →
     hover, or orbit around a centre ``--orbit-radius`` north of home →
     ``--fail-after`` s later inject a motor failure (MAVSDK failure plugin) →
     hover/orbit ``--post-failure`` s more → (orbit: hold ``--hold-before-land`` s) → land →
@@ -44,6 +44,9 @@ REPORT_NAME = "stressflight.json"
 class StressFlightOptions:
     connect: str = DEFAULT_CONNECT
     altitude_m: float = 10.0
+    #: PX4's CA_FAILURE_MODE for the flight: 1, the autopilot's mixer drops the motor the
+    #: companion reports failed when it flies (after an override timeout)
+    ca_failure_mode: int = 1
     pattern: str = "hover"
     orbit_radius_m: float = 5.0
     orbit_speed_m_s: float = 2.0
@@ -101,6 +104,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--disarm-timeout", type=float, default=d.disarm_timeout_s, metavar="S",
                         help="give up waiting for the disarm after this long (simulation s) "
                              "from the land command (default 60)")
+    parser.add_argument("--ca-failure-mode", type=int, choices=(0, 1),
+                        default=d.ca_failure_mode,
+                        help="CA_FAILURE_MODE set before arming: 1 (default) the autopilot's "
+                             "mixer drops the motor the companion reports failed, 0 ignores it")
     parser.add_argument("--report", default=None, metavar="DIR",
                         help=f"write {REPORT_NAME} to DIR")
     parser.add_argument("--timeout", type=float, default=d.connect_timeout_s, metavar="S",
@@ -114,7 +121,8 @@ def options_from_args(a: argparse.Namespace) -> StressFlightOptions:
         orbit_radius_m=a.orbit_radius, orbit_speed_m_s=a.orbit_speed, fail_motor=a.fail_motor,
         fail_after_s=a.fail_after, post_failure_s=a.post_failure,
         hold_before_land_s=a.hold_before_land, disarm_timeout_s=a.disarm_timeout,
-        report=a.report, connect_timeout_s=a.timeout, verbose=a.verbose)
+        report=a.report, connect_timeout_s=a.timeout, verbose=a.verbose,
+        ca_failure_mode=a.ca_failure_mode)
 
 
 @dataclass
@@ -183,8 +191,10 @@ class StressFlight:
             await wait_until_ready(telemetry)
             home = await telemetry.home()
             await param.set_param_int("SYS_FAILURE_EN", 1)
+            await param.set_param_int("CA_FAILURE_MODE", int(o.ca_failure_mode))
             await param.set_param_float("MIS_TAKEOFF_ALT", float(o.altitude_m))
-            self.say(f"ready; SYS_FAILURE_EN 1; take-off altitude {o.altitude_m:.1f} m")
+            self.say(f"ready; SYS_FAILURE_EN 1; CA_FAILURE_MODE {o.ca_failure_mode}; "
+                     f"take-off altitude {o.altitude_m:.1f} m")
             await action.arm()
             self.mark("arm_s")
             await action.takeoff()

@@ -45,7 +45,7 @@ from hexcore.frames import (
     quat_to_dcm,
 )
 from hexcore.jit import njit
-from hexcore.wire.motor_command import rpm_to_command, rpm_to_command_scalar
+from hexcore.wire.motor_command import MOTOR_STOP, rpm_to_command, rpm_to_command_scalar
 from sitl_plant.physics import _KernelCall
 
 __all__ = ["Setpoint", "Estimate", "AutopilotCascade", "CASCADE", "ATTITUDE", "RATES"]
@@ -125,6 +125,7 @@ class AutopilotCascade:
         self._sp = np.zeros(_SP_SIZE)
         self._k = np.zeros(_K_SIZE)
         self._k_version = -1
+        self.failed: tuple[int, ...] = ()  # motors removed from the allocation (set_failed)
         self.allocator = Allocator(af)
         mo = af.motor
         self.w_min = mo.omega_min_rpm
@@ -161,13 +162,21 @@ class AutopilotCascade:
             v = v0.copy()
             v[k] += steps[k]
             J[:, k] = (a.allocate(v, warm_start=False).u_rpm2 - u0) / steps[k]
-        self._pinv = np.linalg.pinv(hover_effectiveness(self.af))
+        B = hover_effectiveness(self.af).copy()
+        out = np.array([m - 1 for m in self.failed], dtype=int)
+        B[:, out] = 0.0
+        self._pinv = np.linalg.pinv(B)
         self._mix_v0 = v0
         self._mix_u0 = u0
         self._mix_J = J
         span = a.hi_rpm2 - a.lo_rpm2
         self._mix_lo = a.lo_rpm2 + 1e-6 * span
         self._mix_hi = a.hi_rpm2 - 1e-6 * span
+        # a removed motor sits at 0 = both of its bounds: not a reason to leave the fast path
+        self._mix_lo[out] = -1.0
+        self._mix_hi[out] = 1.0
+        self._stopped = np.zeros(self.n, bool)
+        self._stopped[out] = True
         self.mixer_fast = 0
         self.mixer_full = 0
         n = self.n
@@ -176,6 +185,17 @@ class AutopilotCascade:
         self._M = np.concatenate([u0, J.ravel(), v0, self._mix_lo, self._mix_hi,
                                   [self.w_min, self.w_max]])
         assert self._M.shape == (7 * n + 6,)
+
+    def set_failed(self, failed) -> None:
+        """Remove ``failed`` motors (1-based) from the allocation, or put them all back with
+        ``()`` (PX4's CA_FAILURE_MODE: the control allocator drops the motor its failure
+        detector reports; the removed motors are commanded stopped)."""
+        failed = tuple(sorted(int(m) for m in failed))
+        if failed == self.failed:
+            return
+        self.failed = failed
+        self.allocator = Allocator(self.af, failed=failed)
+        self._identify_mixer()
 
     def mix(self, wrench) -> tuple[np.ndarray, bool]:
         """Squared speeds (rpm²) for [Mx, My, Mz, T] and whether a motor sits on a limit."""
@@ -247,7 +267,10 @@ class AutopilotCascade:
             self.mixer_fast += 1
             self.saturated = False
             self.last_thrust_N = float(out[3])
-            return out[_OUT_CMD:_OUT_CMD + self.n].copy()
+            cmd = out[_OUT_CMD:_OUT_CMD + self.n].copy()
+            if self.failed:
+                cmd[self._stopped] = MOTOR_STOP
+            return cmd
         wr = out[0:4].copy()
         u, sat = self.mix(wr)
         self.saturated = sat
@@ -256,6 +279,8 @@ class AutopilotCascade:
             st[3:6] += k[_K_RI:_K_RI + 3] * out[4:7] * dt
             np.clip(st[3:6], -20.0, 20.0, out=st[3:6])
         omega_cmd = np.sqrt(np.maximum(u, 0.0))
+        if self.failed:
+            return rpm_to_command(omega_cmd, self.w_min, self.w_max, stopped=self._stopped)
         return rpm_to_command(omega_cmd, self.w_min, self.w_max)
 
     @property

@@ -99,6 +99,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _i("MC_MIXER_MODE", 0, 0, 1, "",
        "mixer: 0 bounded allocation, roll/pitch before thrust before yaw (PX4-like "
        "desaturation); 1 pseudo-inverse with per-motor clipping (no desaturation)", px4=False),
+    _i("CA_FAILURE_MODE", 0, 0, 1, "",
+       "motor failures: 0 ignored; 1 the first motor the failure detector reports (here the "
+       "companion's FTC_FAILED) is removed from the allocation while the autopilot flies"),
     # commander
     _f("COM_OF_LOSS_T", 0.5, 0, 60, "s", "offboard setpoints older than this -> hold"),
     _f("COM_OVR_LOSS_T", 0.1, 0.004, 10,

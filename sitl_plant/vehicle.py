@@ -184,6 +184,9 @@ class Vehicle:
         self._statustexts: list[tuple[int, str]] = []
         self._counters = {"ticks": 0, "override_frames": 0, "override_rejected": 0,
                           "override_timeouts": 0, "faults_injected": 0}
+        # motor failures reported from outside the physics (report_motor_failures)
+        self._reported_failed: tuple[int, ...] = ()
+        self._ca_params_version = -1
         # override arbitration
         self._ovr_engaged = False
         self._ovr_cmd = None
@@ -477,6 +480,32 @@ class Vehicle:
         self._say(sev, f"Companion override {'timed out' if kind == 'override_timeout' else 'released'}: "
                        f"autopilot has the motors ({why})")
 
+    def report_motor_failures(self, failed, source: str = "companion") -> None:
+        """Motors a failure detector outside the physics reports failed (the companion's
+        ``FTC_FAILED``; the plant never reads its own injected faults for this). With
+        ``CA_FAILURE_MODE`` 1 the autopilot's allocation drops the first of them while the
+        autopilot flies the motors (PX4's control allocator with its failure detector): after
+        an override timeout its mixer no longer counts on a dead motor. Bad numbers are
+        ignored; an empty report puts every motor back."""
+        failed = tuple(sorted({int(m) for m in failed if 1 <= int(m) <= self.n}))
+        if failed != self._reported_failed:
+            self._reported_failed = failed
+            self.record_event("motor_failure_report", motors=list(failed), source=source)
+        self._apply_failure_mode()
+
+    def _apply_failure_mode(self) -> None:
+        self._ca_params_version = self.params.version
+        want = self._reported_failed[:1] if self.params.get("CA_FAILURE_MODE") == 1 else ()
+        ctrl = self.autopilot.state.controller
+        if ctrl.failed == want:
+            return
+        ctrl.set_failed(want)
+        self.record_event("allocation", removed=list(want))
+        if want:
+            self._say(SEV_WARNING, f"Motor {want[0]} failed: removed from the allocation")
+        else:
+            self._say(SEV_INFO, "Every motor back in the allocation")
+
     def submit_override(self, command) -> bool:
         """Offer one frame of normalised motor commands. False: rejected (and counted).
 
@@ -636,6 +665,8 @@ class Vehicle:
         while self._pending_payloads and self._pending_payloads[0][0] <= t_s + 1e-9:
             _, dm, inertia = self._pending_payloads.pop(0)
             self.add_payload(dm, inertia)
+        if self.params.version != self._ca_params_version:
+            self._apply_failure_mode()  # CA_FAILURE_MODE may have changed
         est = self.estimator.estimate(ph.x)
         # while a fresh, valid override drives the motors the autopilot keeps its modes and
         # setpoints but does not run its inner loops and mixer (their output would be dropped)

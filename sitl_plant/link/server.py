@@ -34,6 +34,7 @@ from hexcore.errors import SimulationError
 from hexcore.frames import euler_from_quat
 from hexcore.mavframe import split_frames
 from hexcore.statustext import Chunker as StatusTextChunker
+from hexcore.wire import ftc_status
 from hexcore.wire.engagement import NAME as _OVR_NAME
 from hexcore.wire.engagement import encode_since
 from hexcore.wire.signing import RejectionWatch
@@ -879,6 +880,11 @@ class PlantServer:
         else:
             data = {"name": _text(msg.name), "value": msg.value}
         self.vehicle.record_event("companion_status", **data)
+        if data.get("name") == ftc_status.NAME_FAILED and msg.get_type() == "NAMED_VALUE_INT":
+            # the companion is the vehicle's motor failure detector (CA_FAILURE_MODE)
+            mask = int(msg.value)
+            self.vehicle.report_motor_failures(
+                [m for m in range(1, self.vehicle.n + 1) if mask >= 0 and mask >> (m - 1) & 1])
 
     # ------------------------------------------------------------------ output helpers
     def _send(self, link, msg) -> None:

@@ -398,3 +398,25 @@ def test_tlog_records_both_directions_of_the_signed_link_without_signatures(tmp_
     assert seen.count(("HIGHRES_IMU", 1)) == 12  # 3 ticks x 4 samples, plant -> companion
     assert ("SET_ACTUATOR_CONTROL_TARGET", 191) in seen  # companion -> plant
     assert ("HEARTBEAT", 191) in seen
+
+
+def test_the_companions_ftc_failed_is_the_autopilots_motor_failure_report(rig):
+    """CA_FAILURE_MODE's failure detector is the companion: its FTC_FAILED bitmask reaches
+    Vehicle.report_motor_failures; with mode 1 the autopilot's mixer drops the motor."""
+    connect_companion(rig)
+    v = rig.vehicle
+    ctrl = v.autopilot.state.controller
+    rig.comp.send(M.MAVLink_named_value_int_message(0, b"FTC_FAILED", 0b100100))  # motors 3, 6
+    rig.pump()
+    rig.tick()
+    reports = [e for e in v.events if e.kind == "motor_failure_report"]
+    assert [e.data["motors"] for e in reports] == [[3, 6]]
+    assert ctrl.failed == ()  # CA_FAILURE_MODE 0 (PX4's default): reported, not acted on
+    v.params.set("CA_FAILURE_MODE", 1)
+    rig.tick()
+    assert ctrl.failed == (3,)  # the first reported motor, as PX4's mode 1
+    rig.comp.send(M.MAVLink_named_value_int_message(0, b"FTC_FAILED", 0))
+    rig.pump()
+    rig.tick()
+    assert ctrl.failed == ()
+    assert [e.data["removed"] for e in v.events if e.kind == "allocation"] == [[3], []]
