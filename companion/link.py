@@ -318,7 +318,7 @@ class CompanionLink:
             self._first_rx = (self._last_rx, frame.time_us)
         self._last_frame_us = frame.time_us
         self.counters["frames"] += 1
-        ans = self.loop.step(frame) if control else self.loop.step(frame, control=False)
+        ans = self.loop.step(frame, control=control)
         if self._owed is not None:  # an earlier frame of this burst was not answered
             self.counters["answers_skipped"] += 1
             prev = self._owed[1]
@@ -411,7 +411,6 @@ class CompanionLink:
             # the newest: after a stall of this process the backlog's answers would be stale
             # commands, and one engagement request per frame a flood. A long backlog (a
             # companion slower than the plant) is still answered every ANSWER_EVERY_S, or
-            # its silence would trip the plant's watchdog while it works through it
             # its silence would trip the plant's watchdog while it works through it. Before
             # stepping a backlog, its newest frame may ask for the override back (_engage_ahead)
             backlog = []
