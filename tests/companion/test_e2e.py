@@ -13,6 +13,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import secrets
 import subprocess
 import sys
@@ -27,6 +28,24 @@ from tests.link.test_e2e_mavsdk import Track
 pytestmark = pytest.mark.e2e
 
 BIN = Path(sys.executable).parent / "hexftc"
+
+
+#: The companion's first isolation STATUSTEXT (companion.loop._on_detection): motor, how it
+#: was isolated, the class of the set, the action. A rotor still spinning down may first be
+#: isolated as a deep partial loss ("motor 1 at 70%, spin, continuing"), confirmed failed
+#: a few ticks later ("motor 1 confirmed failed, spin").
+ISOLATION_TEXT = re.compile(r"^motor (\d+) (?:failed|at \d+%), ([a-z-]+), "
+                            r"(?:continuing|holding|landing)$")
+
+
+def isolations(events) -> list[tuple[int, str]]:
+    """(motor, class) of every isolation STATUSTEXT in a plant's events."""
+    out = []
+    for e in events:
+        m = ISOLATION_TEXT.match(e.get("text", "")) if e["kind"] == "companion_status" else None
+        if m:
+            out.append((int(m.group(1)), m.group(2)))
+    return out
 
 
 def _start(args, log_path):
@@ -141,7 +160,7 @@ def test_plant_companion_mavsdk_motor_failure_keeps_hovering(tmp_path):
     print(f"e2e: altitude before {result['alt_before']:.2f} m, after the failure "
           f"{result['alt_min']:.2f}..{result['alt_max']:.2f} m; override engaged "
           f"{(t_eng - t_fault) * 1000:.0f} ms after the fault")
-    texts = [e.get("text", "") for e in events if e["kind"] == "companion_status"]
-    assert any(t.startswith("motor 1 failed") for t in texts), texts
+    texts = [e["text"] for e in events if e["kind"] == "companion_status" and "text" in e]
+    assert [m for m, _ in isolations(events)][:1] == [1], texts
     assert any("estimate converged" in s for s in comp_lines)
     assert not math.isnan(result["alt_before"])

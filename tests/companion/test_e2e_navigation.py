@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from mission.logs import read_truth
-from tests.companion.test_e2e import _start, _stop
+from tests.companion.test_e2e import _start, _stop, isolations
 from tests.conftest import free_udp_port
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
@@ -60,7 +60,7 @@ def test_gps_loss_on_five_motors_warns_and_lands_near_the_loss(tmp_path):
     assert gps["unit"] == "gps" and gps["t_s"] == pytest.approx(T_GPS)
     texts = [(e["t_s"], e["text"]) for e in events
              if e["kind"] == "companion_status" and "text" in e]
-    assert any(t.startswith("motor 1 failed") for _, t in texts), texts
+    assert [m for m, _ in isolations(events)][:1] == [1], texts
     warn = [t for t, s in texts if s.startswith("nav: GPS lost")]
     assert warn and 0 < warn[0] - T_GPS <= 1.0, texts
     nav = [(e["t_s"], e["value"]) for e in events

@@ -10,7 +10,7 @@ import secrets
 
 import pytest
 
-from tests.companion.test_e2e import _start, _stop, airborne
+from tests.companion.test_e2e import _start, _stop, airborne, isolations
 from tests.conftest import free_udp_port
 
 pytestmark = pytest.mark.e2e
@@ -66,8 +66,8 @@ def test_quadrotor_loses_a_rotor_spins_over_mavlink_and_lands(tmp_path):
     kinds = [e["kind"] for e in events]
     assert "fault" in kinds and "override_engaged" in kinds and "crash" not in kinds, kinds
     t_fault = next(e["t_s"] for e in events if e["kind"] == "fault")
-    texts = [e.get("text", "") for e in events if e["kind"] == "companion_status"]
-    assert any(t.startswith("motor 1 failed, spin") for t in texts), texts
+    texts = [e["text"] for e in events if e["kind"] == "companion_status" and "text" in e]
+    assert isolations(events)[:1] == [(1, "spin")], texts
     tds = [e for e in events if e["kind"] == "touchdown" and e["t_s"] > t_fault]
     assert tds and not tds[-1]["crash"] and tds[-1]["speed_m_s"] <= 1.5, tds
     print(f"e2e spin: {alt0:.2f} m before, lowest {result['alt_min']:.2f} m, drift "
