@@ -51,7 +51,7 @@ def _regulator(af: Airframe, failed: tuple[int, ...], reg: tuple) -> SpinRegulat
 
 def warm_spin(af: Airframe, failed: tuple[int, ...], tick_s: float = 0.004) -> None:
     """Build (cached) and step once the spin controller of ``failed`` now: its regulator's
-    linearisation and Riccati solves took 13 ms in the isolating tick, in real time 6 ticks
+    linearisation and Riccati solves took 13 ms in the confirming tick, in real time 6 ticks
     at 2x speed without an answer while the spin was being caught (companion.loop warms
     every single failure whose class is ``spin`` at start-up)."""
     from .strategies import plan
@@ -76,7 +76,8 @@ class SpinController:
         # and height loosely (0.1 rad, 1 m), rotor speed steps of 1600 rpm
         reg = dict(SPIN_REGULATOR)
         reg.update(regulator or {})
-        # a regulator is its gains, no state: one per (airframe, set, solution, weights)
+        # a regulator is its gains, no state: one per (airframe, set, weights), from the
+        # core's cached spin; a solution passed in gets its own
         self.reg = (_regulator(af, tuple(sorted(strategy.failed)), tuple(sorted(reg.items())))
                     if solution is None else SpinRegulator(af, solution, **reg))
         self.sol = self.reg.sol

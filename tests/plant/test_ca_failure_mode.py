@@ -4,9 +4,12 @@ when the autopilot flies a dead motor itself, e.g. after an override timeout."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
+from hexcore.frames import tilt_angle_rad
 from hexcore.wire.motor_command import MOTOR_STOP
 from sitl_plant.config import PlantConfig
 from sitl_plant.vehicle import Vehicle
@@ -22,8 +25,7 @@ def _hover_after_failure(hexa, mode: int, report=(3,), seconds=3.0):
     tilt, sink = 0.0, 0.0
     for _ in range(int(seconds / 0.004)):
         f = v.tick()
-        q = v.truth.q_NB
-        tilt = max(tilt, float(np.degrees(np.arccos(1 - 2 * (q[1] ** 2 + q[2] ** 2)))))
+        tilt = max(tilt, math.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB, float))))
         sink = max(sink, float(v.truth.pos_N_m[2] - z0))
     return v, f, tilt, sink
 
