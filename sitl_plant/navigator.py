@@ -110,13 +110,19 @@ class Navigator:
                        p("MPC_ACC_HOR"), min(p("MPC_ACC_UP_MAX"), p("MPC_ACC_DOWN_MAX")),
                        yaw=yr, kind=kind)
 
-    def brake(self):
-        """Hold trajectory that brakes from the current motion (PX4 Hold on entry)."""
+    def brake(self, from_state: bool = False):
+        """Hold trajectory that brakes from the current motion (PX4 Hold on entry).
+
+        It starts from the last setpoint where that is finite, as PX4's flight tasks do on
+        activation (``FlightTaskAuto::activate``: the previous task's setpoint, the state
+        where it is NaN), so that a mode switch is smooth. ``from_state`` starts from the
+        estimate instead: for a setpoint this autopilot did not fly (the companion's
+        override had the motors, and the vehicle may be metres and seconds away from it)."""
         s = self.s
         if s.est is None:
             return Hold((0.0, 0.0, 0.0))
         yaw = s.yaw_now()
-        sp = s.last_sp
+        sp = None if from_state else s.last_sp
         if sp is not None and all(v == v for v in sp.pos) and all(v == v for v in sp.vel):
             p0, v0 = sp.pos, sp.vel
         else:
@@ -211,8 +217,11 @@ class Navigator:
 
     def take_back(self) -> None:
         """The motors come back from the companion's override: brake to a hold from the
-        current motion, except in a landing, which goes on descending from where the vehicle
-        is (a hold there hovered a metre up in AUTO_LAND for good, issue 10)."""
+        vehicle's estimated position and velocity (not from the setpoint the navigator kept
+        advancing meanwhile: after the companion flew a failure through an orbit that was
+        metres away, and braking from it tilted to MPC_TILTMAX_AIR, issue 10), except in a
+        landing, which goes on descending from where the vehicle is (a hold there hovered a
+        metre up in AUTO_LAND for good, issue 10)."""
         s = self.s
         if not s.armed or s.traj is None:
             return
@@ -220,7 +229,7 @@ class Navigator:
             s.traj = self.descent(kind=s.traj.kind)
             s.landing = True
         else:
-            s.traj = self.brake()
+            s.traj = self.brake(from_state=True)
 
     def hold(self, mode=MODE.AUTO_LOITER) -> CommandResult:
         s = self.s

@@ -264,3 +264,44 @@ def test_a_restarted_plant_is_detected_and_the_companion_takes_over_again(hexa):
     assert c["reengagements"] == 1  # the second engagement of this companion's life
     fl.run(2.0)
     assert not fl.v.crashed and fl.v.truth.altitude_m == pytest.approx(3.0, abs=0.5)
+
+
+def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit_setpoint(hexa):
+    """Stress flight 22 (issue 10), in process: an orbit (4.7 m at 2.9 m/s, 19.2 m), motor 3
+    fails, the companion flies it off the orbit, then stalls for 600 ms (300 ms at 2×). The
+    plant takes the motors back after COM_OVR_LOSS_T and brakes to a hold. Its navigator kept
+    the orbit going meanwhile, metres from the vehicle; braking from that setpoint tilted to
+    MPC_TILTMAX_AIR (46°). The hold starts from the estimate, and the takeover stays level."""
+    from hexcore.frames import tilt_angle_rad
+
+    fl = Flight(hexa, seed=3, altitude=19.2)
+    v = fl.v
+    v.params.set("CA_FAILURE_MODE", 1)
+    for _ in range(int(20 / 0.004)):
+        fl.tick()
+        if fl.loop.converged:
+            break
+    p = v.truth.pos_N_m
+    assert v.orbit(np.array([p[0] + 4.7, p[1], -19.2]), 4.7, 2.9, 0).ok
+    fl.run(12.0)
+    v.inject_motor_failure(3, "off")
+    fl.run(0.5)
+    v.report_motor_failures(fl.loop.failed)  # as the server passes FTC_FAILED
+    fl.run(4.5)
+    assert fl.loop.failed == (3,) and v.override_engaged
+    sp = v.autopilot.last_sp
+    est = v.autopilot.state.est
+    # the companion does not fly the autopilot's orbit: the setpoint is metres away
+    assert np.hypot(sp.pos[0] - est.pos[0], sp.pos[1] - est.pos[1]) > 3.0
+    tilt_deg, first_sp, released = [], None, False
+    for _ in range(150):  # 600 ms the companion does not hear
+        fl.tick(deliver=False)
+        if released and first_sp is None:  # the first setpoint the autopilot flies again
+            first_sp, est = v.autopilot.last_sp, v.autopilot.state.est
+        released = released or not v.override_engaged
+        tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
+    assert first_sp is not None and type(v.autopilot.state.traj).__name__ == "Brake"
+    np.testing.assert_allclose(first_sp.pos, est.pos, atol=0.1)
+    np.testing.assert_allclose(first_sp.vel, est.vel, atol=0.1)
+    assert max(tilt_deg) < 15.0, max(tilt_deg)
+    assert not v.crashed
