@@ -39,6 +39,7 @@ from hexcore.airframe import Airframe
 from hexcore.errors import ConfigError
 from hexcore.mavframe import mavlink
 from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, SensorFrame
+from hexcore.wire.motor_command import rpm_to_command
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
 from .control.paper import PaperController
@@ -206,6 +207,7 @@ class CompanionLoop:
         self._engage_req_us: int | None = None  # frame time our outstanding request answered
         self._engage_wait_us = ENGAGE_WAIT_US
         self._had_engagement = False  # the plant reported our engagement since the request
+        self._released_since_engaged = False  # we released it ourselves since we last asked
         self._release_req_us: int | None = None
 
     def _sync_engagement(self, frame: SensorFrame) -> None:
@@ -239,7 +241,10 @@ class CompanionLoop:
             if t - req < self._engage_wait_us:
                 return False  # asked; the plant's report may not have caught up yet
             self._engage_wait_us = min(2 * self._engage_wait_us, ENGAGE_WAIT_MAX_US)
-        again = self.counters["engagements"] > 0
+        # a new engagement after we released (a restored motor, then a new failure) is not
+        # a re-engagement
+        again = self.counters["engagements"] > 0 and not self._released_since_engaged
+        self._released_since_engaged = False
         self._engage_req_us = t
         self._engaged_sent = True
         self.counters["engagements"] += 1
@@ -429,6 +434,7 @@ class CompanionLoop:
 
     def _release(self, t: int, why: str) -> None:
         self._released = True
+        self._released_since_engaged = True
         self._shaper = ReferenceShaper()  # a later override starts on the target again
         self.state = "monitoring"
         self._say(SEV_INFO, f"companion: override released ({why})")
@@ -487,6 +493,9 @@ class CompanionLoop:
     def _on_detection(self, d: Detection, frame: SensorFrame) -> None:
         det = self.detector
         failed = tuple(sorted(det.failed))
+        if d.kind == "restored":
+            self._on_restored(d, failed)
+            return
         first_ever = self.detection_time_us < 0
         if first_ever:
             self.detection_time_us = d.time_us
@@ -498,28 +507,7 @@ class CompanionLoop:
         s = plan(self.af, failed, det.effectiveness, self.cfg.strategy)
         self.strategy = s
         self.counters["reconfigurations"] += 1
-        if s.name == "paper":
-            self.controller = PaperController(self.af, s, self._tick_s)
-        elif s.name == "spin" and self._factory is None:
-            from .control.spin import SpinController  # seed 001's spinning hover
-
-            old = self.controller  # a partial loss confirmed complete: the same spin flies on
-            if not (isinstance(old, SpinController) and old.s.failed == s.failed):
-                self.controller = SpinController(self.af, s, self._tick_s)
-        elif self._factory is not None:
-            if hasattr(self.controller, "reconfigure"):  # a plug-in already flying: its
-                self.controller.reconfigure(s)  # law's states carry on, new allocator
-            else:
-                self.controller = self._factory(self.af, s, self._tick_s)
-        else:
-            old = self.controller
-            self.controller = CascadeController(self.af, s, self._tick_s)
-            if isinstance(old, CascadeController):
-                self.controller.int_N = old.int_N.copy()
-                self.controller.ref_offset_N = old.ref_offset_N.copy()
-            elif frame.target is not None and np.all(np.isfinite(frame.target.pos_N_m)):
-                self.controller.ref_offset_N = self.ekf.pos_N_m - np.asarray(
-                    frame.target.pos_N_m, float)
+        self._build_controller(s, frame)
         self._released = False
         if self.state not in ("landing",):
             self.state = "overriding"
@@ -543,6 +531,53 @@ class CompanionLoop:
                 self.state = "landing"
         elif d.kind == "complete":
             self._say(SEV_WARNING, f"motor {d.motor} confirmed failed, {s.name}")
+
+    def _build_controller(self, s: Strategy, frame: SensorFrame | None) -> None:
+        """The controller that flies strategy ``s`` (a reconfiguration: after an isolation or
+        a restoration); a cascade takes over the integrators of the one before it."""
+        if s.name == "paper":
+            self.controller = PaperController(self.af, s, self._tick_s)
+        elif s.name == "spin" and self._factory is None:
+            from .control.spin import SpinController  # seed 001's spinning hover
+
+            old = self.controller  # a partial loss confirmed complete: the same spin flies on
+            if not (isinstance(old, SpinController) and old.s.failed == s.failed):
+                self.controller = SpinController(self.af, s, self._tick_s)
+        elif self._factory is not None:
+            if hasattr(self.controller, "reconfigure"):  # a plug-in already flying: its
+                self.controller.reconfigure(s)  # law's states carry on, new allocator
+            else:
+                self.controller = self._factory(self.af, s, self._tick_s)
+        else:
+            old = self.controller
+            self.controller = CascadeController(self.af, s, self._tick_s)
+            if isinstance(old, CascadeController):
+                self.controller.int_N = old.int_N.copy()
+                self.controller.ref_offset_N = old.ref_offset_N.copy()
+            elif frame is not None and frame.target is not None and np.all(np.isfinite(frame.target.pos_N_m)):
+                self.controller.ref_offset_N = self.ekf.pos_N_m - np.asarray(
+                    frame.target.pos_N_m, float)
+
+    def _on_restored(self, d: Detection, failed: tuple[int, ...]) -> None:
+        """A failed motor works again (the detector's probe): with no failure left the
+        override goes back to the autopilot, which flies every motor; otherwise the set that
+        is left is planned and flown as any reconfiguration."""
+        self.detections.append(d)
+        self.failed = failed
+        self.counters["restorations"] = self.counters.get("restorations", 0) + 1
+        if failed:
+            s = plan(self.af, failed, self.detector.effectiveness, self.cfg.strategy)
+            self._say(SEV_WARNING, f"motor {d.motor} works again, {s.name}")
+            self.strategy = s
+            self.counters["reconfigurations"] += 1
+            self._build_controller(s, None)
+            return
+        self._say(SEV_WARNING, f"motor {d.motor} works again, autopilot flies every motor")
+        self.strategy = None
+        self.controller = None
+        self._hold_N_m = None
+        if not self._released:
+            self._release(d.time_us, f"motor {d.motor} restored")
 
     # ------------------------------------------------------------------ control
     def _target(self, frame: SensorFrame):
@@ -664,6 +699,13 @@ class CompanionLoop:
             # a plugged-in controller returned garbage: keep the last good command
             self.counters["controller_invalid"] = self.counters.get("controller_invalid", 0) + 1
             return self._last_cmd
+        probe = self.detector.probe_rpm(frame.time_us)
+        if probe is not None:  # a failed motor is probed for restoration (companion.fdi)
+            m, rpm = probe
+            cmd = cmd.copy()
+            mot = self.af.motor
+            cmd[m - 1] = float(rpm_to_command(np.array([rpm]), mot.omega_min_rpm,
+                                              mot.omega_max_rpm)[0])
         return cmd
 
 

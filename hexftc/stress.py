@@ -68,6 +68,21 @@ LIMITS = {
     "max_tilt_deg": 15.0,
 }
 
+#: A vehicle whose single failures are flown as a spin (seed 001's quadrotor, issue 14): its
+#: steady tilt alone is 11.5° and the capture overshoots by design, so tilt is reported, not
+#: judged; height is judged by issue 14's limit (1.0 m, also with stalls).
+LIMITS_SPIN = {**LIMITS, "alt_loss_m": 1.0, "alt_loss_stall_m": 1.0, "max_tilt_deg": None}
+
+
+def limits_for(af) -> dict:
+    """The acceptance limits for airframe ``af``: :data:`LIMITS_SPIN` when every single
+    failure of it is planned as a spin (companion.control.plan), else :data:`LIMITS`."""
+    from companion.control import plan
+
+    spins = all(plan(af, (m,), None, "auto").name == "spin" for m in range(1, af.n_rotors + 1))
+    return LIMITS_SPIN if spins else LIMITS
+
+
 #: The bounding box a flight must stay in (else: vehicle lost): horizontally within the
 #: orbit's diameter plus this margin of home, vertically below the take-off altitude plus this.
 BOX_MARGIN_M = 10.0
@@ -298,8 +313,9 @@ def flight_metrics(track, events, plan: FlightPlan, stalls: list[Stall] = (),
     return m
 
 
-def judge(plan: FlightPlan, m: dict) -> list[str]:
-    """The acceptance criteria this flight fails (empty: it passes)."""
+def judge(plan: FlightPlan, m: dict, limits: dict = LIMITS) -> list[str]:
+    """The acceptance criteria this flight fails (empty: it passes), by ``limits``
+    (:func:`limits_for` the airframe)."""
     if m.get("error"):
         return ["error"]
     bad = []
@@ -309,21 +325,21 @@ def judge(plan: FlightPlan, m: dict) -> list[str]:
         bad.append("lost")
     if not m["landed_disarmed_30s"]:
         bad.append("not disarmed on the ground in 30 s")
-    if m["touchdowns"] != LIMITS["touchdowns"]:
+    if m["touchdowns"] != limits["touchdowns"]:
         bad.append(f"touchdowns {m['touchdowns']}")
     stalled = plan.stall_target is not None
     if not stalled and m["override_losses"]:
         bad.append("override lost without a stall")
-    if stalled and plan.stall_ms <= LIMITS["stall_max_ms"] and not all(
+    if stalled and plan.stall_ms <= limits["stall_max_ms"] and not all(
             x["within_limit"] for x in m["losses"]):
         bad.append("loss not re-engaged in 2 ticks")
     if m.get("fault_s") is None:
         return bad
-    lim = LIMITS["alt_loss_stall_m"] if stalled else LIMITS["alt_loss_m"]
+    lim = limits["alt_loss_stall_m"] if stalled else limits["alt_loss_m"]
     if not (m["alt_loss_m"] <= lim):
         bad.append(f"altitude loss > {lim:g} m")
-    if not (m["max_tilt_deg"] <= LIMITS["max_tilt_deg"]):
-        bad.append(f"tilt > {LIMITS['max_tilt_deg']:g}°")
+    if limits["max_tilt_deg"] is not None and not (m["max_tilt_deg"] <= limits["max_tilt_deg"]):
+        bad.append(f"tilt > {limits['max_tilt_deg']:g}°")
     return bad
 
 
@@ -677,8 +693,8 @@ def fly(plan: FlightPlan, d: Path, *, airframe: str, lockstep: bool, timeout_s: 
     return rec
 
 
-def score(rec: FlightRecord) -> FlightRecord:
-    """Fill ``rec.metrics`` and ``rec.failed`` from the flight's files."""
+def score(rec: FlightRecord, limits: dict = LIMITS) -> FlightRecord:
+    """Fill ``rec.metrics`` and ``rec.failed`` (by ``limits``) from the flight's files."""
     from mission.logs import LogError, read_events, read_truth
 
     d = rec.directory
@@ -706,7 +722,7 @@ def score(rec: FlightRecord) -> FlightRecord:
     except LogError as e:
         rec.error = rec.error or str(e)
         rec.metrics = {"error": rec.error}
-        rec.failed = judge(rec.plan, rec.metrics)
+        rec.failed = judge(rec.plan, rec.metrics, limits)
         return rec
     m = flight_metrics(track, events, rec.plan, rec.stalls, land_cmd_s=tl.get("land_s"))
     m["truth_rows_skipped"], m["event_lines_skipped"] = skipped, bad
@@ -721,7 +737,7 @@ def score(rec: FlightRecord) -> FlightRecord:
     if rec.error:
         m["error"] = rec.error
     rec.metrics = m
-    rec.failed = judge(rec.plan, m)
+    rec.failed = judge(rec.plan, m, limits)
     return rec
 
 
@@ -776,10 +792,10 @@ def table(records: list[FlightRecord]) -> str:
     return "\n".join("  ".join(c.rjust(w[i]) for i, c in enumerate(row)) for row in rows)
 
 
-def acceptance(records: list[FlightRecord]) -> dict:
+def acceptance(records: list[FlightRecord], limits: dict = LIMITS) -> dict:
     """Issue 10's criteria over the whole campaign: counts of flights that break each."""
     ok = [r for r in records if "lost" in r.metrics]
-    stall_losses = [x for r in ok if r.plan.stall_target and r.plan.stall_ms <= LIMITS["stall_max_ms"]
+    stall_losses = [x for r in ok if r.plan.stall_target and r.plan.stall_ms <= limits["stall_max_ms"]
                     for x in r.metrics["losses"]]
 
     def worst(key, sel):
@@ -801,8 +817,8 @@ def acceptance(records: list[FlightRecord]) -> dict:
         "max_alt_loss_without_stall_m": worst("alt_loss_m", lambda r: not r.plan.stall_target),
         "max_alt_loss_with_stall_m": worst("alt_loss_m", lambda r: bool(r.plan.stall_target)),
         "max_tilt_deg": worst("max_tilt_deg", lambda r: True),
-        "flights_tilt_over_limit": sum(not (r.metrics["max_tilt_deg"] <= LIMITS["max_tilt_deg"])
-                                       for r in ok),
+        "flights_tilt_over_limit": (None if limits["max_tilt_deg"] is None else sum(
+            not (r.metrics["max_tilt_deg"] <= limits["max_tilt_deg"]) for r in ok)),
     }
     a["accepted"] = a["passed"] == a["flights"]
     return a
@@ -817,6 +833,7 @@ def figure(a: dict) -> str:
             f"max alt loss {_f(a['max_alt_loss_without_stall_m'])} m "
             f"({_f(a['max_alt_loss_with_stall_m'])} m with stalls), max tilt "
             f"{_f(a['max_tilt_deg'], '{:.1f}')}°"
+            + (" (not judged: spin)" if a.get("flights_tilt_over_limit", 0) is None else "")
             + (f", errors {a['errors']}" if a["errors"] else "")
             + (" — accepted" if a["accepted"] else " — NOT accepted"))
 
@@ -880,6 +897,7 @@ def run(name: str, args: argparse.Namespace) -> int:
                    str(args.speed_factors).split(","))
     alt = _pair(args.altitude, "--altitude", 2.0, 100.0)
     af = load_airframe(args.airframe)
+    args.limits = limits_for(af)
     out = Path(args.out) if args.out else Path("runs") / (
         "stress-" + datetime.now().strftime("%Y%m%d-%H%M%S"))
     make_output_dir(out, "--out")
@@ -899,7 +917,7 @@ def run(name: str, args: argparse.Namespace) -> int:
             rec = fly(p, out / f"flight-{p.index:02d}", airframe=args.airframe,
                       lockstep=args.lockstep, timeout_s=args.flight_timeout,
                       verbose=args.verbose, ca_failure_mode=args.ca_failure_mode)
-            score(rec)
+            score(rec, args.limits)
             records.append(rec)
             print(flight_line(rec) + f" ({rec.wall_s:.0f} s wall, load average "
                   f"{rec.loadavg[0][0]:.1f})", flush=True)
@@ -926,6 +944,8 @@ def rescore(out: Path, args) -> int:
     try:
         doc = json.loads((out / "stress.json").read_text())
         plan = [FlightPlan(**p) for p in doc["plan"]]
+        limits = {**LIMITS, **(doc.get("limits") or {})}  # the run's own (its airframe's)
+        args.limits = limits
         records = []
         for f in doc["flights"]:
             rec = FlightRecord(FlightPlan(**f["plan"]), Path(f["directory"]),
@@ -934,7 +954,7 @@ def rescore(out: Path, args) -> int:
                                loadavg=f.get("loadavg"), plant=dict(f.get("plant") or {}))
             if not rec.directory.is_dir():  # the run directory was moved: its flight folder
                 rec.directory = out / rec.directory.name
-            records.append(score(rec))
+            records.append(score(rec, limits))
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ConfigError(f"--rescore {out}: not a readable stress run ({e})") from None
     for rec in records:
@@ -944,9 +964,10 @@ def rescore(out: Path, args) -> int:
 
 
 def _write(out: Path, args, plan, records, wall_s: float, command: str | None = None) -> dict:
-    a = acceptance(records)
+    limits = getattr(args, "limits", LIMITS)
+    a = acceptance(records, limits)
     doc = {"schema": 1, "command": command or "hexftc stress " + " ".join(sys.argv[2:]),
-           "seed": args.seed, "lockstep": bool(args.lockstep), "limits": LIMITS,
+           "seed": args.seed, "lockstep": bool(args.lockstep), "limits": limits,
            "box_margin_m": BOX_MARGIN_M, "tick_s": TICK_S, "wall_s": round(wall_s, 1),
            "plan": [asdict(p) for p in plan], "flights": [r.to_dict() for r in records],
            "acceptance": a}

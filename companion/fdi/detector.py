@@ -31,6 +31,16 @@ Model-based residual (the design model is the airframe's effectiveness matrix):
   the spin-down is not mistaken for a second failure.
 * A second failure is found the same way: failed motors drop out of the model and of the
   hypothesis bank (their signature is zero), as do motors deliberately stopped.
+* A failed motor is probed for restoration (a motor that comes back, as PX4's failure
+  injection "motor ok" makes it): every ``probe_period_s`` the companion commands it to
+  ``probe_rpm_fraction`` of its top speed for ``probe_s`` (:meth:`FailureDetector.probe_rpm`).
+  A shadow lag model spins it up from the applied command as if it worked, which gives its
+  signature s_p over the probe and the spin-down after it; the residual summed over that
+  window is tested against s_p alone: a working motor leaves r ≈ +s_p's effect (a loss
+  estimate near −1), a dead one leaves nothing. A gain of at least ``restore_eta`` of the
+  modelled effect, above the threshold and explaining the residual (misfit), puts the motor
+  back (``Detection.kind`` "restored"). A dead rotor feels nothing of a probe; a restored one
+  pushes for ``probe_s`` with about half its hover thrust before it is believed.
 * With rpm telemetry (``SensorFrame.rpm``) a motor whose measured speed falls more than 20 %
   (and 200 rpm) below its predicted speed on two consecutive samples is declared failed at once.
   This sees rotors that stop, not propellers that lose thrust at normal speed (partial losses
@@ -182,6 +192,20 @@ def tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot, kf, J
     return r, sig, T_pred
 
 
+def _signature(prev_u, prev_dts, u, dts, b_rot, kf: float) -> np.ndarray:
+    """One motor's loss signature over a tick (``tick_residual``'s column for it): ω² per
+    sample interval of the previous and this tick, the triangle-weighted torque impulse and
+    this tick's thrust impulse, negated (a loss)."""
+    kp, k = len(prev_dts), len(dts)
+    wp = (np.arange(kp) + 0.5) / kp * prev_dts
+    w = (1.0 - (np.arange(k) + 0.5) / k) * dts
+    imp = float(wp @ prev_u + w @ u)
+    out = np.empty(4)
+    out[:3] = -b_rot * imp
+    out[3] = -kf * float(dts @ u)
+    return out
+
+
 def commands_to_rpm(af: Airframe, command: np.ndarray) -> np.ndarray:
     """Normalised commands → commanded rotor speed (rpm); MOTOR_STOP → 0
     (:func:`hexcore.wire.motor_command.command_to_rpm` with the airframe's speeds)."""
@@ -245,6 +269,14 @@ class DetectorConfig:
     # steady test at the end of each arm window (an already-failed motor): the window's mean
     # residual must fit one motor's column with at least this loss
     steady_eta_min: float = 0.6
+    # restoration probe of a failed motor (module docstring): how often, how long, how fast
+    # (fraction of omega_max), the spin-down tail after it that is still tested, and the least
+    # gain (fraction of the probe's modelled effect) that puts the motor back
+    probe_period_s: float = 1.5
+    probe_s: float = 0.25
+    probe_rpm_fraction: float = 0.45
+    probe_tail_s: float = 0.1
+    restore_eta: float = 0.5
 
 
 @dataclass
@@ -254,9 +286,9 @@ class Detection:
     time_us: int
     motor: int
     effectiveness: float  # 0 = complete failure
-    kind: str  # "complete" | "partial"
+    kind: str  # "complete" | "partial" | "restored" (a failed motor works again)
     statistic: float
-    source: str = "imu"  # "imu" | "rpm" | "steady" (a motor already dead when armed)
+    source: str = "imu"  # "imu" | "rpm" | "steady" (a motor already dead when armed) | "probe"
     first: bool = True  # False when this refines an earlier detection of the same motor
 
 
@@ -315,6 +347,13 @@ class FailureDetector:
         self.last_steady: tuple[int, float, float] | None = None  # (motor, g/threshold, η)
         self._tracking: dict[int, dict] = {}
         self._rpm_low = np.zeros(n, dtype=int)
+        # restoration probes: the failed motors' speeds were they working (lag of the
+        # applied command), last tick's ω² of that model, the probe under way, and when each
+        # failed motor is due next
+        self._shadow_rpm = np.zeros(n)
+        self._shadow_prev_u: np.ndarray | None = None
+        self._probe: dict | None = None
+        self._probe_due_us: dict[int, int] = {}
         self.state = DetectorState()
         self.failed: set[int] = set()  # 1-based
         self.detections: list[Detection] = []
@@ -329,6 +368,8 @@ class FailureDetector:
         self._prev_omega = None
         self.motor.reset()
         self._armed_since_us = -1
+        self._shadow_prev_u = None
+        self._probe = None
 
     # ------------------------------------------------------------------ main entry
     def update(self, time_us: int, gyro_mean_B: np.ndarray, f_mean_B: np.ndarray,
@@ -344,13 +385,19 @@ class FailureDetector:
             st.counters["skipped"] += 1
             self.reset_history()
             return out
-        w_cmd = np.where(self._dead, 0.0, commands_to_rpm(self.af, command))
+        w_applied = commands_to_rpm(self.af, command)
+        w_cmd = np.where(self._dead, 0.0, w_applied)
         u = self.motor.step(w_cmd, dts)  # (k, n)
         ue = u * self._model_eff
+        shadow_u = None
+        if self.failed:
+            shadow_u, self._shadow_rpm, _ = motor_step(self._shadow_rpm, w_applied,
+                                                       np.asarray(dts, float), self.motor.tau_s)
         if rpm is not None:
             out += self._rpm_check(time_us, rpm, w_cmd)
         wbar = self.motor.mean_rpm * self._rpm2rad
         gyro = np.asarray(gyro_mean_B, float)
+        shadow_prev_u, self._shadow_prev_u = self._shadow_prev_u, shadow_u
         if self._prev_u is None:
             self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro.copy()
             self._prev_wbar = wbar
@@ -358,6 +405,11 @@ class FailureDetector:
         r, sig, T_pred = tick_residual(self._prev_u, self._prev_dts, ue, dts, self._prev_omega,
                                        gyro, float(f_mean_B[2]), self.B_rot, self.kf, self.J,
                                        self.m, self.Jr, self.yaw_signs, wbar, self._prev_wbar)
+        sig_probe = None
+        if self._probe is not None and shadow_prev_u is not None:
+            i = self._probe["motor"] - 1  # the probed motor's signature were it working
+            sig_probe = _signature(shadow_prev_u[:, i], self._prev_dts, shadow_u[:, i], dts,
+                                   self.B_rot[:, i], float(self.kf[i]))
         self._prev_wbar = wbar
         T_dt = float(np.sum(dts))
         self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro.copy()
@@ -367,6 +419,7 @@ class FailureDetector:
             self._armed_since_us = -1
             self._filled = 0
             self._dist[:] = 0.0
+            self._probe = None
             return out
         if self._armed_since_us < 0:
             self._armed_since_us = time_us
@@ -391,11 +444,78 @@ class FailureDetector:
             found = self._steady_test(time_us, T_dt)
             if found:
                 return out + found
+        probing = self._probe_tick(time_us, r, sig_probe, shadow_prev_u is not None, T_dt, out)
         out += self._test(time_us, T_dt)
-        if not st.active:
+        if not st.active and not probing:  # a probe's window is tested against this estimate
             self._adapt_disturbance(r, T_dt)
             self._adapt_level(r, T_dt)
         return out
+
+    # ------------------------------------------------------------------ restoration probes
+    def probe_rpm(self, time_us: int) -> tuple[int, float] | None:
+        """(motor, rpm) the companion commands this tick to probe a failed motor, or None."""
+        p = self._probe
+        if p is None or time_us >= p["end_us"]:
+            return None
+        return p["motor"], self.cfg.probe_rpm_fraction * self.af.motor.omega_max_rpm
+
+    def _probe_tick(self, time_us, r, sig_probe, shadow_ready: bool, dt, out) -> bool:
+        """Start a probe when one is due, sum its window, conclude it. True while the window
+        is open (the disturbance estimate is then frozen)."""
+        c = self.cfg
+        p = self._probe
+        if p is None:
+            dead = sorted(self.failed)
+            if not dead or self._holdoff_until_us >= 0 or self._tracking or not shadow_ready:
+                return False
+            for m in dead:
+                due = self._probe_due_us.setdefault(m, time_us + int(c.probe_period_s * 1e6))
+                if time_us >= due:
+                    self._probe = {"motor": m, "end_us": time_us + int(c.probe_s * 1e6),
+                                   "z": np.zeros(4), "s": np.zeros(4), "k": 0}
+                    self.state.counters["probes"] = self.state.counters.get("probes", 0) + 1
+                    return True
+            return False
+        m = p["motor"]
+        if m not in self.failed or sig_probe is None:
+            self._probe = None
+            return False
+        p["z"] += r - self._dist
+        p["s"] += sig_probe
+        p["k"] += 1
+        if time_us < p["end_us"] + int(c.probe_tail_s * 1e6):
+            return True
+        self._probe = None
+        self._probe_due_us[m] = time_us + int(c.probe_period_s * 1e6)
+        sd = self._sigma(p["k"], dt)
+        zt, st_ = p["z"] / sd, p["s"] / sd
+        den = float(st_ @ st_)
+        if den < 1e-12:
+            return False
+        eta = float(st_ @ zt) / den
+        g = float(st_ @ zt) ** 2 / den
+        mis = float(np.sum((zt - eta * st_) ** 2))
+        self.last_probe = (m, eta, g / self.threshold_now, mis / max(g, 1e-12))
+        if (-c.eta_max <= eta <= -c.restore_eta and g >= self.threshold_now
+                and mis <= c.misfit_fraction * g):
+            out.append(self._restore(time_us, m, g))
+        return False
+
+    def _restore(self, time_us: int, motor: int, g: float) -> Detection:
+        """A failed motor works again: back into the model and the hypothesis bank."""
+        i = motor - 1
+        self.failed.discard(motor)
+        self._probe_due_us.pop(motor, None)
+        self.effectiveness[i] = 1.0
+        self._model_eff[i] = 1.0
+        self._dead[i] = False
+        if self.motor.omega_rpm is not None:
+            self.motor.omega_rpm[i] = self._shadow_rpm[i]
+        self._filled = 0  # the windows were computed with the motor dead
+        self.state.counters["restorations"] = self.state.counters.get("restorations", 0) + 1
+        d = Detection(time_us, motor, 1.0, "restored", float(g), "probe", first=True)
+        self.detections.append(d)
+        return d
 
     def _adapt_level(self, r: np.ndarray, dt: float) -> None:
         """Constant false-alarm rate: the mean whitened one-tick residual power, slowly

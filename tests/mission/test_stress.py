@@ -13,6 +13,7 @@ import pytest
 
 from hexftc.stress import (
     LIMITS,
+    LIMITS_SPIN,
     TICK_S,
     FlightPlan,
     FlightRecord,
@@ -22,6 +23,7 @@ from hexftc.stress import (
     figure,
     flight_metrics,
     judge,
+    limits_for,
     make_plan,
     table,
     tilt_deg,
@@ -246,6 +248,29 @@ def test_limits_of_altitude_and_tilt():
     no_stall = FlightPlan(**{**PLAN.__dict__, "stall_target": None, "stall_ms": None,
                              "stall_after_s": None})
     assert "altitude loss > 0.3 m" in judge(no_stall, m)
+
+
+def test_a_spinning_airframe_is_judged_by_issue_14s_limits_not_the_hexarotors():
+    """quad-seed001 flies every single failure as a spin (11.5° of steady tilt, a capture
+    that overshoots): tilt is reported, not judged, and height by issue 14's 1.0 m."""
+    from hexcore.airframe import load_airframe
+
+    assert limits_for(load_airframe("hex-seed000")) is LIMITS
+    assert limits_for(load_airframe("quad-seed001")) is LIMITS_SPIN
+    tr = synthetic_track()
+    w = (tr.t_s >= 10) & (tr.t_s <= 12)
+    tr.pos_N_m[w, 2] += 0.6 * np.sin(math.pi * (tr.t_s[w] - 10) / 2)  # 1.1 m lost
+    tr.q_NB[(tr.t_s >= 25) & (tr.t_s <= 26)] = _q_roll_pitch(0, 40)
+    m = flight_metrics(tr, synthetic_events(), PLAN, [STALL])
+    assert judge(PLAN, m, LIMITS_SPIN) == ["altitude loss > 1 m"]
+    tr.pos_N_m[w, 2] -= 0.3 * np.sin(math.pi * (tr.t_s[w] - 10) / 2)  # 0.8 m lost
+    m = flight_metrics(tr, synthetic_events(), PLAN, [STALL])
+    assert judge(PLAN, m, LIMITS_SPIN) == []
+    assert judge(PLAN, m) == ["tilt > 15°"]
+    rec = FlightRecord(PLAN, None, metrics=m, failed=[])
+    a = acceptance([rec], LIMITS_SPIN)
+    assert a["flights_tilt_over_limit"] is None and "(not judged: spin)" in figure(a)
+    assert acceptance([rec])["flights_tilt_over_limit"] == 1
 
 
 def test_no_failure_is_a_failed_flight():
