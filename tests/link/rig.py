@@ -16,7 +16,6 @@ from sitl_plant.link.mav import mavlink as M
 from sitl_plant.link.mav import new_codec
 from sitl_plant.link.server import PlantServer, ServerConfig
 from sitl_plant.vehicle import Vehicle
-from tests.conftest import free_udp_port
 
 KEY = bytes.fromhex("5e" * 32)
 INT32_MAX = 0x7FFFFFFF
@@ -86,16 +85,19 @@ class Rig:
         self.api = Client(*API_ID)
         self.gcs = Client(*GCS_ID)
         self.comp = Client(*COMP_ID)
-        self.comp_port = free_udp_port()
         self.logs: list[str] = []
         cfg = ServerConfig(
             gcs_peer=self.gcs.addr, api_peer=self.api.addr,
-            companion_bind=("127.0.0.1", self.comp_port), local_bind_host="127.0.0.1",
+            # the companion link binds a port of the kernel's choosing, as the GCS and API
+            # links do: a port picked free beforehand and bound later could be taken in
+            # between by one of those (it happened: EADDRINUSE in the hostile-input test)
+            companion_bind=("127.0.0.1", 0), local_bind_host="127.0.0.1",
             signing_key=KEY if signing else None, lockstep=lockstep, speed_factor=0,
             tlog_path=tlog, truth_log_dir=truth_log, log=self.logs.append,
             companion_link_id=companion_link_id)
         self.vehicle = vehicle if vehicle is not None else Vehicle(seed=1)
         self.server = PlantServer(self.vehicle, self.vehicle.airframe, cfg)
+        self.comp_port = self.server.companion.local[1]
         self.api.dest = ("127.0.0.1", self.server.api.local[1])
         self.gcs.dest = ("127.0.0.1", self.server.gcs.local[1])
         self.comp.dest = ("127.0.0.1", self.comp_port)
