@@ -68,6 +68,10 @@ ENGAGE_WAIT_US = 20_000
 ENGAGE_WAIT_MAX_US = 1_000_000
 #: Consecutive in-order frames behind the newest one that mean the plant's clock restarted.
 RESYNC_FRAMES = 5
+#: Simulation time without a control tick (a stall of this process, its backlog estimated
+#: but not flown) after which the reference shaper restarts on the target: its state is the
+#: reference of before the gap, and catching up from it tilted a recapture to 17°.
+CONTROL_GAP_RESTART_US = 50_000
 
 __all__ = ["CompanionConfig", "CompanionLoop", "ON_FAILURE_CHOICES"]
 
@@ -142,6 +146,7 @@ class CompanionLoop:
         self._behind: list[int] = []  # frames behind the newest one, in order (time reset?)
         self._last_cmd: np.ndarray | None = None
         self._shaper = ReferenceShaper()  # the path target made flyable (control/reference.py)
+        self._last_control_us = -(1 << 62)  # frame time of the last control tick
         self._ground_since: int | None = None  # land detector (see _on_ground)
         self._grounded = False
         self._landing_seen = False
@@ -298,6 +303,8 @@ class CompanionLoop:
         self._engaged_sent = False
         self._released = False
         self._last_cmd = None
+        self._shaper = ReferenceShaper()
+        self._last_control_us = -(1 << 62)
         self._ground_since = None
         self._grounded = False
         self._landing_seen = False
@@ -684,6 +691,11 @@ class CompanionLoop:
         # follower's cross-track error). The shaper then restarts on the target.
         descending = self.strategy is not None and self.strategy.descend
         stream = frame.target is not None and frame.target.kind in UNSHAPED_KINDS
+        t = int(frame.time_us)
+        if t - self._last_control_us > CONTROL_GAP_RESTART_US and self._shaper.started:
+            self._shaper = ReferenceShaper()
+            self.counters["shaper_restarts"] = self.counters.get("shaper_restarts", 0) + 1
+        self._last_control_us = t
         if self.cfg.shape_reference and not descending and not stream:
             pos, vel = self._shaper.step(pos, vel, self._tick_s)
         else:

@@ -271,7 +271,8 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
     fails, the companion flies it off the orbit, then stalls for 600 ms (300 ms at 2×). The
     plant takes the motors back after COM_OVR_LOSS_T and brakes to a hold. Its navigator kept
     the orbit going meanwhile, metres from the vehicle; braking from that setpoint tilted to
-    MPC_TILTMAX_AIR (46°). The hold starts from the estimate, and the takeover stays level."""
+    MPC_TILTMAX_AIR (46°). The hold starts from the estimate, and the takeover stays level;
+    the companion's recapture after its stall too."""
     from hexcore.frames import tilt_angle_rad
 
     fl = Flight(hexa, seed=3, altitude=19.2)
@@ -293,9 +294,9 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
     est = v.autopilot.state.est
     # the companion does not fly the autopilot's orbit: the setpoint is metres away
     assert np.hypot(sp.pos[0] - est.pos[0], sp.pos[1] - est.pos[1]) > 3.0
-    tilt_deg, first_sp, released = [], None, False
+    tilt_deg, first_sp, released, backlog = [], None, False, []
     for _ in range(150):  # 600 ms the companion does not hear
-        fl.tick(deliver=False)
+        backlog.append(fl.tick(deliver=False)[0])
         if released and first_sp is None:  # the first setpoint the autopilot flies again
             first_sp, est = v.autopilot.last_sp, v.autopilot.state.est
         released = released or not v.override_engaged
@@ -305,3 +306,18 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
     np.testing.assert_allclose(first_sp.vel, est.vel, atol=0.1)
     assert max(tilt_deg) < 15.0, max(tilt_deg)
     assert not v.crashed
+    # the companion runs again: its backlog estimated, the newest frame flown (as
+    # companion.link does). Its reference shaper's state is 600 ms old: it restarts on the
+    # target (catching up from the old reference tilted this recapture to 17°)
+    for f in backlog[:-1]:
+        fl.loop.step(f, control=False)
+    ans = fl.loop.step(backlog[-1])
+    assert ans.engage and ans.command is not None
+    v.engage_override(True)
+    v.submit_override(ans.command)
+    tilt_deg = []
+    for _ in range(375):
+        fl.tick()
+        tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
+    assert max(tilt_deg) < 15.0, max(tilt_deg)
+    assert v.override_engaged and fl.loop.counters.get("shaper_restarts") == 1
