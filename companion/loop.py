@@ -39,7 +39,6 @@ from hexcore.airframe import Airframe
 from hexcore.errors import ConfigError
 from hexcore.mavframe import mavlink
 from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, SensorFrame
-from hexcore.wire.motor_command import rpm_to_command
 
 from .control import STRATEGY_CHOICES, CascadeController, ControlInput, Strategy, plan
 from .control.paper import PaperController
@@ -711,13 +710,10 @@ class CompanionLoop:
             # a plugged-in controller returned garbage: keep the last good command
             self.counters["controller_invalid"] = self.counters.get("controller_invalid", 0) + 1
             return self._last_cmd
-        probe = self.detector.probe_rpm(frame.time_us)
+        probe = self.detector.probe_command(frame.time_us)
         if probe is not None:  # a failed motor is probed for restoration (companion.fdi)
-            m, rpm = probe
             cmd = cmd.copy()
-            mot = self.af.motor
-            cmd[m - 1] = float(rpm_to_command(np.array([rpm]), mot.omega_min_rpm,
-                                              mot.omega_max_rpm)[0])
+            cmd[probe[0] - 1] = probe[1]
         return cmd
 
 

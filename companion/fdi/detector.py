@@ -33,7 +33,7 @@ Model-based residual (the design model is the airframe's effectiveness matrix):
   hypothesis bank (their signature is zero), as do motors deliberately stopped.
 * A failed motor is probed for restoration (a motor that comes back, as PX4's failure
   injection "motor ok" makes it): every ``probe_period_s`` the companion commands it to
-  ``probe_rpm_fraction`` of its top speed for ``probe_s`` (:meth:`FailureDetector.probe_rpm`).
+  ``probe_rpm_fraction`` of its top speed for ``probe_s`` (:meth:`FailureDetector.probe_command`).
   A shadow lag model spins it up from the applied command as if it worked, which gives its
   signature s_p over the probe and the spin-down after it; the residual summed over that
   window is tested against s_p alone: a working motor leaves r ≈ +s_p's effect (a loss
@@ -354,6 +354,12 @@ class FailureDetector:
         self._shadow_prev_u: np.ndarray | None = None
         self._probe: dict | None = None
         self._probe_due_us: dict[int, int] = {}
+        # the probe's command, through the wire contract's compiled mapping now: compiled in
+        # the first probe instead, it stalled a real-time companion past COM_OVR_LOSS_T
+        mot = af.motor
+        self._probe_cmd = float(rpm_to_command(
+            np.array([self.cfg.probe_rpm_fraction * mot.omega_max_rpm]), mot.omega_min_rpm,
+            mot.omega_max_rpm)[0])
         self.state = DetectorState()
         self.failed: set[int] = set()  # 1-based
         self.detections: list[Detection] = []
@@ -452,12 +458,13 @@ class FailureDetector:
         return out
 
     # ------------------------------------------------------------------ restoration probes
-    def probe_rpm(self, time_us: int) -> tuple[int, float] | None:
-        """(motor, rpm) the companion commands this tick to probe a failed motor, or None."""
+    def probe_command(self, time_us: int) -> tuple[int, float] | None:
+        """(motor, normalised command) the companion sends this tick to probe a failed
+        motor, or None."""
         p = self._probe
         if p is None or time_us >= p["end_us"]:
             return None
-        return p["motor"], self.cfg.probe_rpm_fraction * self.af.motor.omega_max_rpm
+        return p["motor"], self._probe_cmd
 
     def _probe_tick(self, time_us, r, sig_probe, shadow_ready: bool, dt, out) -> bool:
         """Start a probe when one is due, sum its window, conclude it. True while the window
