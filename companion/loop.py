@@ -68,8 +68,9 @@ ENGAGE_WAIT_MAX_US = 1_000_000
 #: Consecutive in-order frames behind the newest one that mean the plant's clock restarted.
 RESYNC_FRAMES = 5
 #: Simulation time without a control tick (a stall of this process, its backlog estimated
-#: but not flown) after which the reference shaper restarts on the target: its state is the
-#: reference of before the gap, and catching up from it tilted a recapture to 17°.
+#: but not flown) after which the reference shaper restarts from the vehicle's state: its
+#: state is the reference of before the gap, and catching up from it tilted a recapture to
+#: 17° (stress flight 22).
 CONTROL_GAP_RESTART_US = 50_000
 
 __all__ = ["CompanionConfig", "CompanionLoop", "ON_FAILURE_CHOICES"]
@@ -692,7 +693,10 @@ class CompanionLoop:
         stream = frame.target is not None and frame.target.kind in UNSHAPED_KINDS
         t = int(frame.time_us)
         if t - self._last_control_us > CONTROL_GAP_RESTART_US and self._shaper.started:
-            self._shaper = ReferenceShaper()
+            # from the vehicle's state, as PX4's flight tasks start from it: restarted on the
+            # target instead (an orbit the shaped reference lagged), a 100 ms stall tilted to
+            # 18° (stress flight 12)
+            self._shaper.reset(self.ekf.pos_N_m, self.ekf.vel_N_m_s)
             self.counters["shaper_restarts"] = self.counters.get("shaper_restarts", 0) + 1
         self._last_control_us = t
         if self.cfg.shape_reference and not descending and not stream:

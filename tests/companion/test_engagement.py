@@ -307,8 +307,8 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
     assert max(tilt_deg) < 15.0, max(tilt_deg)
     assert not v.crashed
     # the companion runs again: its backlog estimated, the newest frame flown (as
-    # companion.link does). Its reference shaper's state is 600 ms old: it restarts on the
-    # target (catching up from the old reference tilted this recapture to 17°)
+    # companion.link does). Its reference shaper's state is 600 ms old: it restarts from the
+    # vehicle's state (catching up from the old reference tilted this recapture to 17°)
     for f in backlog[:-1]:
         fl.loop.step(f, control=False)
     ans = fl.loop.step(backlog[-1])
@@ -321,3 +321,38 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
         tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
     assert max(tilt_deg) < 15.0, max(tilt_deg)
     assert v.override_engaged and fl.loop.counters.get("shaper_restarts") == 1
+
+
+def test_a_short_companion_stall_in_an_orbit_does_not_jump_the_reference(hexa):
+    """Stress flight 12 (issue 10): orbit 3.7 m at 2.7 m/s, 5 m up, motor 1 failed, a 100 ms
+    companion stall 9.6 s later, its backlog estimated and the newest frame flown. The shaped
+    reference lags the orbit's setpoint; restarting the shaper on that setpoint after the gap
+    stepped the reference and tilted to 18°. It restarts from the vehicle's state."""
+    from hexcore.frames import tilt_angle_rad
+
+    fl = Flight(hexa, seed=3, altitude=5.0)
+    v = fl.v
+    for _ in range(int(20 / 0.004)):
+        fl.tick()
+        if fl.loop.converged:
+            break
+    p = v.truth.pos_N_m
+    assert v.orbit(np.array([p[0] + 3.7, p[1], -5.0]), 3.7, 2.7, 0).ok
+    fl.run(12.0)
+    v.inject_motor_failure(1, "off")
+    fl.run(9.6)
+    assert fl.loop.failed == (1,) and v.override_engaged
+    backlog = [fl.tick(deliver=False)[0] for _ in range(25)]
+    for f in backlog[:-1]:
+        fl.loop.step(f, control=False)
+    ans = fl.loop.step(backlog[-1])
+    if ans.engage:
+        v.engage_override(True)
+    v.submit_override(ans.command)
+    assert fl.loop.counters.get("shaper_restarts") == 1
+    tilt_deg = []
+    for _ in range(500):
+        fl.tick()
+        tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
+    assert max(tilt_deg) < 12.0, max(tilt_deg)
+    assert not v.crashed
