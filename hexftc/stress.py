@@ -908,6 +908,9 @@ def run(name: str, args: argparse.Namespace) -> int:
     t0 = time.monotonic()
 
     def _sigterm(_s, _f):
+        # once: a second TERM (``timeout`` passes its own on, pkill hits both) raised inside
+        # the flight's cleanup and left its plant and companion running
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, _sigterm)
