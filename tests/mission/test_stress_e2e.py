@@ -3,8 +3,8 @@ MAVSDK client as processes on loopback), one with a CPU hog, one with a SIGSTOP 
 
 The first test checks the instrument: every flight was flown and scored, the records are
 consistent with the plan and with each other. It does not check the product's numbers;
-``test_stress_short_acceptance`` does (issue 10's acceptance), and is expected to fail until
-the engagement/watchdog, landing and tilt fixes are merged.
+``test_stress_short_acceptance`` does (issue 10's acceptance; the 30-flight campaign passed
+30/30 on 2026-12-24, docs/stress.md).
 """
 
 from __future__ import annotations
@@ -89,9 +89,6 @@ def test_stress_short_runs_every_flight_and_records_consistently(stress_run):
             assert f["stalls"] == [] and (not p["stall_target"] or m.get("stall_note"))
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 10: at 2x a busy neighbour plus a 300 ms companion stall can still lose the vehicle "
-    "(docs/stress.md: 6/8 flights at 2x pass on 2026-12-24)"))
 def test_stress_short_acceptance(stress_run):
     _r, _out, doc = stress_run
     a = doc["acceptance"]
