@@ -46,12 +46,44 @@ class Flight:
         for _ in range(int(round(s / 0.004))):
             self.tick(**kw)
 
-    def converge_and_fail(self, motor=1):
+    def converge(self):
         for _ in range(int(20 / 0.004)):
             self.tick()
             if self.loop.converged:
                 break
         assert self.loop.converged
+
+    def orbit_and_fail(self, radius, speed, motor, altitude):
+        """Converge, orbit ``radius`` at ``speed`` for 12 s, then fail ``motor``."""
+        self.converge()
+        p = self.v.truth.pos_N_m
+        assert self.v.orbit(np.array([p[0] + radius, p[1], -altitude]), radius, speed, 0).ok
+        self.run(12.0)
+        self.v.inject_motor_failure(motor, "off")
+
+    def resume(self, backlog):
+        """The companion runs again after a stall: its backlog estimated, the newest frame
+        flown and answered (as companion.link does). Returns that answer."""
+        for f in backlog[:-1]:
+            self.loop.step(f, control=False)
+        ans = self.loop.step(backlog[-1])
+        if ans.engage:
+            self.v.engage_override(True)
+        self.v.submit_override(ans.command)
+        return ans
+
+    def tilts_deg(self, ticks):
+        """Fly ``ticks`` ticks; the truth tilt of each (degrees)."""
+        from hexcore.frames import tilt_angle_rad
+
+        out = []
+        for _ in range(ticks):
+            self.tick()
+            out.append(np.degrees(tilt_angle_rad(np.asarray(self.v.truth.q_NB))))
+        return out
+
+    def converge_and_fail(self, motor=1):
+        self.converge()
         self.run(1.0)
         self.v.inject_motor_failure(motor, "off")
         self.run(0.5)
@@ -278,14 +310,7 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
     fl = Flight(hexa, seed=3, altitude=19.2)
     v = fl.v
     v.params.set("CA_FAILURE_MODE", 1)
-    for _ in range(int(20 / 0.004)):
-        fl.tick()
-        if fl.loop.converged:
-            break
-    p = v.truth.pos_N_m
-    assert v.orbit(np.array([p[0] + 4.7, p[1], -19.2]), 4.7, 2.9, 0).ok
-    fl.run(12.0)
-    v.inject_motor_failure(3, "off")
+    fl.orbit_and_fail(4.7, 2.9, motor=3, altitude=19.2)
     fl.run(0.5)
     v.report_motor_failures(fl.loop.failed)  # as the server passes FTC_FAILED
     fl.run(4.5)
@@ -309,16 +334,9 @@ def test_the_plants_takeover_brakes_from_where_the_vehicle_is_not_from_its_orbit
     # the companion runs again: its backlog estimated, the newest frame flown (as
     # companion.link does). Its reference shaper's state is 600 ms old: it restarts from the
     # vehicle's state (catching up from the old reference tilted this recapture to 17°)
-    for f in backlog[:-1]:
-        fl.loop.step(f, control=False)
-    ans = fl.loop.step(backlog[-1])
+    ans = fl.resume(backlog)
     assert ans.engage and ans.command is not None
-    v.engage_override(True)
-    v.submit_override(ans.command)
-    tilt_deg = []
-    for _ in range(375):
-        fl.tick()
-        tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
+    tilt_deg = fl.tilts_deg(375)
     assert max(tilt_deg) < 15.0, max(tilt_deg)
     assert v.override_engaged and fl.loop.counters.get("shaper_restarts") == 1
 
@@ -328,31 +346,13 @@ def test_a_short_companion_stall_in_an_orbit_does_not_jump_the_reference(hexa):
     companion stall 9.6 s later, its backlog estimated and the newest frame flown. The shaped
     reference lags the orbit's setpoint; restarting the shaper on that setpoint after the gap
     stepped the reference and tilted to 18°. It restarts from the vehicle's state."""
-    from hexcore.frames import tilt_angle_rad
-
     fl = Flight(hexa, seed=3, altitude=5.0)
     v = fl.v
-    for _ in range(int(20 / 0.004)):
-        fl.tick()
-        if fl.loop.converged:
-            break
-    p = v.truth.pos_N_m
-    assert v.orbit(np.array([p[0] + 3.7, p[1], -5.0]), 3.7, 2.7, 0).ok
-    fl.run(12.0)
-    v.inject_motor_failure(1, "off")
+    fl.orbit_and_fail(3.7, 2.7, motor=1, altitude=5.0)
     fl.run(9.6)
     assert fl.loop.failed == (1,) and v.override_engaged
-    backlog = [fl.tick(deliver=False)[0] for _ in range(25)]
-    for f in backlog[:-1]:
-        fl.loop.step(f, control=False)
-    ans = fl.loop.step(backlog[-1])
-    if ans.engage:
-        v.engage_override(True)
-    v.submit_override(ans.command)
+    fl.resume([fl.tick(deliver=False)[0] for _ in range(25)])
     assert fl.loop.counters.get("shaper_restarts") == 1
-    tilt_deg = []
-    for _ in range(500):
-        fl.tick()
-        tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
+    tilt_deg = fl.tilts_deg(500)
     assert max(tilt_deg) < 12.0, max(tilt_deg)
     assert not v.crashed
