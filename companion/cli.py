@@ -115,6 +115,9 @@ def run(name: str, args: argparse.Namespace) -> int:
 
     def _stop(*_):
         link.stop = True
+        # further SIGTERMs are ignored to the exit (the interpreter's finalisation would put
+        # SIG_DFL back under a Python handler and let a second one end a clean stop with -15)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
     signal.signal(signal.SIGTERM, _stop)
     land = cfg.nav.land_after_s

@@ -75,6 +75,9 @@ def configure(name: str, parser) -> None:
                     help="advance a tick only when the companion answered the last sensor frame")
     tm.add_argument("--lockstep-timeout", default="0.5", metavar="S",
                     help="wall seconds to wait for a lockstep answer before going on (0.5)")
+    tm.add_argument("--lockstep-wait", default="60", metavar="S",
+                    help="lockstep: hold simulation time at 0 until the companion is heard, at "
+                         "most S wall seconds, then run free until it is (60; 0 = no hold)")
     tm.add_argument("--duration", default=None, metavar="S",
                     help="stop after S seconds of simulation time (default: run until stopped)")
     from hexcore.realtime import add_priority_argument
@@ -295,6 +298,7 @@ def build(args):
     pcfg = PlantConfig(**kw)
     speed = parse_number(args.speed_factor, "--speed-factor", 0, 1000)
     lockstep_timeout = parse_number(args.lockstep_timeout, "--lockstep-timeout", 0.001, 60)
+    lockstep_wait = parse_number(args.lockstep_wait, "--lockstep-wait", 0, 3600)
     duration = parse_number(args.duration, "--duration", 0) if args.duration is not None else None
     link_id = int(parse_number(args.companion_link_id, "--companion-link-id", 0, 255, integer=True))
     key = load_key(args.signing_key) if args.signing_key is not None else None
@@ -324,7 +328,8 @@ def build(args):
         companion_bind=resolve(args.companion_bind, comp_port, "--companion-bind"),
         gcs_local_port=gcs_local, api_local_port=api_local,
         companion=companion, signing_key=key, companion_link_id=link_id, lockstep=bool(args.lockstep),
-        speed_factor=speed, lockstep_timeout_s=lockstep_timeout, tlog_path=args.tlog,
+        speed_factor=speed, lockstep_timeout_s=lockstep_timeout,
+        lockstep_wait_s=lockstep_wait, tlog_path=args.tlog,
         truth_log_dir=args.truth_log, stop_at_s=duration,
     )
     if args.quiet:
@@ -347,7 +352,10 @@ def run(name: str, args) -> int:
     vehicle, af, cfg = build(args)
     server = PlantServer(vehicle, af, cfg)
 
+    signalled = []
+
     def _stop(signum, _frame):
+        signalled.append(signum)
         server.stop()
 
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -372,8 +380,13 @@ def run(name: str, args) -> int:
             except OSError as e:
                 raise ConfigError(f"--stats-json {args.stats_json}: {e.strerror or e}") from None
     finally:
+        # a process stopped by a signal ignores further ones to its exit: a supervisor's
+        # SIGINT just after its SIGTERM once arrived after the handlers were put back and
+        # ended a clean stop with -SIGINT after its summary (seen under load, issue 20). Not
+        # our Python handler: the interpreter's finalisation resets those to SIG_DFL, but
+        # leaves SIG_IGN alone
         for s, h in old.items():
-            signal.signal(s, h)
+            signal.signal(s, signal.SIG_IGN if signalled else h)
     return 0
 
 

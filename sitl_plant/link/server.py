@@ -115,6 +115,9 @@ class ServerConfig:
     lockstep: bool = False
     speed_factor: float = 1.0  # 0 = unpaced
     lockstep_timeout_s: float = 0.5
+    # lockstep: wall seconds simulation time is held at its start until the companion is
+    # heard (0 = start at once and run free until it is); then it runs free, as before
+    lockstep_wait_s: float = 60.0
     companion_alive_s: float = 1.0
     tlog_path: str | None = None
     truth_log_dir: str | None = None
@@ -248,13 +251,14 @@ class PlantServer:
         """Serve until :meth:`stop` (or ``stop_at_s``). Returns the summary."""
         v = self.vehicle
         tick_us = int(round(v.tick_dt_s * 1e6))
-        self.pacer.start(v.time_us)
-        next_us = int(v.time_us) + tick_us
         stop_at_us = (int(self.cfg.stop_at_s * 1e6) if self.cfg.stop_at_s is not None
                       else None)
         fds = list(self._by_fd)
-        self._cpu0 = time.process_time()
         try:
+            self._await_companion(fds)
+            self.pacer.start(v.time_us)
+            next_us = int(v.time_us) + tick_us
+            self._cpu0 = time.process_time()
             while not self._stop:
                 if stop_at_us is not None and v.time_us >= stop_at_us:
                     break
@@ -286,6 +290,39 @@ class PlantServer:
             summary = self.summary()
             self.close()
         return summary
+
+    def _await_companion(self, fds) -> None:
+        """In lockstep, hold simulation time at its start until the companion is heard.
+
+        Lockstep paces the plant to the companion's answers, but only once there is a
+        companion: until its first heartbeat arrives the gate is open. Unheld, an unpaced
+        plant (``--speed-factor 0``) ran seconds of simulation before a companion started
+        just before it was heard (its heartbeat every 0.2 s, later on a loaded machine), so a
+        fault at a fixed simulation time could come before its EKF had converged. PX4's
+        Gazebo plugin holds the world the same way until PX4 has connected. After
+        ``lockstep_wait_s`` of wall time without a companion the plant runs free (counted as
+        ``start_wait_timeouts``), and a companion heard later is paced to as before."""
+        cfg = self.cfg
+        if not (cfg.lockstep and self.companion is not None and cfg.lockstep_wait_s > 0):
+            return
+        t0 = self.clock()
+        self.log(f"hexftc plant: lockstep: simulation time starts when the companion is "
+                 f"heard (waiting up to {cfg.lockstep_wait_s:g} s)")
+        note_at = t0 + 10.0
+        while not self._stop and not self.gate.companion_alive():
+            now = self.clock()
+            if now - t0 >= cfg.lockstep_wait_s:
+                self.gate.counters["start_wait_timeouts"] += 1
+                self.cfg.warn(f"hexftc plant: lockstep: no companion heard in "
+                          f"{cfg.lockstep_wait_s:g} s; simulation time runs free until one is")
+                return
+            if now >= note_at:
+                note_at += 10.0
+                self.log(f"hexftc plant: lockstep: still waiting for the companion "
+                         f"({now - t0:.0f} s)")
+            self._service(fds, 0.05)
+        if not self._stop:
+            self.gate.counters["start_wait_ms"] = int(round((self.clock() - t0) * 1e3))
 
     def catch_up_limit_s(self) -> float | None:
         """How far (wall s) the pacer may catch up after a stall: its own bound (0.2 s)

@@ -235,6 +235,29 @@ def test_signed_companion_process_engages_flies_and_times_out(tmp_path):
 
 
 @pytest.mark.e2e
+def test_signals_all_through_the_shutdown_still_end_in_a_clean_exit(tmp_path):
+    # a supervisor's SIGINT right after its SIGTERM once arrived after the plant had put the
+    # default handlers back and ended a clean stop with -SIGINT after its summary (issue 20):
+    # a burst of them until the process is gone covers every moment of its shutdown
+    p = PlantProcess("--no-signing", "--speed-factor", "4", "--stats-json",
+                     str(tmp_path / "s.json"))
+    try:
+        time.sleep(0.5)
+        p.proc.send_signal(signal.SIGTERM)
+        t_end = time.monotonic() + 30.0  # bounds the burst only
+        sent = 0
+        while p.proc.poll() is None and time.monotonic() < t_end:
+            p.proc.send_signal(signal.SIGINT)
+            sent += 1
+            time.sleep(0.001)
+        status, err = p.stop()
+    finally:
+        p.kill()
+    assert sent > 0 and status == 0, err
+    assert "hexftc plant: stopped at t=" in err and (tmp_path / "s.json").exists()
+
+
+@pytest.mark.e2e
 def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
     from sitl_plant.link.trivialclient import free_port, serve, start_plant
 
@@ -250,9 +273,53 @@ def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
             plant.kill()
     s = json.loads(stats.read_text())
     assert s["ticks"] == 500 and s["sim_time_s"] == pytest.approx(2.0)
-    # every tick after the client's first heartbeat waited for, and got, its answer
-    assert s["lockstep"]["answered"] >= 495 and answers >= 495
+    # simulation time waited for the client's first heartbeat: every tick waited for, and
+    # got, its answer (the last one's comes after the plant stopped at its duration)
+    assert s["lockstep"]["answered"] == 499 and answers >= 499
     assert s["lockstep"].get("answer_timeouts", 0) == 0 and not s["rejected"]
+
+
+@pytest.mark.e2e
+def test_lockstep_holds_simulation_time_until_a_late_companion_is_heard(tmp_path):
+    # the GPS-loss e2e test once saw its fault at 6 s come 0.2 s after the EKF converged: on a
+    # loaded machine the unpaced plant had run 3.6 s before the companion was heard
+    from sitl_plant.link.trivialclient import free_port, serve, start_plant
+
+    port = free_port()
+    stats = tmp_path / "s.json"
+    plant = start_plant("--lockstep", "--speed-factor", "0", "--duration", "2", "--no-signing",
+                        "--stats-json", str(stats), companion_port=port)
+    try:
+        time.sleep(1.5)  # a companion that takes its time to start
+        assert plant.poll() is None
+        answers = serve(port, None, stop_after_idle_s=1.0)
+        plant.wait(timeout=60)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+    s = json.loads(stats.read_text())
+    assert s["ticks"] == 500 and s["lockstep"]["answered"] == 499 and answers >= 499
+    assert s["lockstep"]["start_wait_ms"] >= 1400
+    assert "start_wait_timeouts" not in s["lockstep"]
+
+
+@pytest.mark.e2e
+def test_lockstep_without_a_companion_runs_free_after_its_wait_and_says_so(tmp_path):
+    from sitl_plant.link.trivialclient import free_port, start_plant
+
+    stats = tmp_path / "s.json"
+    plant = start_plant("--lockstep", "--lockstep-wait", "0.3", "--speed-factor", "0",
+                        "--duration", "1", "--no-signing", "--stats-json", str(stats),
+                        companion_port=free_port())
+    try:
+        _, err = plant.communicate(timeout=60)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+    assert plant.returncode == 0, err
+    s = json.loads(stats.read_text())
+    assert s["ticks"] == 250 and s["lockstep"]["start_wait_timeouts"] == 1
+    assert "no companion heard in 0.3 s; simulation time runs free" in err
 
 
 @pytest.mark.parametrize("opt", ["--api-port", "--gcs-port"])
