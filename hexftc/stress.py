@@ -266,22 +266,33 @@ def flight_metrics(track, events, plan: FlightPlan, stalls: list[Stall] = (),
               and e.data.get("reason") != "disarmed" and engaged and engaged[0] <= e.t_s <= t_end]
     m["override_losses"] = len(losses)
     m["reengagements_plant"] = sum(1 for t in engaged[1:] if t <= t_end)
+    resumed = [e.t_s for e in ev if e.kind == "companion_resumed"]
     rec = []
     for e in losses:
         before = [s for s in stalls if math.isfinite(s.start_sim_s)
                   and s.start_sim_s <= e.t_s + TICK_S]
         st = before[-1] if before else None
         ref = e.t_s
+        sigcont = None
         if st is not None and math.isfinite(st.resume_sim_s):
-            ref = max(ref, st.resume_sim_s)
+            ref = sigcont = max(ref, st.resume_sim_s)
             if e.t_s > st.resume_sim_s + STALL_RELATED_S:
                 st = None  # long after the stall: not caused by it
+        if st is not None and st.target == "companion":
+            # a continued process runs when the kernel next schedules it: on a loaded machine
+            # that was several ticks after SIGCONT. The plant's companion_resumed event is
+            # when it was heard again, which is when it ran again
+            heard = next((t for t in resumed if t >= st.start_sim_s), None)
+            if heard is not None:
+                ref = max(ref, heard)
         re = next((t for t in engaged if t >= e.t_s), None)
         ticks = None if re is None else int(round((re - ref) / TICK_S))
         rec.append({"t_s": e.t_s, "kind": e.kind, "reason": e.data.get("reason", ""),
                     "stall": st.target if st is not None else None,
                     "ran_again_s": ref, "reengaged_s": re,
                     "ticks_after_running_again": ticks,
+                    "ticks_after_sigcont": (None if re is None or sigcont is None
+                                            else int(round((re - sigcont) / TICK_S))),
                     "within_limit": ticks is not None and ticks <= LIMITS["reengage_ticks"]})
     m["losses"] = rec
     # time without the override after it first engaged, until the disarm (truth, 100 Hz)

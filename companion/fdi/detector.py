@@ -269,6 +269,9 @@ class DetectorConfig:
     # steady test at the end of each arm window (an already-failed motor): the window's mean
     # residual must fit one motor's column with at least this loss
     steady_eta_min: float = 0.6
+    # ... over this many consecutive arm_delay_s windows from arming: a motor that dies
+    # inside the first (before the change test runs) is fully dead in the second
+    steady_windows: int = 2
     # restoration probe of a failed motor (module docstring): how often, how long, how fast
     # (fraction of omega_max), the spin-down tail after it that is still tested, and the least
     # gain (fraction of the probe's modelled effect) that puts the motor back
@@ -343,7 +346,9 @@ class FailureDetector:
         self._steady_z = np.zeros(4)  # arm window: residual and signature sums (steady test)
         self._steady_s = np.zeros((4, n))
         self._steady_k = 0
-        self._steady_done = False
+        self._steady_tested = 0  # steady windows tested since arming
+        self._declared = 0  # declarations so far (a steady window with one is not tested)
+        self._steady_isolations = 0
         self.last_steady: tuple[int, float, float] | None = None  # (motor, g/threshold, η)
         self._tracking: dict[int, dict] = {}
         self._rpm_low = np.zeros(n, dtype=int)
@@ -432,24 +437,33 @@ class FailureDetector:
             self._steady_z[:] = 0.0
             self._steady_s[:] = 0.0
             self._steady_k = 0
-            self._steady_done = False
+            self._steady_tested = 0
         h = self._head
         self._r[h] = r
         self._sig[h] = sig
         self._head = (h + 1) % self._Kmax
         self._filled = min(self._filled + 1, self._Kmax)
-        if (time_us - self._armed_since_us) * 1e-6 < self.cfg.arm_delay_s:
-            self._steady_z += r
-            self._steady_s += sig
-            self._steady_k += 1
+        armed_s = (time_us - self._armed_since_us) * 1e-6
+        if armed_s < self.cfg.arm_delay_s:
+            self._steady_add(r, sig)
             self._adapt_disturbance(r, T_dt)
             self._adapt_level(r, T_dt)
             return out
-        if not self._steady_done:
-            self._steady_done = True
-            found = self._steady_test(time_us, T_dt)
-            if found:
-                return out + found
+        if self._steady_tested < self.cfg.steady_windows:
+            if armed_s >= (self._steady_tested + 1) * self.cfg.arm_delay_s:
+                # a window is complete: test it once, then sum the next. Not after an
+                # isolation in it: the sum would then hold a loss its motor's column no
+                # longer explains (that motor is not a candidate any more)
+                self._steady_tested += 1
+                quiet = self._steady_isolations == self._declared
+                found = self._steady_test(time_us, T_dt) if quiet else []
+                self._steady_z[:] = 0.0
+                self._steady_s[:] = 0.0
+                self._steady_k = 0
+                self._steady_isolations = self._declared
+                if found:
+                    return out + found
+            self._steady_add(r, sig)
         probing = self._probe_tick(time_us, r, sig_probe, shadow_prev_u is not None, T_dt, out)
         out += self._test(time_us, T_dt)
         if not st.active and not probing:  # a probe's window is tested against this estimate
@@ -539,6 +553,13 @@ class FailureDetector:
     def _adapt_disturbance(self, r: np.ndarray, dt: float) -> None:
         a = min(1.0, dt / self.cfg.disturbance_tau_s)
         self._dist += a * (r - self._dist)
+
+    def _steady_add(self, r, sig) -> None:
+        if self._steady_k == 0:
+            self._steady_isolations = self._declared
+        self._steady_z += r
+        self._steady_s += sig
+        self._steady_k += 1
 
     def _steady_test(self, time_us: int, dt: float) -> list[Detection]:
         """A motor that was already dead when the detector armed (the companion started, or
@@ -719,6 +740,7 @@ class FailureDetector:
     def _declare(self, time_us, motor, e_new, g, source, first,
                  keep_windows: bool = False) -> Detection:
         i = motor - 1
+        self._declared += 1
         complete = e_new < self.cfg.complete_below
         self.effectiveness[i] = 0.0 if complete else e_new
         if complete:

@@ -85,6 +85,9 @@ COMPANION_RATES_HZ = {
 }
 OVR_SINCE_NAME = _OVR_NAME.encode()
 #: Companion messages the plant forwards to the GCS and API links (signature stripped).
+#: simulation time without an authenticated companion frame after which the next one is
+#: logged as ``companion_resumed`` (12 ticks: the companion answers every tick)
+COMPANION_SILENCE_EVENT_US = 50_000
 FORWARDED = {"STATUSTEXT", "NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}
 _REJECT_KEYS = ("garbage", "truncated", "unknown_id", "bad_crc", "bad_flags", "unsigned",
                 "bad_signature", "replayed", "old_timestamp", "wrong_source", "wrong_target",
@@ -195,6 +198,7 @@ class PlantServer:
                                  cfg.lockstep_timeout_s)
 
         self.frame = None
+        self._companion_rx_us = -1  # simulation time of the last authenticated companion frame
         self._mode_key = None
         self._mission_seq = None
         self._events_seen = 0
@@ -490,6 +494,14 @@ class PlantServer:
                              f"connected from {addr[0]}:{addr[1]}")
                 link.peer = addr
                 self.gate.companion_seen()
+                t_us = int(self.vehicle.time_us)
+                if (self._companion_rx_us >= 0
+                        and t_us - self._companion_rx_us >= COMPANION_SILENCE_EVENT_US):
+                    # heard again after a silence (a stalled or restarted companion): when it
+                    # really ran again, which the watchdog's own events do not say
+                    self.vehicle.record_event("companion_resumed",
+                                              silent_s=(t_us - self._companion_rx_us) * 1e-6)
+                self._companion_rx_us = t_us
             elif f.sysid == PLANT_SYSID and f.compid == PLANT_COMPID:
                 link.counters["own_id"] += 1
                 continue

@@ -420,3 +420,19 @@ def test_the_companions_ftc_failed_is_the_autopilots_motor_failure_report(rig):
     rig.tick()
     assert ctrl.failed == ()
     assert [e.data["removed"] for e in v.events if e.kind == "allocation"] == [[3], []]
+
+
+def test_a_companion_heard_again_after_a_silence_is_logged_with_its_length(rig):
+    # the stress campaign measures a stalled companion's re-engagement from when it ran
+    # again; the kernel's SIGCONT is not that moment on a loaded machine, this event is
+    connect_companion(rig)
+    rig.run_s(0.04)  # 10 ticks: a silence shorter than 50 ms is not one
+    rig.comp.send(heartbeat())
+    rig.pump()
+    rig.run_s(0.2)
+    rig.comp.send(heartbeat())
+    rig.pump()
+    ev = [e for e in rig.vehicle.events if e.kind == "companion_resumed"]
+    assert len(ev) == 1
+    assert ev[0].data["silent_s"] == pytest.approx(0.2, abs=0.005)
+    assert ev[0].time_us == rig.vehicle.time_us

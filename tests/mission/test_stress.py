@@ -187,6 +187,25 @@ def test_loss_without_stall_counts_from_the_loss():
     assert judge(plan, m) == ["override lost without a stall", "altitude loss > 0.3 m"]
 
 
+def test_a_companion_stall_counts_from_when_the_plant_heard_it_again():
+    # SIGCONT at 20.004 s, but a loaded machine scheduled the companion only at 20.016 s
+    # (companion_resumed) and it re-engaged at 20.020 s: 1 tick after it ran, 4 after SIGCONT
+    ev = [e for e in synthetic_events() if not (e.kind == "override_engaged" and e.t_s > 20)]
+    ev += [Event(20.016, "companion_resumed", {"silent_s": 0.116}),
+           Event(20.020, "override_engaged")]
+    m = flight_metrics(synthetic_track(), sorted(ev, key=lambda e: e.t_s), PLAN, [STALL])
+    (loss,) = m["losses"]
+    assert loss["ran_again_s"] == pytest.approx(20.016)
+    assert loss["ticks_after_running_again"] == 1 and loss["within_limit"] is True
+    assert loss["ticks_after_sigcont"] == 4
+    # a companion that was heard again and still took 3 ticks is over the limit
+    ev = [e for e in ev if not (e.kind == "override_engaged" and e.t_s > 20)]
+    ev.append(Event(20.028, "override_engaged"))
+    m = flight_metrics(synthetic_track(), sorted(ev, key=lambda e: e.t_s), PLAN, [STALL])
+    (loss,) = m["losses"]
+    assert loss["ticks_after_running_again"] == 3 and loss["within_limit"] is False
+
+
 def test_plant_stall_catch_up_loss_counts_from_the_loss():
     # a stopped plant resumes at the tick where it stopped (start = resume); its catch-up burst
     # times out later: re-engagement is counted from the loss
