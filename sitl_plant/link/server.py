@@ -84,10 +84,10 @@ COMPANION_RATES_HZ = {
     M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 5.0,
 }
 OVR_SINCE_NAME = _OVR_NAME.encode()
-#: Companion messages the plant forwards to the GCS and API links (signature stripped).
 #: simulation time without an authenticated companion frame after which the next one is
 #: logged as ``companion_resumed`` (12 ticks: the companion answers every tick)
 COMPANION_SILENCE_EVENT_US = 50_000
+#: Companion messages the plant forwards to the GCS and API links (signature stripped).
 FORWARDED = {"STATUSTEXT", "NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}
 _REJECT_KEYS = ("garbage", "truncated", "unknown_id", "bad_crc", "bad_flags", "unsigned",
                 "bad_signature", "replayed", "old_timestamp", "wrong_source", "wrong_target",
@@ -317,8 +317,8 @@ class PlantServer:
             now = self.clock()
             if now - t0 >= cfg.lockstep_wait_s:
                 self.gate.counters["start_wait_timeouts"] += 1
-                self.cfg.warn(f"hexftc plant: lockstep: no companion heard in "
-                          f"{cfg.lockstep_wait_s:g} s; simulation time runs free until one is")
+                cfg.warn(f"hexftc plant: lockstep: no companion heard in "
+                         f"{cfg.lockstep_wait_s:g} s; simulation time runs free until one is")
                 return
             if now >= note_at:
                 note_at += 10.0
