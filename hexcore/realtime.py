@@ -15,6 +15,15 @@ carries on with the default scheduler). On a busy 2-core machine a plant or comp
 the default priority waits behind every other runnable process: the companion's answers
 then reach the plant tens to hundreds of milliseconds late, and a vehicle flying on five
 motors does not survive that delay in its inner loop (issue 10's stress flights).
+
+On a kernel with autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``, on by
+default in most distributions) a nice value weighs a process only against the others of its
+session's autogroup (sched(7)); each session gets a fair share first. ``hexftc run`` and
+``hexftc stress`` start every process in a session of its own, so the companion's nice -10
+counted for nothing against a busy neighbour in another session: beside a CPU hog its
+answers came 20-40 ms late around a failure and the recapture tilted 21 deg (issue 20). A
+process that leads its own session therefore also sets its autogroup's nice; one that shares
+its session (started from a shell) leaves the session alone and says so.
 """
 
 from __future__ import annotations
@@ -34,6 +43,9 @@ HIGH_NICE = -10
 #: must preempt it sit at 50 and above). Opt-in only: a FIFO process that cannot keep up (a
 #: plant asked for a speed factor the machine cannot give) never yields its core
 RT_PRIORITY = 10
+#: the kernel's autogroup switch and this process's autogroup (sched(7) "The autogroup feature")
+AUTOGROUP_ENABLED = "/proc/sys/kernel/sched_autogroup_enabled"
+AUTOGROUP_SELF = "/proc/self/autogroup"
 
 
 def settle() -> int:
@@ -71,11 +83,31 @@ def raise_priority(mode: str = "auto", *, paced: bool = True) -> str:
         current = os.getpriority(os.PRIO_PROCESS, 0)
         if current > HIGH_NICE:
             os.setpriority(os.PRIO_PROCESS, 0, HIGH_NICE)
-        got = f"priority high (nice {min(current, HIGH_NICE)})"
+        group = _autogroup_nice(HIGH_NICE)
+        got = f"priority high (nice {min(current, HIGH_NICE)}{group})"
     except (OSError, AttributeError) as e:
         notes.append(f"nice {HIGH_NICE} refused: {getattr(e, 'strerror', None) or e}")
         got = "priority normal"
     return got + (f"; {'; '.join(notes)}" if notes else "")
+
+
+def _autogroup_nice(nice: int) -> str:
+    """Give this process's autogroup ``nice`` if the kernel groups by session and this process
+    leads its own session; the words to add to the priority line ("" without autogroups)."""
+    try:
+        with open(AUTOGROUP_ENABLED) as f:
+            if f.read().strip() != "1":
+                return ""
+    except OSError:
+        return ""  # no autogroup scheduling on this kernel
+    if os.getsid(0) != os.getpid():
+        return ", weighed within its session's autogroup only"
+    try:
+        with open(AUTOGROUP_SELF, "w") as f:
+            f.write(f"{nice}\n")
+    except OSError as e:
+        return f", autogroup nice {nice} refused: {e.strerror or e}"
+    return f", autogroup nice {nice}"
 
 
 def add_priority_argument(parser) -> None:

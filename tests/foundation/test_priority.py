@@ -10,6 +10,7 @@ import sys
 
 import pytest
 
+from hexcore import realtime
 from hexcore.realtime import HIGH_NICE, PRIORITY_MODES, RT_PRIORITY, raise_priority
 
 CHILD = ("import os, sys; from hexcore.realtime import raise_priority; "
@@ -17,12 +18,24 @@ CHILD = ("import os, sys; from hexcore.realtime import raise_priority; "
          "print(os.getpriority(os.PRIO_PROCESS, 0), os.sched_getscheduler(0))")
 
 
-def _child(mode: str) -> tuple[str, int, int]:
+def _child(mode: str, own_session: bool = False) -> tuple[str, int, int]:
     r = subprocess.run([sys.executable, "-c", CHILD, mode], capture_output=True, text=True,
-                       timeout=60, check=True)
+                       timeout=60, check=True, start_new_session=own_session)
     words, nums = r.stdout.strip().splitlines()
     nice, policy = map(int, nums.split())
     return words, nice, policy
+
+
+def _autogroups() -> bool:
+    try:
+        with open(realtime.AUTOGROUP_ENABLED) as f:
+            return f.read().strip() == "1"
+    except OSError:
+        return False
+
+
+#: what a child in the test runner's session adds to its priority line
+SHARED = ", weighed within its session's autogroup only" if _autogroups() else ""
 
 
 def _privileged() -> bool:
@@ -39,8 +52,44 @@ def test_normal_leaves_the_scheduler_alone():
 @pytest.mark.parametrize("mode", ["auto", "high"])
 def test_auto_and_high_run_at_nice_minus_10_under_the_fair_scheduler(mode):
     words, nice, policy = _child(mode)
-    assert words == f"priority high (nice {HIGH_NICE})"
+    assert words == f"priority high (nice {HIGH_NICE}{SHARED})"
     assert nice == HIGH_NICE and policy == os.SCHED_OTHER
+
+
+@pytest.mark.skipif(not (_privileged() and _autogroups()),
+                    reason="needs root and a kernel with autogroup scheduling")
+def test_a_session_leader_also_raises_its_autogroup():
+    # hexftc run and stress start each process in a session of its own: there a nice value
+    # weighs only inside the session's autogroup, and the companion's -10 counted for nothing
+    # against a CPU hog in another session (issue 20: 20-40 ms late answers, a 21 deg tilt)
+    r = subprocess.run([sys.executable, "-c",
+                        "import sys; from hexcore.realtime import raise_priority; "
+                        "print(raise_priority(sys.argv[1])); "
+                        "print(open('/proc/self/autogroup').read().strip())", "high"],
+                       capture_output=True, text=True, timeout=60, check=True,
+                       start_new_session=True)
+    words, group = r.stdout.strip().splitlines()
+    assert words == f"priority high (nice {HIGH_NICE}, autogroup nice {HIGH_NICE})"
+    assert group.endswith(f" nice {HIGH_NICE}")
+
+
+def test_autogroup_off_unreadable_or_refused(monkeypatch, tmp_path):
+    flag, group = tmp_path / "enabled", tmp_path / "autogroup"
+    monkeypatch.setattr(realtime, "AUTOGROUP_ENABLED", str(flag))
+    monkeypatch.setattr(realtime, "AUTOGROUP_SELF", str(group))
+    monkeypatch.setattr(os, "getsid", lambda _pid: os.getpid())  # a session leader
+    assert realtime._autogroup_nice(-10) == ""  # no such file: a kernel without autogroups
+    flag.write_text("0\n")
+    assert realtime._autogroup_nice(-10) == ""  # switched off
+    flag.write_text("1\n")
+    group.write_text("/autogroup-1 nice 0\n")
+    assert realtime._autogroup_nice(-10) == ", autogroup nice -10"
+    assert group.read_text() == "-10\n"
+    group.unlink()
+    group.mkdir()  # cannot be written: the kernel's refusal is reported, never raised
+    assert realtime._autogroup_nice(-10).startswith(", autogroup nice -10 refused: ")
+    monkeypatch.setattr(os, "getsid", lambda _pid: os.getpid() + 1)  # shares a session
+    assert realtime._autogroup_nice(-10) == ", weighed within its session's autogroup only"
 
 
 @pytest.mark.skipif(not _privileged(), reason="SCHED_FIFO needs root or CAP_SYS_NICE")
