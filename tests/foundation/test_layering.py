@@ -44,10 +44,13 @@ WRITING_METHODS = {"write_text", "write_bytes", "savefig", "savez", "savez_compr
 # ``os.NAME(...)`` that change the file system (``os.replace`` etc.; str.replace is fine)
 WRITING_OS = {"remove", "unlink", "rename", "renames", "replace", "rmdir", "removedirs",
               "mkdir", "makedirs", "truncate", "open", "write", "symlink", "link", "chmod"}
-# the one file-system change hexcore makes, and why: make_output_dir is the shared check of
+# the file-system writes hexcore makes, and why: make_output_dir is the shared check of
 # an output option (create the directory at start, as its writer would, so a bad --out fails
-# in one line before minutes of work); hexcore.errors is the documented home of those checks
-ALLOWED_WRITES = {("hexcore/errors.py", "mkdir")}
+# in one line before minutes of work); hexcore.errors is the documented home of those checks.
+# hexcore.realtime writes /proc/self/autogroup: no output, a scheduler setting the kernel
+# takes only through that file (as setpriority takes the nice value), next to setpriority
+ALLOWED_WRITES = {("hexcore/errors.py", "mkdir"), ("hexcore/realtime.py", "open for writing"),
+                  ("hexcore/realtime.py", "write")}
 
 
 def _modules(pkg: str) -> list[Path]:
