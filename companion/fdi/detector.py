@@ -459,8 +459,7 @@ class FailureDetector:
                 found = self._steady_test(time_us, T_dt) if quiet else []
                 self._steady_z[:] = 0.0
                 self._steady_s[:] = 0.0
-                self._steady_k = 0
-                self._steady_isolations = self._declared
+                self._steady_k = 0  # the next _steady_add notes the declarations anew
                 if found:
                     return out + found
             self._steady_add(r, sig)

@@ -257,8 +257,9 @@ def test_signals_all_through_the_shutdown_still_end_in_a_clean_exit(tmp_path):
     assert "hexftc plant: stopped at t=" in err and (tmp_path / "s.json").exists()
 
 
-@pytest.mark.e2e
-def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
+def _lockstep_with_the_trivial_client(tmp_path, start_after_s: float = 0.0):
+    """2 s of an unpaced lockstep plant answered by the trivial client, which starts
+    ``start_after_s`` of wall time after the plant's ready line. (stats, answers sent)"""
     from sitl_plant.link.trivialclient import free_port, serve, start_plant
 
     port = free_port()
@@ -266,12 +267,20 @@ def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
     plant = start_plant("--lockstep", "--speed-factor", "0", "--duration", "2", "--no-signing",
                         "--stats-json", str(stats), companion_port=port)
     try:
+        if start_after_s:
+            time.sleep(start_after_s)  # a companion that takes its time to start
+            assert plant.poll() is None
         answers = serve(port, None, stop_after_idle_s=1.0)
         plant.wait(timeout=60)
     finally:
         if plant.poll() is None:
             plant.kill()
-    s = json.loads(stats.read_text())
+    return json.loads(stats.read_text()), answers
+
+
+@pytest.mark.e2e
+def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
+    s, answers = _lockstep_with_the_trivial_client(tmp_path)
     assert s["ticks"] == 500 and s["sim_time_s"] == pytest.approx(2.0)
     # simulation time waited for the client's first heartbeat: every tick waited for, and
     # got, its answer (the last one's comes after the plant stopped at its duration)
@@ -283,21 +292,7 @@ def test_lockstep_process_with_the_trivial_client_answers_every_tick(tmp_path):
 def test_lockstep_holds_simulation_time_until_a_late_companion_is_heard(tmp_path):
     # the GPS-loss e2e test once saw its fault at 6 s come 0.2 s after the EKF converged: on a
     # loaded machine the unpaced plant had run 3.6 s before the companion was heard
-    from sitl_plant.link.trivialclient import free_port, serve, start_plant
-
-    port = free_port()
-    stats = tmp_path / "s.json"
-    plant = start_plant("--lockstep", "--speed-factor", "0", "--duration", "2", "--no-signing",
-                        "--stats-json", str(stats), companion_port=port)
-    try:
-        time.sleep(1.5)  # a companion that takes its time to start
-        assert plant.poll() is None
-        answers = serve(port, None, stop_after_idle_s=1.0)
-        plant.wait(timeout=60)
-    finally:
-        if plant.poll() is None:
-            plant.kill()
-    s = json.loads(stats.read_text())
+    s, answers = _lockstep_with_the_trivial_client(tmp_path, start_after_s=1.5)
     # every tick but the last waited for its answer: the plant had not run before the client
     assert s["ticks"] == 500 and s["lockstep"]["answered"] == 499 and answers >= 499
     assert s["lockstep"]["start_wait_ms"] > 0  # the hold is reported (its length is the machine's)
