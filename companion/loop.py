@@ -214,6 +214,7 @@ class CompanionLoop:
         self._had_engagement = False  # the plant reported our engagement since the request
         self._released_since_engaged = False  # we released it ourselves since we last asked
         self._release_req_us: int | None = None
+        self._lapse_seen_until_us = -1  # a lapse engage_ahead counted, up to this frame time
 
     def _sync_engagement(self, frame: SensorFrame) -> None:
         """Take the plant's report of the engagement (every frame) as the truth."""
@@ -228,7 +229,8 @@ class CompanionLoop:
                 self._engage_req_us = None
                 self._engage_wait_us = ENGAGE_WAIT_US
             self._had_engagement = True
-        elif self._plant_engaged and self.overriding and frame.armed:
+        elif (self._plant_engaged and self.overriding and frame.armed
+              and frame.time_us > self._lapse_seen_until_us):
             self.counters["override_lapses"] += 1  # released without our asking
         self._plant_engaged = eng
         self._plant_since_us = since
@@ -277,6 +279,12 @@ class CompanionLoop:
         if (plant_engaged or not self.overriding or self._last_cmd is None
                 or t <= self._last_time_us):
             return None
+        if self._plant_engaged:  # (the link calls this only for an armed vehicle)
+            # a lapse: the stepping of the backlog sees it only if the backlog still holds a
+            # frame from before the plant took the motors back; when the frames before the
+            # loss were all stepped already, only this report shows it
+            self.counters["override_lapses"] += 1
+            self._lapse_seen_until_us = t
         self._plant_engaged = False  # the newest report, ahead of the ones in between
         if not self._want_engage(t):
             return None

@@ -214,6 +214,35 @@ def test_a_backlog_after_a_stall_is_engaged_ahead_from_its_newest_frame(hexa):
     assert not fl.v.crashed
 
 
+def test_a_lapse_seen_only_by_the_newest_frame_of_a_backlog_is_counted(hexa):
+    """A companion that falls behind (a loaded machine) steps every frame up to the plant's
+    watchdog loss in one poll, its answers too late; the next poll's backlog holds only
+    frames from after the loss. engage_ahead sees the lapse in the newest report, and no
+    frame of the backlog shows an engaged plant any more: the lapse is counted there, once,
+    beside its re-engagement (found by `make test` beside a CPU hog: override_lapses 0, one
+    re-engagement, one plant timeout)."""
+    fl = Flight(hexa)
+    fl.converge_and_fail()
+    # frames stepped, their answers never reaching the plant, until its watchdog lets go
+    while True:
+        f, _ = fl.tick(deliver=False)
+        if not f.override_engaged:
+            break
+        fl.loop.step(f)
+    backlog = [f] + [fl.tick(deliver=False)[0] for _ in range(4)]
+    assert not any(b.override_engaged for b in backlog)
+    assert fl.loop.counters["override_lapses"] == 0
+    ans = fl.loop.engage_ahead(backlog[-1].time_us, False)
+    assert ans is not None and ans.engage
+    fl.v.engage_override(True)
+    fl.v.submit_override(ans.command)
+    fl.resume(backlog)
+    fl.run(0.5)
+    c = fl.loop.counters
+    assert c["override_lapses"] == 1 and c["reengagements"] == 1 and c["engaged_ahead"] == 1
+    assert fl.v.override_engaged and fl.loop.status.state == "overriding"
+
+
 def test_engage_ahead_does_nothing_when_the_plant_has_the_override_or_none_is_wanted(hexa):
     fl = Flight(hexa)
     for _ in range(500):
