@@ -48,6 +48,7 @@ import numpy as np
 
 from hexcore.airframe import PHYSICS_RATE_HZ, STEPS_PER_TIME_SCALE, Airframe, check_airframe
 from hexcore.errors import ConfigError, SimulationError
+from hexcore.esc import speed_loop
 from hexcore.frames import tilt_angle_rad
 from hexcore.jit import njit
 
@@ -173,25 +174,12 @@ NOISE_COLS = 18  # ... then 6 for the wind: turbulence, application point
 # ----------------------------------------------------------------------------- kernels
 @njit
 def _motor(w, ww, eff, km, laginv, target, ideal, jc, taumax, brake):
-    """(τ_m in N m, ω̇ in rpm/s) of one rotor at speed ``w`` rpm (``ww = w|w|``).
-
-    The ESC's speed loop asks for the torque that makes the speed a first-order lag,
-    ``τ = J_r (ω_cmd − ω)/τ_lag + τ_a`` with the rotor's drag torque ``τ_a = e kM ω|ω|``; the
-    motor gives it within ``[−brake, τ_max]`` (``brake`` 0: none) and the rotor obeys
-    ``J_r ω̇ = τ_m − τ_a``. Unclipped the speed derivative is the lag's, computed as such
-    (bit for bit the first-order lag of before).
-    ``jc`` is ``J_r`` in N m per rpm/s; ``laginv`` 0 is a stuck rotor (τ_m = τ_a, ω̇ = 0).
-    """
-    taua = eff * km * ww
+    """(τ_m in N m, ω̇ in rpm/s) of one rotor at speed ``w`` rpm (``ww = w|w|``): the ESC's
+    torque-limited speed loop (:func:`hexcore.esc.speed_loop`, the law the companion's
+    detector predicts with too); ideal actuators hold their speed at the drag torque."""
     if ideal:
-        return taua, 0.0
-    wdot = laginv * (target - w)  # the speed loop's demand (rpm/s)
-    tm = jc * wdot + taua  # the torque it takes (N m)
-    if tm < -brake:  # braking torque limit (0: the rotor slows by its drag alone)
-        return -brake, (-brake - taua) / jc
-    if tm > taumax:
-        return taumax, (taumax - taua) / jc
-    return tm, wdot
+        return eff * km * ww, 0.0
+    return speed_loop(w, ww, eff, km, laginv, target, jc, taumax, brake)
 
 
 @njit

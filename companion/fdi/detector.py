@@ -58,6 +58,7 @@ import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.effectiveness import hover_effectiveness
+from hexcore.esc import lag_step
 from hexcore.jit import njit
 from hexcore.wire.motor_command import command_to_rpm, rpm_to_command
 
@@ -108,9 +109,9 @@ def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table):
 
 
 @njit
-def motor_step(omega_rpm, omega_cmd_rpm, dts, tau_s):
-    """First-order lag over the sample intervals: (mean ω² per interval (k, n), ω at the end,
-    mean ω over the tick)."""
+def motor_step(omega_rpm, omega_cmd_rpm, dts, tau_s, eff, km, jc, taumax, brake):
+    """The rotors' torque-limited speed loop (:func:`hexcore.esc.lag_step`) over the sample
+    intervals: (mean ω² per interval (k, n), ω at the end, mean ω over the tick)."""
     k = dts.shape[0]
     n = omega_rpm.shape[0]
     u = np.empty((k, n))
@@ -118,11 +119,11 @@ def motor_step(omega_rpm, omega_cmd_rpm, dts, tau_s):
     wsum = np.zeros(n)
     T = 0.0
     for j in range(k):
-        a = math.exp(-dts[j] / tau_s)
         for i in range(n):
-            w1 = omega_cmd_rpm[i] + (w[i] - omega_cmd_rpm[i]) * a
-            u[j, i] = (w[i] * w[i] + w[i] * w1 + w1 * w1) / 3.0
-            wsum[i] += 0.5 * (w[i] + w1) * dts[j]
+            w1, uu, wm = lag_step(w[i], omega_cmd_rpm[i], dts[j], tau_s, eff[i], km[i], jc,
+                                  taumax, brake)
+            u[j, i] = uu
+            wsum[i] += wm * dts[j]
             w[i] = w1
         T += dts[j]
     if T <= 0.0:
@@ -218,12 +219,19 @@ def rpm_to_commands(af: Airframe, omega_rpm: np.ndarray, stopped=None) -> np.nda
 
 
 class MotorModel:
-    """First-order lag from commanded to actual rotor speed, at IMU sample resolution."""
+    """The rotors' speeds from their commands at IMU sample resolution: the airframe's
+    torque-limited speed loop (:mod:`hexcore.esc`, the plant's law), a first-order lag while
+    the motor's torque is within its limits."""
 
     def __init__(self, af: Airframe):
         self.af = af
         self.tau_s = af.motor.time_constant_s
         self.omega_rpm: np.ndarray | None = None
+        self._eff = np.ones(af.n_rotors)  # drag of a working propeller
+        self._km = np.array([r.km_Nm_per_rpm2 for r in af.rotors], float)
+        self._jc = af.motor.rotor_inertia_kg_m2 * 2.0 * math.pi / 60.0  # N m per rpm/s
+        self._taumax = float(af.motor_torque_max_Nm)
+        self._brake = float(af.motor.brake_torque_max_Nm)
 
     def reset(self, omega_rpm=None) -> None:
         self.omega_rpm = None if omega_rpm is None else np.asarray(omega_rpm, float).copy()
@@ -232,10 +240,14 @@ class MotorModel:
         """Advance over the sample intervals ``dts`` (s); returns (k, n) mean ω² per interval."""
         if self.omega_rpm is None:
             self.omega_rpm = omega_cmd_rpm.copy()
-        u, self.omega_rpm, self.mean_rpm = motor_step(
-            np.asarray(self.omega_rpm, float), np.asarray(omega_cmd_rpm, float),
-            np.asarray(dts, float), self.tau_s)
+        u, self.omega_rpm, self.mean_rpm = self.lag(self.omega_rpm, omega_cmd_rpm, dts)
         return u
+
+    def lag(self, omega_rpm, omega_cmd_rpm, dts):
+        """:func:`motor_step` from ``omega_rpm`` with this airframe's motor (no state)."""
+        return motor_step(np.asarray(omega_rpm, float), np.asarray(omega_cmd_rpm, float),
+                          np.asarray(dts, float), self.tau_s, self._eff, self._km, self._jc,
+                          self._taumax, self._brake)
 
 
 @dataclass(frozen=True)
@@ -402,8 +414,7 @@ class FailureDetector:
         ue = u * self._model_eff
         shadow_u = None
         if self.failed:
-            shadow_u, self._shadow_rpm, _ = motor_step(self._shadow_rpm, w_applied,
-                                                       np.asarray(dts, float), self.motor.tau_s)
+            shadow_u, self._shadow_rpm, _ = self.motor.lag(self._shadow_rpm, w_applied, dts)
         if rpm is not None:
             out += self._rpm_check(time_us, rpm, w_cmd)
         wbar = self.motor.mean_rpm * self._rpm2rad

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -47,6 +49,51 @@ def test_motor_model_lag_matches_closed_form(hexa):
     # after 120 ms: ω = ω_c + (ω0 − ω_c) e^{−t/τ}
     a = np.exp(-0.12 / hexa.motor.time_constant_s)
     np.testing.assert_allclose(mm.omega_rpm, w_cmd + (4000 - w_cmd) * a, rtol=1e-12)
+
+
+def test_motor_model_follows_the_plants_torque_limited_rotors_of_vehicle_a():
+    """Vehicle A's motors (seed 003: τ_max = 66 N m, no braking, J_r = 0.0407 kg m²) cannot
+    follow a 40 ms lag: a stopped rotor slows by its drag alone (k_τ n²/J_r = 390 rad/s² at
+    hover), a full-throttle step is torque-limited. The detector's model runs the plant's law
+    (hexcore.esc) and predicts the plant's rotor speeds within 0.1 %; the plain lag it used
+    before is off by half the hover speed half a second after the stop."""
+    from hexcore.airframe import load_airframe
+    from sitl_plant.physics import Physics
+
+    af = load_airframe("uam-seed003-a")
+    n = af.n_rotors
+    w_h = math.sqrt(af.weight_N / sum(r.kf_N_per_rpm2 for r in af.rotors))
+    ph = Physics(af, imu_noise=False)
+    ph.reset(pos_N_m=(0.0, 0.0, -1000.0), omega_rpm=np.full(n, w_h), on_ground=False)
+    target = np.full(n, w_h)
+    target[0] = 0.0  # stopped: spins down on its drag
+    target[1] = af.motor.omega_max_rpm  # full throttle: torque-limited
+    assert ph.command_rpm(target)
+    mm = MotorModel(af)
+    mm.reset(np.full(n, w_h))
+    dts = np.full(4, 1e-3)
+    a = np.exp(-np.arange(1, 126) * 0.004 / af.motor.time_constant_s)
+    for _ in range(125):  # 0.5 s
+        ph.advance(4)
+        mm.step(target, dts)
+        np.testing.assert_allclose(mm.omega_rpm, ph.x[13:13 + n], rtol=1e-3)
+    lag0 = w_h * a[-1]  # what the plain lag predicts for the stopped rotor
+    assert ph.x[13] > 0.5 * w_h and lag0 < 0.01 * w_h
+
+
+def test_motor_model_is_the_plain_lag_where_the_torque_is_within_its_limits(hexa):
+    """The seed 000 hexarotor's ESC never saturates between 0 and ω_max (its τ_max is the
+    lag's need at full speed; braking 1.26 N m): the model is bit for bit the closed form,
+    also for a full-range step up and a stop from top speed."""
+    mm = MotorModel(hexa)
+    w_max = hexa.motor.omega_max_rpm
+    mm.reset(np.array([0.0, w_max, 0.0, w_max, 3000.0, 3000.0]))
+    w_cmd = np.array([w_max, 0.0, w_max, 0.0, 3000.0, 3000.0])
+    for _ in range(30):
+        mm.step(w_cmd, DTS)
+    a = np.exp(-0.12 / hexa.motor.time_constant_s)
+    w0 = np.array([0.0, w_max, 0.0, w_max, 3000.0, 3000.0])
+    np.testing.assert_allclose(mm.omega_rpm, w_cmd + (w0 - w_cmd) * a, rtol=1e-12)
 
 
 @pytest.mark.parametrize("motor", [1, 2, 3, 4, 5, 6])
