@@ -140,6 +140,10 @@ def configure(name: str, parser) -> None:
                              "flew 500)")
         s3.add_argument("--failure-episodes", metavar="N", default=None,
                         help="rotor-failure episodes per controller (default min(N, 10))")
+        s3.add_argument("--companion-episodes", metavar="N", default=None,
+                        help="rotor-failure episodes per wind with the companion isolating "
+                             "the failure itself (EKF, detector, LQR rebuilt; default "
+                             "min(failure episodes, 3); 0: none)")
         s3.add_argument("--duration", metavar="S", default=None,
                         help="episode length (default seed 003's 15 s; shorter only for tests)")
         s3.add_argument("--wind", metavar="V[,V]", default=None,

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +37,10 @@ DEFAULT_AIRFRAME = "uam-seed003-a"
 #: 3 x 7 x 50 = 1050 episodes of 15 s, about 8 CPU-minutes at ~0.5 s each (unstable ones stop
 #: early), so about 4 minutes on 2 free cores and inside 20 on 2 shared ones (docs/seed003.md).
 DEFAULT_EPISODES = 50
+#: Rotor-failure episodes per wind with the whole companion in the loop by default: each
+#: flies the plant's sensors, the EKF and the detector at the tick rate (about 30 s of CPU
+#: for 18 s of simulation), so a few, not the oracle rows' ten.
+DEFAULT_COMPANION_EPISODES = 3
 #: The paper's quoted figures for vehicle A (Section IV-A, Fig. 10), for the table.
 PAPER_VEHICLE_A = {
     "nominal_stability_pct_above_10_m_s": 92.36,
@@ -64,7 +68,10 @@ class Seed003Episode:
     control_rate_hz: float = 1000.0
     fail_motor: int = 0  # 0: no failure
     fail_at_s: float = SEED003_FIG10.fail_at_s
-    controller: str = "unchanged"  # after a failure: "unchanged" (the paper) | "reconfigured"
+    #: after a failure: "unchanged" (the paper) | "reconfigured" (the LQR rebuilt by an oracle
+    #: ``reconfigure_delay_s`` after it) | "companion" (the whole companion in the loop:
+    #: :func:`fly_companion_episode`)
+    controller: str = "unchanged"
     reconfigure_delay_s: float = 0.0  # isolation latency assumed for "reconfigured"
 
     @property
@@ -112,6 +119,8 @@ def fly_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_F
     from hexcore.wire.motor_command import command_to_rpm
     from sitl_plant.physics import NOISE_COLS, Physics
 
+    if spec.controller == "companion":
+        return fly_companion_episode(spec, scenario, record)
     t_wall = time.perf_counter()
     af = _airframe(spec.airframe)
     rng = _rng(spec)
@@ -180,6 +189,100 @@ def fly_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_F
     return row
 
 
+#: Simulation time the companion episode's plant runs before the episode's clock starts: the
+#: EKF converges (2.2 s in still air) and the plug-in LQR engages first.
+COMPANION_START_S = 3.0
+
+
+def fly_companion_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_FIG10,
+                          record: bool = False) -> dict:
+    """One failure episode with the companion in the loop instead of an oracle: the plant
+    (:class:`sitl_plant.vehicle.Vehicle`: sensors with their noise, ESC speed telemetry, the
+    same RK4 physics) flies vehicle A at 100 m in the episode's wind; the companion
+    (:class:`companion.loop.CompanionLoop`, in process) estimates the state with its EKF, flies
+    seed 003's LQR as its plug-in controller from the start (engaged at 1 m, once converged),
+    isolates the failed rotor from the sensor stream and rebuilds the LQR for the rotors left
+    (``Seed003LqrController.factory(cost_set, reconfigure=True)``) when it does.
+
+    The episode's clock starts :data:`COMPANION_START_S` after the plant's (wind, gust and the
+    failure shifted by as much; the turbulence is stationary). Position, tilt, yaw and shaft
+    energy are the plant's truth, scored by eqs. 63-73 as the other episodes; the row adds the
+    isolation (``detected_motor``, ``detection_ms`` after the failure, ``detection_source``,
+    ``other_declared``: motors declared that did not fail, ``controller_without``: the rotors
+    the companion's last LQR was built without)."""
+    from companion.control.seed003_lqr import Seed003LqrController
+    from companion.loop import CompanionConfig
+    from hexcore.frames import quat_to_dcm, tilt_from_dcm_rad
+    from hexcore.gains import SEED003_BRYSON
+    from hexcore.scoring import seed003_episode, seed003_first_unstable
+    from hexftc.harness import Harness
+    from sitl_plant.config import PlantConfig
+
+    t_wall = time.perf_counter()
+    af = _airframe(spec.airframe)
+    rng = _rng(spec)
+    from_deg = float(rng.uniform(0.0, 360.0))
+    wind = seed003_wind(scenario, spec.wind_mean_m_s, from_deg)
+    if wind.gust is not None:
+        wind = replace(wind, gust=replace(wind.gust,
+                                          start_s=wind.gust.start_s + COMPANION_START_S))
+    seed = int(rng.integers(0, 2**31 - 1))
+    h = Harness(af, plant=PlantConfig(initial_altitude_m=100.0, wind=wind),
+                companion=CompanionConfig(plugin_engage_height_m=1.0),
+                controller_factory=Seed003LqrController.factory(spec.cost_set), seed=seed)
+    v = h.vehicle
+    h.run(COMPANION_START_S)
+    if not v.override_engaged:
+        raise RuntimeError(f"{spec.id}: the companion's LQR did not engage within "
+                           f"{COMPANION_START_S:g} s (state {h.loop.status.state})")
+    t0 = v.time_s
+    pos0 = np.array(v.truth.pos_N_m, float)
+    yaw0 = None
+    if spec.fail_motor:
+        v.schedule_motor_failure(spec.fail_motor, t0 + spec.fail_at_s, "off", 0.0)
+    threshold = SEED003_BRYSON[spec.cost_set]["instability_m"]
+    n_ticks = int(round(spec.duration_s / v.tick_dt_s))
+    t = np.empty(n_ticks + 1)
+    err = np.empty((n_ticks + 1, 3))
+    tilt = np.empty(n_ticks + 1)
+    yaw_err = np.empty(n_ticks + 1)
+    energy = np.empty(n_ticks + 1)
+    end = n_ticks + 1
+    for k in range(n_ticks + 1):
+        tr = v.truth
+        R = quat_to_dcm(np.asarray(tr.q_NB, float))
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        yaw0 = yaw if yaw0 is None else yaw0
+        t[k] = tr.time_us * 1e-6 - t0
+        err[k] = np.asarray(tr.pos_N_m, float) - pos0
+        tilt[k] = tilt_from_dcm_rad(R)
+        yaw_err[k] = math.atan2(math.sin(yaw - yaw0), math.cos(yaw - yaw0))
+        energy[k] = tr.shaft_energy_J
+        if v.crashed or seed003_first_unstable(err[k:k + 1], tilt[k:k + 1],
+                                               threshold) is not None:
+            end = k + 1  # unstable: nothing after it counts (as fly_episode)
+            break
+        if k < n_ticks:
+            h.tick()
+    h.close()
+    m = seed003_episode(t[:end], err[:end], tilt[:end], yaw_err[:end], energy[:end], threshold)
+    t_fail_us = int(round((t0 + spec.fail_at_s) * 1e6))
+    dets = [d for d in h.loop.detector.detections if d.kind != "restored"]
+    first = next((d for d in dets if d.time_us >= t_fail_us), None) if spec.fail_motor else None
+    row = {**asdict(spec), "id": spec.id, "wind_from_deg": from_deg, **m,
+           "t_end_s": float(t[end - 1]), "wall_s": time.perf_counter() - t_wall,
+           "detected_motor": first.motor if first else 0,
+           "detection_ms": ((first.time_us - t_fail_us) / 1000.0) if first else math.nan,
+           "detection_source": first.source if first else "",
+           "other_declared": sorted({d.motor for d in dets if d.motor != spec.fail_motor}),
+           # the rotors the companion's controller was last built without (its LQR's "out")
+           "controller_without": list(getattr(h.loop.controller, "out", ()))}
+    if record:
+        row["trace"] = {"t_s": t[:end], "pos_err_N_m": err[:end], "tilt_rad": tilt[:end],
+                        "yaw_err_rad": yaw_err[:end]}
+    return row
+
+
 _AIRFRAMES: dict = {}
 
 
@@ -204,15 +307,18 @@ def campaign_specs(episodes: int, cost_sets=("loose", "nominal", "tight"), winds
 
 def failure_specs(episodes: int, motors=(1,), wind_m_s: float = 0.0, base_seed: int = 0,
                   airframe: str = DEFAULT_AIRFRAME, reconfigure_delay_s: float = 0.1,
-                  scenario: WindCampaignScenario = SEED003_FIG10) -> list[Seed003Episode]:
+                  scenario: WindCampaignScenario = SEED003_FIG10,
+                  companion_episodes: int = 0) -> list[Seed003Episode]:
     """Section IV-B: one rotor off at t_f = 2 s, nominal set, the unchanged LQR beside the
-    reconfigured one (same draws)."""
+    reconfigured one (same draws), and ``companion_episodes`` with the companion isolating
+    the failure itself (:func:`fly_companion_episode`; the first draws of the same cells)."""
+    count = {"unchanged": episodes, "reconfigured": episodes, "companion": companion_episodes}
     return [Seed003Episode(cost_set="nominal", wind_mean_m_s=float(wind_m_s), index=i,
                            base_seed=base_seed, airframe=airframe, fail_motor=int(m),
                            fail_at_s=scenario.fail_at_s, controller=c,
                            reconfigure_delay_s=reconfigure_delay_s if c == "reconfigured" else 0.0,
                            duration_s=scenario.duration_s)
-            for m in motors for c in ("unchanged", "reconfigured") for i in range(episodes)]
+            for m in motors for c, k in count.items() for i in range(k)]
 
 
 def run_specs(specs, jobs: int = 1, dask: str | None = None, progress=None) -> list[dict]:
@@ -246,8 +352,15 @@ def summarise(rows) -> list[dict]:
         groups.setdefault(key, []).append(r)
     out = []
     for (c, w, f, ctl), rs in groups.items():
-        out.append({"cost_set": c, "wind_mean_m_s": w, "fail_motor": f, "controller": ctl,
-                    **seed003_aggregate(rs)})
+        line = {"cost_set": c, "wind_mean_m_s": w, "fail_motor": f, "controller": ctl,
+                **seed003_aggregate(rs)}
+        if ctl == "companion" and f:
+            lat = [r["detection_ms"] for r in rs if r["detected_motor"] == f]
+            line.update(isolated_right=len(lat), n_other_declared=sum(
+                        bool(r["other_declared"]) for r in rs),
+                        detection_ms_median=float(np.median(lat)) if lat else math.nan,
+                        detection_ms_max=float(max(lat)) if lat else math.nan)
+        out.append(line)
     return out
 
 
@@ -321,7 +434,8 @@ def paper_comparison(summary) -> dict:
         "rotor_failure": [
             {k: s[k] for k in ("wind_mean_m_s", "fail_motor", "controller", "n_episodes",
                                "stability_pct", "r_xy_m", "r_z_m", "eta_xy_deg", "eta_z_deg",
-                               "power_W")}
+                               "power_W", "isolated_right", "n_other_declared",
+                               "detection_ms_median", "detection_ms_max") if k in s}
             for s in summary if s["fail_motor"] != 0],
     }
 
@@ -387,6 +501,9 @@ def run_reproduce(args) -> int:
                 else DEFAULT_EPISODES)
     fail_eps = (_number(args.failure_episodes, "--failure-episodes")
                 if args.failure_episodes is not None else max(1, min(episodes, 10)))
+    comp_eps = (_number(args.companion_episodes, "--companion-episodes", lo=0)
+                if getattr(args, "companion_episodes", None) is not None
+                else min(fail_eps, DEFAULT_COMPANION_EPISODES))
     jobs = _number(args.jobs, "--jobs", hi=256) if args.jobs is not None else 2
     out = Path(args.out if args.out is not None else "runs/seed003")
     make_output_dir(str(out), "--out")
@@ -407,7 +524,8 @@ def run_reproduce(args) -> int:
     specs = campaign_specs(episodes, winds=winds, airframe=af_ref, scenario=scenario)
     fspecs = [f for w in FAILURE_WINDS_M_S
               for f in failure_specs(fail_eps, motors=(scenario.fail_motor,), wind_m_s=w,
-                                     airframe=af_ref, scenario=scenario)]
+                                     airframe=af_ref, scenario=scenario,
+                                     companion_episodes=comp_eps)]
     where = (f"Dask {args.dask}" if args.dask else
              ("this process" if jobs == 1 else f"a local pool of {jobs} workers"))
     print(f"hexftc reproduce seed003: vehicle A ({af.name}, {af.n_rotors} rotors, "
@@ -415,7 +533,8 @@ def run_reproduce(args) -> int:
           f"{len(winds)} mean winds {', '.join(f'{w:g}' for w in winds)} m/s, "
           f"{scenario.duration_s:g} s each; the paper flew 500) + {len(fspecs)} rotor-"
           f"failure episodes (motor {scenario.fail_motor} off at {scenario.fail_at_s:g} s, "
-          f"{fail_eps} per controller and wind), on {where}", flush=True)
+          f"{fail_eps} per controller and wind; {comp_eps} with the companion isolating it), "
+          f"on {where}", flush=True)
     t0 = time.perf_counter()
     last = [0.0]
 
@@ -433,7 +552,8 @@ def run_reproduce(args) -> int:
         r.pop("trace", None)
     (out / "episodes.jsonl").write_text("".join(dumps(r) + "\n" for r in rows))
     doc = {"airframe": af.name, "episodes_per_point": episodes, "episodes_total": len(rows),
-           "failure_episodes_per_controller": fail_eps, "wall_s": wall,
+           "failure_episodes_per_controller": fail_eps,
+           "companion_failure_episodes_per_wind": comp_eps, "wall_s": wall,
            "cpu_s": float(sum(r["wall_s"] for r in rows)), "summary": summary,
            "paper_comparison": comp, "paper_quoted": PAPER_VEHICLE_A}
     (out / "summary.json").write_text(dumps(doc, indent=2))
@@ -444,6 +564,13 @@ def run_reproduce(args) -> int:
     for k in ("nominal_stability_pct_above_10_m_s", "nominal_stability_pct_at_30_m_s",
               "nominal_r_xy_m_at_30_m_s", "nominal_r_z_m_at_30_m_s"):
         print(f"    {k}: paper {comp[k]['paper']:g}, here {_fmt(comp[k]['here'])}")
+    for s_ in summary:
+        if s_["controller"] == "companion" and s_["fail_motor"]:
+            print(f"    companion at {s_['wind_mean_m_s']:g} m/s: motor {s_['fail_motor']} "
+                  f"isolated in {s_['isolated_right']}/{s_['n_episodes']} episodes (median "
+                  f"{_fmt(s_['detection_ms_median'], 0)} ms, max "
+                  f"{_fmt(s_['detection_ms_max'], 0)} ms after the failure), other motors "
+                  f"declared in {s_['n_other_declared']}")
     for c, v in comp["by_cost_set"].items():
         print(f"    {c}: stability over all winds {_fmt(v['stability_pct_all_winds'], 1)} %, "
               f"r_xy at 30 m/s {_fmt(v['r_xy_m_at_30'])} m")

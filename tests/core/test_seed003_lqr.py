@@ -87,7 +87,8 @@ def test_reproduce_seed003_tiny(tmp_path):
     """The command end to end with one episode per point, one wind, 3 s episodes."""
     out = tmp_path / "s3"
     p = run_cli("reproduce", "seed003", "--episodes", "1", "--failure-episodes", "1", "--wind",
-                "10", "--duration", "3", "--jobs", "1", "--out", str(out))
+                "10", "--duration", "3", "--jobs", "1", "--out", str(out),
+                "--companion-episodes", "0")
     assert p.returncode == 0, p.stderr
     assert "3 wind episodes (1 per point" in p.stdout and "ran 7 episodes" in p.stdout
     d = json.loads((out / "summary.json").read_text())
@@ -131,3 +132,26 @@ def test_rotor_failure_unchanged_vs_reconfigured():
     assert by["unchanged"]["stable"] and by["reconfigured"]["stable"]
     assert by["reconfigured"]["r_xy_m"] < 0.5 * by["unchanged"]["r_xy_m"]
     assert by["unchanged"]["wind_from_deg"] == by["reconfigured"]["wind_from_deg"]  # same draws
+
+
+@pytest.mark.slow
+def test_companion_isolates_the_rotor_and_rebuilds_the_lqr_in_a_seed003_episode():
+    """Section IV-B with the companion in the loop instead of the oracle's 0.1 s timer: the
+    plant's sensors, the EKF, the plug-in LQR flying from the start; rotor 1 off at 2 s is
+    isolated from its speed telemetry (its drag-only spin-down crosses the rule's threshold
+    after ~0.2 s: tests/companion/test_vehicle_a.py) and the LQR is rebuilt without it."""
+    from hexftc.seed003 import Seed003Episode, fly_episode
+
+    r = fly_episode(Seed003Episode(cost_set="nominal", wind_mean_m_s=0.0, index=0,
+                                   fail_motor=1, controller="companion", duration_s=4.0))
+    assert r["stable"] and r["t_end_s"] == pytest.approx(4.0)
+    assert (r["detected_motor"], r["detection_source"]) == (1, "rpm")
+    assert 100.0 < r["detection_ms"] <= 250.0 and r["other_declared"] == []
+    assert r["controller_without"] == [1]
+    assert r["r_xy_m"] < 0.5 and r["r_z_m"] < 0.2 and r["eta_xy_deg"] < 10.0
+    assert 50e3 < r["power_W"] < 70e3  # 58.8 kW at hover (docs/seed003.md), 15 rotors a bit more
+
+
+def test_reproduce_seed003_companion_episodes_option_is_checked():
+    p = run_cli("reproduce", "seed003", "--companion-episodes", "x")
+    assert p.returncode == 2 and "--companion-episodes: must be a number" in p.stderr
