@@ -461,20 +461,28 @@ def run(name: str, args: argparse.Namespace) -> int:
     def _sigterm(_s, _f):
         raise KeyboardInterrupt
 
+    # SIGTERM stops the run as Ctrl-C does, through scoring and the report too: a stop while
+    # the report is written says so (exit 130) instead of a traceback or a bare -SIGTERM
     old = signal.signal(signal.SIGTERM, _sigterm)
     t0 = time.monotonic()
+    flown = False
     try:
-        for fl in flights:
-            display.say(fl.key, f"--- flight {fl.label} ---")
-            fly(fl, o, key, display)
+        try:
+            for fl in flights:
+                display.say(fl.key, f"--- flight {fl.label} ---")
+                fly(fl, o, key, display)
+        finally:
+            key.unlink(missing_ok=True)
+        flown = True
+        wall = time.monotonic() - t0
+        return _finish(run_dir, flights, o, display, argv, wall)
     except KeyboardInterrupt:
-        display.say("run", f"interrupted: every process stopped; partial logs in {run_dir}")
+        display.say("run", f"interrupted while scoring: the flights' logs are complete in "
+                           f"{run_dir}, the report may not be" if flown else
+                           f"interrupted: every process stopped; partial logs in {run_dir}")
         return 130
     finally:
         signal.signal(signal.SIGTERM, old)
-        key.unlink(missing_ok=True)
-    wall = time.monotonic() - t0
-    return _finish(run_dir, flights, o, display, argv, wall)
 
 
 def _finish(run_dir: Path, flights: list[Flight], o: RunOptions, display: Display,

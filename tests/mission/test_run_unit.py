@@ -98,3 +98,34 @@ def test_the_mission_flies_what_run_validated(argv):
     assert o.mission_opts == replace(back, n_motors=o.mission_opts.n_motors,
                                      gravity_m_s2=o.mission_opts.gravity_m_s2,
                                      warnings=o.mission_opts.warnings)
+
+
+@pytest.mark.parametrize("where", ["flight", "report"])
+def test_a_sigterm_stops_the_run_cleanly_while_flying_and_while_scoring(tmp_path, capsys,
+                                                                       monkeypatch, where):
+    """SIGTERM is the stop a supervisor (CI, docker, systemd) sends: during the flights and
+    during the scoring and report that follow them, ``hexftc run`` says what it stopped and
+    exits 130, never a traceback or a bare death by the signal; afterwards SIGTERM is the
+    caller's again and the run's signing key is gone."""
+    import os
+    import signal
+    import time
+
+    def _term(*_a, **_k):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5.0)  # the handler interrupts this at once
+        raise AssertionError("SIGTERM did not stop the run")
+
+    flown = []
+    monkeypatch.setattr(R, "fly", _term if where == "flight" else
+                        (lambda fl, *a: flown.append(fl.key)))
+    monkeypatch.setattr(R, "_finish", _term)
+    before = signal.getsignal(signal.SIGTERM)
+    rc = R.run("run", _args("--runs-dir", str(tmp_path / "runs")))
+    out = capsys.readouterr().out
+    assert rc == 130, out
+    want = "interrupted while scoring" if where == "report" else "partial logs in"
+    assert want in out, out
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert not list((tmp_path / "runs").rglob("*.key")), list((tmp_path / "runs").rglob("*"))
+    assert flown == ([] if where == "flight" else ["companion", "baseline", "baseline_plain"])
