@@ -1,7 +1,8 @@
 """Seeds 004 and 002 as companion plug-ins over MAVLink, with the real processes.
 
 ``hexftc plant`` starts hovering (``--initial-altitude``) in lockstep with ``hexftc companion
---controller … --engage-height …``: once its EKF has converged the companion takes the
+--controller … --engage-height …``, as fast as the pair can go (``--speed-factor 0``: in
+lockstep the plant waits for every answer, so pacing to the wall clock adds only wall time): once its EKF has converged the companion takes the
 healthy vehicle over with the seed's controller through the signed actuator override; the
 plant's truth log says what was flown. Seed 004 flies the circle itself (CIRCLE_SEED004: home
 on its southern point, 20 m up); seed 002 follows the autopilot's hold setpoint at 2 m.
@@ -56,7 +57,7 @@ def _fly(tmp_path, airframe, altitude_m, controller, engage_m, sim_s):
         ["plant", "--airframe", airframe, "--signing-key", str(key), "--companion-port",
          str(comp_port), "--companion-bind", "127.0.0.1", "--api-port", str(api_port),
          "--gcs-port", str(gcs_port), "--gcs-local-port", "0", "--api-local-port", "0",
-         "--lockstep", "--truth-log", str(truth), "--seed", "3",
+         "--lockstep", "--speed-factor", "0", "--truth-log", str(truth), "--seed", "3",
          "--initial-altitude", str(altitude_m)], tmp_path / "plant.err")
     comp, comp_lines, cf = _start(
         ["companion", "--airframe", airframe, "--connect", f"udpout:127.0.0.1:{comp_port}",
