@@ -280,6 +280,16 @@ class CompanionLink:
         self._ingest(data, addr)
         self._answer_owed()
 
+    def _hold_owed(self) -> None:
+        """The owed answer to a frame that was not flown holds the last command (or, when
+        the companion does not want the motors, echoes the frame's as usual)."""
+        frame, ans = self._owed
+        if ans.command is None:
+            held = self.loop.held_command()
+            if held is not None:
+                ans.command = held
+                self.counters["answers_held"] += 1
+
     def _answer_owed(self) -> None:
         if self._owed is not None:
             frame, ans = self._owed
@@ -422,15 +432,22 @@ class CompanionLink:
                 except OSError:  # e.g. ICMP port unreachable before the plant is up
                     self.counters["rx_errors"] += 1
                     break
-            # In a backlog only the frames that will be answered (the newest, and one every
-            # ANSWER_EVERY_S) are flown: the others go to the estimator and the detector
+            # In a backlog only its newest frame is flown: the others go to the estimator and
+            # the detector. The answers every ANSWER_EVERY_S on the way keep the plant's
+            # watchdog fed and hold the last command (CompanionLoop.held_command): a command
+            # flown from an old frame reaches the motors hundreds of milliseconds late (stress
+            # flight 22: after a 300 ms stall the answer to a frame 344 ms old, computed for
+            # the vehicle before the plant's takeover had spun it up, rolled it to 22°)
             n = len(backlog)
             if n >= BACKLOG_DATAGRAMS:
                 self._engage_ahead(backlog[-1][0])
             for i, (data, addr) in enumerate(backlog):
+                fly = i == n - 1 or n < BACKLOG_DATAGRAMS
                 answer = i == n - 1 or self.clock() - self._last_answer >= ANSWER_EVERY_S
-                self._ingest(data, addr, control=answer or n < BACKLOG_DATAGRAMS)
+                self._ingest(data, addr, control=fly)
                 if answer and self._owed is not None:
+                    if not fly:
+                        self._hold_owed()
                     self._answer_owed()
             self._answer_owed()
         if (self._last_rx is not None and self.clock() - self._last_rx > self.loop.cfg.link_loss_s

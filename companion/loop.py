@@ -200,6 +200,13 @@ class CompanionLoop:
         """A failure is isolated and the companion wants the motors (engaged or asking)."""
         return self.controller is not None and self.cfg.enable_override and not self._released
 
+    def held_command(self):
+        """The last command flown while the companion wants the motors, else ``None``: what a
+        keep-alive answer to an old frame of a backlog carries (``companion.link``), so that
+        it holds the motors where they are instead of moving them to a command computed from
+        a state hundreds of milliseconds old."""
+        return self._last_cmd if self.overriding else None
+
     @property
     def plant_engaged(self) -> bool:
         """What the plant reported in the last frame: the override is engaged."""

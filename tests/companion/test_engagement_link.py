@@ -108,6 +108,54 @@ def test_a_long_backlog_is_still_answered_every_20_ms(hexa):
         lk.close()
 
 
+def test_a_long_backlogs_keep_alive_answers_hold_the_last_command(hexa):
+    """Stress flight 22: after a 300 ms stall the companion worked through its backlog for
+    ~90 ms, and its keep-alive answers carried commands flown from frames up to 344 ms old;
+    the plant applied them (the vehicle had meanwhile been spun up by the plant's takeover)
+    and it rolled to 22°. Only the newest frame is flown; the answers on the way hold the
+    last command, and the plant hears them every 20 ms as before."""
+    clk = Clock()
+    lk, loop, sent = _link(hexa, clk)
+    loop.controller = object()  # a failure isolated: the companion wants the motors
+    loop._last_cmd = np.full(6, 0.55)
+    flown = []
+
+    def step(frame, control=True):
+        loop._last_time_us = frame.time_us
+        if not control:
+            return OverrideCommand(time_us=frame.time_us)
+        flown.append(frame.time_us)
+        loop._last_cmd = np.full(6, frame.time_us * 1e-5)  # 0.44 for the newest frame
+        return OverrideCommand(time_us=frame.time_us, command=loop._last_cmd)
+
+    loop.step = step
+    try:
+        port = lk.sock.getsockname()[1]
+        enc = make_encoder(1, 1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
+            for k in range(10):
+                t = 8000 + 4000 * k
+                plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) + [_ovr(t, 4)]),
+                             ("127.0.0.1", port))
+            real_ingest = lk._ingest
+
+            def slow_ingest(data, addr, control=True):  # each frame takes 8 ms to step
+                real_ingest(data, addr, control)
+                clk.t += 0.008
+
+            lk._ingest = slow_ingest
+            lk.poll(0.5)
+        answers = [(m.time_usec, tuple(round(c, 6) for c in m.controls[:6]))
+                   for msgs in sent for m in msgs if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+        assert [a[0] for a in answers] == [20000, 36000, 44000]  # the plant hears us
+        assert flown == [44000]  # only the newest frame was flown
+        assert answers[0][1] == answers[1][1] == (0.55,) * 6  # held, not flown from old frames
+        assert answers[2][1] == (0.44,) * 6
+        assert lk.counters["answers_held"] == 2
+    finally:
+        lk.close()
+
+
 def test_the_newest_datagram_of_a_signed_backlog_asks_for_the_override_first(hexa):
     """After a stall the plant's newest frame says it took the motors back: the engage
     request goes out before the backlog is stepped, and looking at the newest datagram
