@@ -26,9 +26,13 @@ docs/seed004-002.md. The A_* in the laws are the observer's estimates.
 disturbance observer, eqs. 30-32): for each velocity state x_i (i = 2, 4, …, 12: the three
 Euler rates and the three velocities) with known model part f_i(x, u),
 
-    σ_i = x_i − x̂_i,   x̂̇_i = f_i + λ_i |σ_i|^{1/2} sign σ_i + z_i,   ż_i = α_i sign σ_i
+    σ_i = x_i − x̂_i,   x̂̇_i = f_i + ν_i,   ν_i = λ_i |σ_i|^{1/2} sign σ_i + z_i,   ż_i = α_i sign σ_i
 
-and z_i → A_i (plus every model error: a payload's mass and inertia too) in finite time.
+and the equivalent value of the injection, (ν_i)_eq → A_i (plus every model error: a
+payload's mass and inertia too) in finite time (eq. 31). On the sliding surface
+(ν_i)_eq = z_i; off it (after a step in A_i, for as long as z_i needs to slew there at α_i)
+it is ν_i itself. The controller reads Â from the low-pass filtered ν by default
+(``Seed002Gains.estimate``; docs/seed004-002.md for why and for the numbers).
 The seed's gains: λ = 8, α = 0.4 for the rotational states, λ = 8, α = 0.3 for the
 translational ones; controller gains c_{1..6} = 5, c_7 = 0.9, c_8..c_10 = 3, c_11 = 10,
 c_12 = 23 (section V).
@@ -49,6 +53,7 @@ import numpy as np
 from hexcore.airframe import Airframe
 from hexcore.allocation import Allocator
 from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
+from hexcore.errors import ConfigError
 from hexcore.frames import tilt_from_dcm_rad
 
 from .controller import ControlInput, ControlOutput, Strategy, allocated_commands
@@ -73,6 +78,20 @@ class Seed002Gains:
     #: not in the paper: a bound on the desired tilt (asin's argument) so the law stays
     #: defined when the virtual inputs ask for more than the vehicle can lean
     max_tilt_rad: float = math.radians(35.0)
+    #: which observer quantity is Â (eqs. 31-32: A is the *equivalent* output injection):
+    #: ``"injection"`` (default) the whole injection ν = λ|σ|^½ sign σ + z, low-pass
+    #: filtered at ``injection_filter_rad_s`` (the usual way to read an equivalent value off
+    #: a sliding-mode observer; the filter is ours, not the paper's); ``"integral"`` the
+    #: super-twisting integral z alone. Equal while sliding; after a step z only slews at α.
+    estimate: str = "injection"
+    injection_filter_rad_s: float = 20.0
+
+    def __post_init__(self):
+        if self.estimate not in ("integral", "injection"):
+            raise ConfigError(f"Seed002Gains.estimate must be 'integral' or 'injection', "
+                             f"not {self.estimate!r}")
+        if not (self.injection_filter_rad_s > 0.0 and math.isfinite(self.injection_filter_rad_s)):
+            raise ConfigError("Seed002Gains.injection_filter_rad_s must be a positive number")
 
 
 def to_paper_frame(pos_N_m, vel_N_m_s, R_NB, omega_B_rad_s):
@@ -98,8 +117,12 @@ class SuperTwistingObserver:
     """Six super-twisting observers (eqs. 30-32) on the velocity states.
 
     ``update(x_meas, f_model, dt)`` with the measured velocity states and the model's known
-    part of their derivatives; ``z`` are the disturbance estimates (same units as the
-    derivatives: rad/s² and m/s²)."""
+    part of their derivatives; it returns ``z``, the integral terms (same units as the
+    derivatives: rad/s² and m/s²). ``nu`` is the whole output injection
+    ``λ|σ|^{1/2} sign σ + z`` averaged over the tick: what moved ``x̂`` beyond the model, i.e.
+    ``(x̂_new − x̂_old)/dt − f``. On the sliding surface (σ ≡ 0) the two are equal (eq. 31's
+    equivalent value); after a step in the disturbance ``nu`` follows it within a fraction
+    of a second, while ``z`` slews at α."""
 
     def __init__(self, lam, alpha, x0=None, substeps: int = 4):
         self.lam = np.asarray(lam, float)
@@ -107,6 +130,7 @@ class SuperTwistingObserver:
         n = len(self.lam)
         self.x_hat = np.zeros(n) if x0 is None else np.asarray(x0, float).copy()
         self.z = np.zeros(n)
+        self.nu = np.zeros(n)
         self.substeps = max(int(substeps), 1)
         self._x_prev = None
 
@@ -120,12 +144,16 @@ class SuperTwistingObserver:
         x0 = xm if self._x_prev is None else self._x_prev
         n = self.substeps
         h = dt / n
+        nu = np.zeros_like(self.z)
         for j in range(1, n + 1):
             xj = x0 + (xm - x0) * (j / n)
             sigma = xj - self.x_hat
             sg = np.sign(sigma)
-            self.x_hat = self.x_hat + h * (f + self.lam * np.sqrt(np.abs(sigma)) * sg + self.z)
+            inj = self.lam * np.sqrt(np.abs(sigma)) * sg + self.z
+            nu += inj
+            self.x_hat = self.x_hat + h * (f + inj)
             self.z = self.z + h * self.alpha * sg
+        self.nu = nu / n
         self._x_prev = xm.copy()
         return self.z
 
@@ -175,6 +203,7 @@ class Seed002Controller:
         self.obs = SuperTwistingObserver([gn.lambda_rot] * 3 + [gn.lambda_trans] * 3,
                                          [gn.alpha_rot] * 3 + [gn.alpha_trans] * 3)
         self._obs_started = False
+        self._nu_f = None
         self.f_phi = _CommandFilter(gn.filter_rad_s)
         self.f_theta = _CommandFilter(gn.filter_rad_s)
         self._vref_prev = None
@@ -232,6 +261,13 @@ class Seed002Controller:
             self.obs.x_hat = meas.copy()
             self._obs_started = True
         A = self.obs.update(meas, self._model_f(rates, self.U), dt)
+        if gn.estimate == "injection":
+            if self._nu_f is None:
+                self._nu_f = self.obs.nu.copy()
+            else:
+                k = 1.0 - math.exp(-gn.injection_filter_rad_s * dt)
+                self._nu_f += k * (self.obs.nu - self._nu_f)
+            A = self._nu_f.copy()
         Ah = A if self.use_observer else np.zeros(6)
         # references (paper frame)
         pr = np.asarray(x.pos_ref_N_m, float)

@@ -88,6 +88,41 @@ def test_super_twisting_observer_converges_to_a_sinusoid():
     assert err[0].max() > 0.4  # it starts from zero: the test sees the convergence
 
 
+def test_the_output_injection_follows_a_step_that_the_integral_only_slews_towards():
+    """A step of 5 m/s² in A (a payload's lumped z term): the integral z moves at α = 0.3
+    m/s³, so it needs 5/0.3 ≈ 17 s; the whole injection ν = λ|σ|^½ sign σ + z, the
+    equivalent value eq. 31 reads A from, is within 0.3 m/s² of it 0.5 s later
+    (σ settles at (A/λ)², time constant ≈ 2√σ/λ ≈ 0.16 s). Before the step, sliding,
+    both agree with A."""
+    dt = 0.004
+    obs = SuperTwistingObserver([8.0], [0.3])
+    x = np.zeros(1)
+    A = 0.0
+    nu, z = [], []
+    for k in range(int(3.0 / dt)):
+        t = k * dt
+        A = 0.2 if t < 1.0 else 5.2
+        z.append(obs.update(x, np.zeros(1), dt)[0])
+        nu.append(obs.nu[0])
+        x = x + dt * (A + 0.0)
+    nu, z = np.asarray(nu), np.asarray(z)
+    k_before, k_after = int(0.99 / dt), int(1.5 / dt)
+    assert abs(nu[k_before] - 0.2) < 0.05 and abs(z[k_before] - 0.2) < 0.05
+    assert abs(nu[k_after] - 5.2) < 0.3
+    assert z[k_after] < 0.2 + 0.3 * 0.5 + 0.05  # the integral only slewed at α
+    assert abs(nu[-1] - 5.2) < 0.2 and z[-1] < 1.0
+
+
+def test_seed002_gains_refuse_an_unknown_estimate():
+    from companion.control.seed002 import Seed002Gains
+    from hexcore.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="integral"):
+        Seed002Gains(estimate="nu")
+    with pytest.raises(ConfigError, match="positive"):
+        Seed002Gains(estimate="injection", injection_filter_rad_s=float("nan"))
+
+
 def test_paper_frame_conversion_is_a_proper_rotation():
     R = quat_to_dcm(quat_from_euler(0.1, 0.2, 0.3))
     p, v, ang, rates = to_paper_frame([1.0, 2.0, -3.0], [0.5, 0.0, -1.0], R, [0.0, 0.0, 0.0])
@@ -104,19 +139,31 @@ def test_paper_frame_conversion_is_a_proper_rotation():
 
 
 @pytest.mark.slow
-def test_square_with_payload_in_the_papers_conditions():
+def test_square_with_payload_in_the_papers_conditions(monkeypatch):
     """Section V on the paper's hexacopter with its gains and observer, lag-free actuators
     (the paper's model; docs/seed004-002.md for the real motors): the square is tracked,
     the observer reaches the applied disturbance before the payload, and the position
-    error comes back under 0.1 m after the +1 kg step."""
+    error comes back under 0.1 m after the +1 kg step within the paper's time frame (its
+    last leg ends at 25 s). Â is the observer's output injection (eq. 31's equivalent
+    value); read from the integral z alone the error is still above 0.1 m at 25 s."""
+    import hexftc.compare as compare
+    from companion.control.seed002 import Seed002Controller, Seed002Gains
     from hexcore.scenarios import SQUARE_SEED002 as sc
-    from hexftc.compare import fly_square
 
-    r = fly_square("seed002", ideal=True, duration_s=36.0)
+    last_leg_end_s = sc.leg_s * len(sc.waypoints_N_m)
+    assert last_leg_end_s == 25.0
+    r = compare.fly_square("seed002", ideal=True)
     assert not r["aborted"]
     assert r["max_err_before_payload_m"] < 0.05
     # observer against the applied accelerations, 8-13.5 s (paper frame, rad/s², m/s²)
     e = r["observer_err_before_payload"]
     assert e["A_phi"] < 0.15 and e["A_x"] < 0.15 and e["A_y"] < 0.1 and e["A_z"] < 0.15
+    assert r["max_err_after_payload_m"] < 0.3
     assert r["recovered_after_payload_s"] is not None
-    assert r["recovered_after_payload_s"] < 36.0 - sc.payload_at_s
+    assert r["recovered_after_payload_s"] < last_leg_end_s - sc.payload_at_s
+    # the other reading of eq. 31, on the same flight: z slews at α = 0.3 m/s³
+    monkeypatch.setattr(compare, "_make", lambda c, circle=None: (
+        lambda af: Seed002Controller(af, gains=Seed002Gains(estimate="integral"))))
+    rz = compare.fly_square("seed002", ideal=True)
+    assert rz["max_err_after_payload_m"] > 1.0
+    assert rz["recovered_after_payload_s"] is None  # still above 0.1 m at the end (30 s)
