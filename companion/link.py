@@ -283,7 +283,7 @@ class CompanionLink:
     def _hold_owed(self) -> None:
         """The owed answer to a frame that was not flown holds the last command (or, when
         the companion does not want the motors, echoes the frame's as usual)."""
-        frame, ans = self._owed
+        ans = self._owed[1]
         if ans.command is None:
             held = self.loop.held_command()
             if held is not None:

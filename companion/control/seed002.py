@@ -267,7 +267,7 @@ class Seed002Controller:
             else:
                 k = 1.0 - math.exp(-gn.injection_filter_rad_s * dt)
                 self._nu_f += k * (self.obs.nu - self._nu_f)
-            A = self._nu_f.copy()
+            A = self._nu_f  # read within this tick; info keeps a copy
         Ah = A if self.use_observer else np.zeros(6)
         # references (paper frame)
         pr = np.asarray(x.pos_ref_N_m, float)

@@ -2,9 +2,9 @@
 
 ``hexftc plant`` starts hovering (``--initial-altitude``) in lockstep with ``hexftc companion
 --controller … --engage-height …``, as fast as the pair can go (``--speed-factor 0``: in
-lockstep the plant waits for every answer, so pacing to the wall clock adds only wall time): once its EKF has converged the companion takes the
-healthy vehicle over with the seed's controller through the signed actuator override; the
-plant's truth log says what was flown. Seed 004 flies the circle itself (CIRCLE_SEED004: home
+lockstep the plant waits for every answer, so pacing to the wall clock adds only wall time).
+Once its EKF has converged the companion takes the healthy vehicle over with the seed's
+controller through the signed actuator override; the plant's truth log says what was flown. Seed 004 flies the circle itself (CIRCLE_SEED004: home
 on its southern point, 20 m up); seed 002 follows the autopilot's hold setpoint at 2 m.
 """
 

@@ -80,25 +80,31 @@ def test_a_backlog_is_stepped_frame_by_frame_and_answered_once(hexa):
         lk.close()
 
 
+def _poll_a_slow_backlog(lk, clk, engaged_motor):
+    """Ten frames (8 … 44 ms, the plant's override report ``engaged_motor``) queued at once,
+    then one poll in which stepping each frame takes 8 ms of the link's clock."""
+    port = lk.sock.getsockname()[1]
+    enc = make_encoder(1, 1)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
+        for k in range(10):
+            t = 8000 + 4000 * k
+            plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) + [_ovr(t, engaged_motor)]),
+                         ("127.0.0.1", port))
+        real_ingest = lk._ingest
+
+        def slow_ingest(data, addr, control=True):
+            real_ingest(data, addr, control)
+            clk.t += 0.008
+
+        lk._ingest = slow_ingest
+        lk.poll(0.5)
+
+
 def test_a_long_backlog_is_still_answered_every_20_ms(hexa):
     clk = Clock()
     lk, loop, sent = _link(hexa, clk)
     try:
-        port = lk.sock.getsockname()[1]
-        enc = make_encoder(1, 1)
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
-            for k in range(10):
-                t = 8000 + 4000 * k
-                plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) + [_ovr(t, -1)]),
-                             ("127.0.0.1", port))
-            real_ingest = lk._ingest
-
-            def slow_ingest(data, addr, control=True):  # each frame takes 8 ms to step
-                real_ingest(data, addr, control)
-                clk.t += 0.008
-
-            lk._ingest = slow_ingest
-            lk.poll(0.5)
+        _poll_a_slow_backlog(lk, clk, engaged_motor=-1)
         answers = [m.time_usec for msgs in sent for m in msgs
                    if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
         # the first frame read 20 ms or more after the last answer is answered (the 4th and
@@ -130,21 +136,7 @@ def test_a_long_backlogs_keep_alive_answers_hold_the_last_command(hexa):
 
     loop.step = step
     try:
-        port = lk.sock.getsockname()[1]
-        enc = make_encoder(1, 1)
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
-            for k in range(10):
-                t = 8000 + 4000 * k
-                plant.sendto(b"".join(m.pack(enc) for m in _tick_msgs(t) + [_ovr(t, 4)]),
-                             ("127.0.0.1", port))
-            real_ingest = lk._ingest
-
-            def slow_ingest(data, addr, control=True):  # each frame takes 8 ms to step
-                real_ingest(data, addr, control)
-                clk.t += 0.008
-
-            lk._ingest = slow_ingest
-            lk.poll(0.5)
+        _poll_a_slow_backlog(lk, clk, engaged_motor=4)
         answers = [(m.time_usec, tuple(round(c, 6) for c in m.controls[:6]))
                    for msgs in sent for m in msgs if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
         assert [a[0] for a in answers] == [20000, 36000, 44000]  # the plant hears us
