@@ -707,12 +707,17 @@ class CompanionLoop:
         descending = self.strategy is not None and self.strategy.descend
         stream = frame.target is not None and frame.target.kind in UNSHAPED_KINDS
         t = int(frame.time_us)
-        if t - self._last_control_us > CONTROL_GAP_RESTART_US and self._shaper.started:
+        gap = t - self._last_control_us > CONTROL_GAP_RESTART_US
+        if gap and self._shaper.started:
             # from the vehicle's state, as PX4's flight tasks start from it: restarted on the
             # target instead (an orbit the shaped reference lagged), a 100 ms stall tilted to
             # 18° (stress flight 12)
             self._shaper.reset(self.ekf.pos_N_m, self.ekf.vel_N_m_s)
             self.counters["shaper_restarts"] = self.counters.get("shaper_restarts", 0) + 1
+        if gap and self._last_control_us >= 0 and hasattr(self.controller, "restart"):
+            # a plug-in with states of its own (observers, filters) hears of the gap too
+            self.controller.restart()
+            self.counters["controller_restarts"] = self.counters.get("controller_restarts", 0) + 1
         self._last_control_us = t
         if self.cfg.shape_reference and not descending and not stream:
             pos, vel = self._shaper.step(pos, vel, self._tick_s)

@@ -78,18 +78,25 @@ class Seed002Gains:
     #: not in the paper: a bound on the desired tilt (asin's argument) so the law stays
     #: defined when the virtual inputs ask for more than the vehicle can lean
     max_tilt_rad: float = math.radians(35.0)
-    #: which observer quantity is Â (eqs. 31-32: A is the *equivalent* output injection):
-    #: ``"injection"`` (default) the whole injection ν = λ|σ|^½ sign σ + z, low-pass
-    #: filtered at ``injection_filter_rad_s`` (the usual way to read an equivalent value off
-    #: a sliding-mode observer; the filter is ours, not the paper's); ``"integral"`` the
+    #: which observer quantity is Â (eqs. 31-32: A is the *equivalent* output injection),
+    #: for the three velocities (x, y, z) and the three Euler rates: ``"injection"`` the
+    #: whole injection ν = λ|σ|^½ sign σ + z, low-pass filtered at
+    #: ``injection_filter_rad_s`` (the usual way to read an equivalent value off a
+    #: sliding-mode observer; the filter is ours, not the paper's); ``"integral"`` the
     #: super-twisting integral z alone. Equal while sliding; after a step z only slews at α.
+    #: On the rates ν closes a fast loop on the gyro's angular acceleration that late
+    #: answers (real time under load) turn into a roll/pitch oscillation: z there by default
+    #: (docs/seed004-002.md).
     estimate: str = "injection"
+    estimate_rotational: str = "integral"
     injection_filter_rad_s: float = 20.0
 
     def __post_init__(self):
-        if self.estimate not in ("integral", "injection"):
-            raise ConfigError(f"Seed002Gains.estimate must be 'integral' or 'injection', "
-                             f"not {self.estimate!r}")
+        for name in ("estimate", "estimate_rotational"):
+            v = getattr(self, name)
+            if v not in ("integral", "injection"):
+                raise ConfigError(f"Seed002Gains.{name} must be 'integral' or 'injection', "
+                                  f"not {v!r}")
         if not (self.injection_filter_rad_s > 0.0 and math.isfinite(self.injection_filter_rad_s)):
             raise ConfigError("Seed002Gains.injection_filter_rad_s must be a positive number")
 
@@ -132,6 +139,12 @@ class SuperTwistingObserver:
         self.z = np.zeros(n)
         self.nu = np.zeros(n)
         self.substeps = max(int(substeps), 1)
+        self._x_prev = None
+
+    def start_at(self, x_meas) -> None:
+        """Start (again) from a measurement: x̂ = x, no interpolation from an older one; the
+        integrals z are kept."""
+        self.x_hat = np.asarray(x_meas, float).copy()
         self._x_prev = None
 
     def update(self, x_meas, f_model, dt: float) -> np.ndarray:
@@ -204,6 +217,9 @@ class Seed002Controller:
                                          [gn.alpha_rot] * 3 + [gn.alpha_trans] * 3)
         self._obs_started = False
         self._nu_f = None
+        # per observer state (φ, θ, ψ rates; x, y, z velocities): Â from the injection
+        self._use_nu = np.array([gn.estimate_rotational == "injection"] * 3
+                                + [gn.estimate == "injection"] * 3)
         self.f_phi = _CommandFilter(gn.filter_rad_s)
         self.f_theta = _CommandFilter(gn.filter_rad_s)
         self._vref_prev = None
@@ -228,6 +244,19 @@ class Seed002Controller:
         self.alloc = Allocator(af, failed=tuple(sorted(unusable)), B=B_alloc,
                                u_pref_rpm2=np.asarray(u_pref, float))
         self.yaw_sign = np.array([r.yaw_sign for r in af.rotors], float)
+
+    def restart(self) -> None:
+        """After a gap in the control ticks (the companion stalled, its backlog estimated
+        but not flown; ``CompanionLoop`` calls this): the observer's velocity estimate and
+        the command filters start again from the next measurement and desired angles; the
+        disturbance estimates (z, the filtered ν) are kept. Stepped on across the gap, the
+        observer's σ is the whole gap's motion and its injection a large, wrong Â (a 300 ms
+        stall at 2× recaptured at 62° of tilt)."""
+        self._obs_started = False
+        self._vref_prev = None
+        self._acc_ref = np.zeros(3)
+        for f in (self.f_phi, self.f_theta):
+            f.x, f.v = None, 0.0
 
     # ------------------------------------------------------------------ model
     def _model_f(self, rates, U):
@@ -258,16 +287,16 @@ class Seed002Controller:
         # the observer on the six velocity states, with last tick's inputs
         meas = np.array([rates[0], rates[1], rates[2], v[0], v[1], v[2]])
         if not self._obs_started:
-            self.obs.x_hat = meas.copy()
+            self.obs.start_at(meas)
             self._obs_started = True
         A = self.obs.update(meas, self._model_f(rates, self.U), dt)
-        if gn.estimate == "injection":
+        if self._use_nu.any():
             if self._nu_f is None:
                 self._nu_f = self.obs.nu.copy()
             else:
                 k = 1.0 - math.exp(-gn.injection_filter_rad_s * dt)
                 self._nu_f += k * (self.obs.nu - self._nu_f)
-            A = self._nu_f  # read within this tick; info keeps a copy
+            A = np.where(self._use_nu, self._nu_f, A)
         Ah = A if self.use_observer else np.zeros(6)
         # references (paper frame)
         pr = np.asarray(x.pos_ref_N_m, float)

@@ -385,3 +385,36 @@ def test_a_short_companion_stall_in_an_orbit_does_not_jump_the_reference(hexa):
     tilt_deg = fl.tilts_deg(500)
     assert max(tilt_deg) < 12.0, max(tilt_deg)
     assert not v.crashed
+
+
+@pytest.mark.slow
+def test_a_plug_in_restarts_its_own_states_after_a_companion_stall():
+    """Seed 002's plug-in holding the seed 002 hexacopter at 2 m; the companion stalls for
+    600 ms of simulation (300 ms at 2×), the plant takes the motors back, and the companion
+    runs again from its backlog's newest frame. Stepped on across the gap, the observer's
+    σ is the whole gap's motion and its injection a large, wrong disturbance estimate (in
+    real time at 2× this recapture tilted to 62°); the loop calls the plug-in's ``restart``
+    after a control gap, as it restarts its reference shaper."""
+    from companion.control.plugins import controller_factory
+    from hexcore.airframe import load_airframe
+    from hexcore.frames import tilt_angle_rad
+
+    af = load_airframe("hex-seed002")
+    loop = CompanionLoop(af, CompanionConfig(plugin_engage_height_m=1.0),
+                         controller_factory=controller_factory("seed002-retuned"))
+    fl = Flight(af, seed=3, altitude=2.0, loop=loop)
+    fl.converge()
+    fl.run(4.0)
+    v = fl.v
+    assert loop.status.strategy == "plugin" and v.override_engaged
+    backlog = [fl.tick(deliver=False)[0] for _ in range(150)]
+    assert not v.override_engaged  # the plant took the motors back
+    ans = fl.resume(backlog)
+    assert ans.engage and ans.command is not None
+    tilt_deg = []
+    for _ in range(500):
+        fl.tick()
+        tilt_deg.append(np.degrees(tilt_angle_rad(np.asarray(v.truth.q_NB))))
+    assert loop.counters.get("controller_restarts") == 1
+    assert v.override_engaged and not v.crashed
+    assert max(tilt_deg) < 10.0, max(tilt_deg)

@@ -119,6 +119,8 @@ def test_seed002_gains_refuse_an_unknown_estimate():
 
     with pytest.raises(ConfigError, match="integral"):
         Seed002Gains(estimate="nu")
+    with pytest.raises(ConfigError, match="estimate_rotational"):
+        Seed002Gains(estimate_rotational="z")
     with pytest.raises(ConfigError, match="positive"):
         Seed002Gains(estimate="injection", injection_filter_rad_s=float("nan"))
 
