@@ -49,6 +49,7 @@ from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
 from hexcore.wire.motor_command import command_value_valid
+from hexcore.wire.payload import FAST_IDS, decode_checked
 from hexcore.wire.signing import RejectionWatch
 
 from .mavwire import FrameChecker, Signer, make_decoder, make_encoder, mavlink
@@ -187,7 +188,6 @@ class CompanionLink:
         self.clock = clock
         self.checker = FrameChecker(signing_key)
         self.dec = make_decoder()
-        self._peek_dec = make_decoder()  # _engage_ahead's, apart from the stream's decoder
         self.enc = make_encoder(SYSID, COMPID)
         self.signer = Signer(signing_key) if signing_key is not None else None
         self.reject_watch = RejectionWatch("plant")
@@ -309,7 +309,10 @@ class CompanionLink:
                 self.counters["wrong_source"] += 1
                 continue
             try:
-                msgs.append(self.dec.decode(bytearray(f)))
+                if (f[7] | (f[8] << 8) | (f[9] << 16)) in FAST_IDS:
+                    msgs.append(decode_checked(f))  # the per-tick stream: ~1 µs, not ~10
+                else:
+                    msgs.append(self.dec.decode(bytearray(f)))
             except Exception:  # pymavlink raises MAVError and struct errors
                 self.counters["decode_error"] += 1
         if not msgs:
@@ -365,8 +368,8 @@ class CompanionLink:
             if f.sysid != PLANT_SYSID or f.compid != PLANT_COMPID or f.msgid not in _AHEAD_IDS:
                 continue
             try:
-                m = self._peek_dec.decode(bytearray(f.buf))
-            except Exception:  # pymavlink raises MAVError and struct errors
+                m = decode_checked(f.buf)  # both ids are per-tick messages (FAST_IDS)
+            except Exception:  # struct errors
                 continue
             if f.msgid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
                 t_us = max(t_us or 0, int(m.time_usec))

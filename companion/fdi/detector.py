@@ -60,7 +60,7 @@ from hexcore.airframe import Airframe
 from hexcore.effectiveness import hover_effectiveness
 from hexcore.esc import lag_step
 from hexcore.jit import njit
-from hexcore.wire.motor_command import command_to_rpm, rpm_to_command
+from hexcore.wire.motor_command import command_to_rpm, command_to_rpm_scalar, rpm_to_command
 
 __all__ = ["DetectorConfig", "Detection", "FailureDetector", "MotorModel", "commands_to_rpm",
            "glr_bank"]
@@ -191,6 +191,56 @@ def tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot, kf, J
     T_pred /= T_dt
     r[3] = (-m * f_z - T_pred) * T_dt
     return r, sig, T_pred
+
+
+@njit
+def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff, km, jc, taumax,
+               brake, model_eff, shadow_on, shadow_rpm, rpm2rad, has_prev, prev_ue, prev_dts,
+               prev_gyro, gyro, f_z, B_rot, kf, J, m, Jr, yaw_signs, prev_wbar):
+    """The model side of one tick in one call: the applied commands as speeds
+    (:func:`hexcore.wire.motor_command.command_to_rpm_scalar`; dead motors commanded 0), the
+    rotors through :func:`motor_step`, ω² scaled by the modelled effectiveness, and (with
+    ``shadow_on``) the failed motors' shadow speeds were they working; ``start``: the rotors
+    start at the commanded speeds instead of ``omega_rpm`` (:meth:`MotorModel.step`); with
+    ``has_prev`` (the previous tick's ``prev_*``) the tick's :func:`tick_residual` too.
+    Returns ``(ok, w_cmd, ue, omega_end, mean_rpm, shadow_u, shadow_end, wbar_rad_s, T_dt,
+    r, sig, T_pred)``; ``ok`` False (a non-finite command) leaves everything else
+    meaningless, and without ``has_prev`` r, sig and T_pred are. Arithmetic and order as the
+    separate steps it replaces (bit for bit)."""
+    n = command.shape[0]
+    k = dts.shape[0]
+    w_applied = np.empty(n)
+    w_cmd = np.empty(n)
+    ok = True
+    for i in range(n):
+        if not np.isfinite(command[i]):
+            ok = False
+        w_applied[i] = command_to_rpm_scalar(command[i], lo_rpm, hi_rpm)
+        w_cmd[i] = 0.0 if dead[i] else w_applied[i]
+    u, w_end, mean = motor_step(w_cmd if start else omega_rpm, w_cmd, dts, tau_s, eff, km, jc,
+                                taumax, brake)
+    ue = np.empty((k, n))
+    for j in range(k):
+        for i in range(n):
+            ue[j, i] = u[j, i] * model_eff[i]
+    if shadow_on:
+        su, s_end, _ = motor_step(shadow_rpm, w_applied, dts, tau_s, eff, km, jc, taumax,
+                                  brake)
+    else:
+        su = np.empty((0, n))
+        s_end = shadow_rpm.copy()
+    wbar = np.empty(n)
+    for i in range(n):
+        wbar[i] = mean[i] * rpm2rad
+    T_dt = 0.0
+    for j in range(k):
+        T_dt += dts[j]
+    if has_prev and ok:
+        r, sig, T_pred = tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot,
+                                       kf, J, m, Jr, yaw_signs, wbar, prev_wbar)
+    else:
+        r, sig, T_pred = np.zeros(4), np.zeros((4, n)), 0.0
+    return ok, w_cmd, ue, w_end, mean, su, s_end, wbar, T_dt, r, sig, T_pred
 
 
 def _signature(prev_u, prev_dts, u, dts, b_rot, kf: float) -> np.ndarray:
@@ -377,6 +427,10 @@ class FailureDetector:
         self._probe_cmd = float(rpm_to_command(
             np.array([self.cfg.probe_rpm_fraction * mot.omega_max_rpm]), mot.omega_min_rpm,
             mot.omega_max_rpm)[0])
+        self._lo_rpm = float(mot.omega_min_rpm)  # tick_front's command → speed mapping
+        self._hi_rpm = float(mot.omega_max_rpm)
+        self._zero_rpm = np.zeros(n)
+        self._zero_u = np.zeros((1, n))  # stand-ins for tick_front's previous tick, unused
         self.state = DetectorState()
         self.failed: set[int] = set()  # 1-based
         self.detections: list[Detection] = []
@@ -404,36 +458,48 @@ class FailureDetector:
         st = self.state
         st.counters["ticks"] += 1
         out: list[Detection] = []
-        if command is None or len(command) != self.n or not np.all(np.isfinite(command)):
+        if command is None or len(command) != self.n:
             st.counters["skipped"] += 1
             self.reset_history()
             return out
-        w_applied = commands_to_rpm(self.af, command)
-        w_cmd = np.where(self._dead, 0.0, w_applied)
-        u = self.motor.step(w_cmd, dts)  # (k, n)
-        ue = u * self._model_eff
-        shadow_u = None
+        command = np.ascontiguousarray(command, dtype=np.float64)  # one kernel signature
+        dts = np.ascontiguousarray(dts, dtype=np.float64)
+        mm = self.motor
+        gyro = np.ascontiguousarray(gyro_mean_B, dtype=np.float64)
+        start = mm.omega_rpm is None  # the model starts at the commanded speeds
+        has_prev = self._prev_u is not None
+        if has_prev:
+            pu, pd, pg, pw = self._prev_u, self._prev_dts, self._prev_omega, self._prev_wbar
+        else:
+            pu, pd, pg, pw = self._zero_u, dts, gyro, self._zero_rpm
+        (ok, w_cmd, ue, w_end, mean, shadow_u, s_end, wbar, T_dt, r, sig, T_pred) = tick_front(
+            command, self._lo_rpm, self._hi_rpm, self._dead,
+            self._zero_rpm if start else mm.omega_rpm, start, dts, mm.tau_s, mm._eff,
+            mm._km, mm._jc, mm._taumax, mm._brake, self._model_eff, bool(self.failed),
+            self._shadow_rpm, self._rpm2rad, has_prev, pu, pd, pg, gyro, float(f_mean_B[2]),
+            self.B_rot, self.kf, self.J, self.m, self.Jr, self.yaw_signs, pw)
+        if not ok:
+            st.counters["skipped"] += 1
+            self.reset_history()
+            return out
+        mm.omega_rpm, mm.mean_rpm = w_end, mean
         if self.failed:
-            shadow_u, self._shadow_rpm, _ = self.motor.lag(self._shadow_rpm, w_applied, dts)
+            self._shadow_rpm = s_end
+        else:
+            shadow_u = None
         if rpm is not None:
             out += self._rpm_check(time_us, rpm, w_cmd)
-        wbar = self.motor.mean_rpm * self._rpm2rad
-        gyro = np.asarray(gyro_mean_B, float)
         shadow_prev_u, self._shadow_prev_u = self._shadow_prev_u, shadow_u
-        if self._prev_u is None:
+        if not has_prev:
             self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro.copy()
             self._prev_wbar = wbar
             return out
-        r, sig, T_pred = tick_residual(self._prev_u, self._prev_dts, ue, dts, self._prev_omega,
-                                       gyro, float(f_mean_B[2]), self.B_rot, self.kf, self.J,
-                                       self.m, self.Jr, self.yaw_signs, wbar, self._prev_wbar)
         sig_probe = None
         if self._probe is not None and shadow_prev_u is not None:
             i = self._probe["motor"] - 1  # the probed motor's signature were it working
             sig_probe = _signature(shadow_prev_u[:, i], self._prev_dts, shadow_u[:, i], dts,
                                    self.B_rot[:, i], float(self.kf[i]))
         self._prev_wbar = wbar
-        T_dt = float(np.sum(dts))
         self._prev_u, self._prev_dts, self._prev_omega = ue, dts, gyro.copy()
         # ---- detection only in flight with thrust near hover, after spool-up
         thrust_ok = T_pred > self.cfg.arm_thrust_fraction * self.af.weight_N

@@ -108,40 +108,6 @@ def _u16(x: float) -> int:
     return int(max(0, min(65534, round(float(x)))))
 
 
-_SACT = struct.Struct("<Q8fBBB")  # time_usec, controls[8], group_mlx, target sys, target comp
-ID_SACT = M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET
-
-
-class ActuatorTarget:
-    """SET_ACTUATOR_CONTROL_TARGET decoded straight from a checked frame (the hot path).
-
-    Same attributes and source accessors as pymavlink's message, without building one.
-    """
-
-    __slots__ = ("time_usec", "controls", "group_mlx", "target_system", "target_component",
-                 "_src")
-
-    def __init__(self, frame):
-        plen = frame.buf[1]
-        payload = frame.buf[10:10 + plen]
-        if plen < _SACT.size:  # MAVLink 2 trims trailing zero bytes
-            payload = payload + bytes(_SACT.size - plen)
-        v = _SACT.unpack_from(payload)
-        self.time_usec = v[0]
-        self.controls = v[1:9]
-        self.group_mlx, self.target_system, self.target_component = v[9], v[10], v[11]
-        self._src = (frame.sysid, frame.compid)
-
-    def get_type(self) -> str:
-        return "SET_ACTUATOR_CONTROL_TARGET"
-
-    def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's name
-        return self._src[0]
-
-    def get_srcComponent(self) -> int:  # noqa: N802
-        return self._src[1]
-
-
 def decode_controls(msg, n_motors: int) -> np.ndarray:
     """The first ``n_motors`` controls of a SET_ACTUATOR_CONTROL_TARGET as a float array."""
     return np.array(msg.controls[:n_motors], dtype=float)

@@ -37,12 +37,11 @@ from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import ftc_status
 from hexcore.wire.engagement import NAME as _OVR_NAME
 from hexcore.wire.engagement import encode_since
+from hexcore.wire.payload import decode_checked
 from hexcore.wire.signing import RejectionWatch
 from sitl_plant.geofence import Geofence, Zone
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
 from sitl_plant.link.companion import (
-    ID_SACT,
-    ActuatorTarget,
     OverrideGuard,
     decode_controls,
     encode_sensor_frame,
@@ -73,6 +72,7 @@ from sitl_plant.link.truthlog import TruthLogWriter
 __all__ = ["ServerConfig", "PlantServer", "COMPANION_RATES_HZ"]
 
 M = mavlink
+ID_SACT = M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET
 FAILED_RESULT = M.MAV_RESULT_FAILED
 
 #: Low-rate messages on the companion link (Hz, simulation time), besides the per-tick ones.
@@ -507,7 +507,7 @@ class PlantServer:
                 continue
             try:
                 if f.msgid == ID_SACT and f.v2:
-                    msg = ActuatorTarget(f)  # the per-tick answer: no pymavlink object
+                    msg = decode_checked(f.buf)  # the per-tick answer: no pymavlink decode
                 else:
                     msg = dec.decode(bytearray(f.buf))
             except Exception:  # pymavlink raises its own MAVError and struct errors

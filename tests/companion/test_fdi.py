@@ -182,6 +182,71 @@ def test_tick_residual_kernel_against_plain_numpy(hexa):
     np.testing.assert_allclose(sig[3], -B[3] * (d @ u), rtol=1e-12)
 
 
+@pytest.mark.parametrize("case", ["healthy", "dead-and-shadow", "start", "saturating"])
+def test_the_fused_tick_kernel_equals_the_separate_steps_bit_for_bit(hexa, case):
+    """FailureDetector.update's one call (tick_front) against the steps it replaced:
+    command_to_rpm, dead motors at 0, motor_step, ω² scaled by the modelled effectiveness, the
+    shadow lag, the mean speed in rad/s and tick_residual."""
+    from companion.fdi.detector import motor_step, tick_front, tick_residual
+    from hexcore.effectiveness import hover_effectiveness
+
+    rng = np.random.default_rng(11)
+    n = 6
+    mm = MotorModel(hexa)
+    B = hover_effectiveness(hexa)
+    B_rot, kf = np.ascontiguousarray(B[0:3]), np.ascontiguousarray(B[3])
+    J, Jr = hexa.body.inertia_B_kg_m2, hexa.motor.rotor_inertia_kg_m2
+    ys = np.asarray(hexa.yaw_signs, float)
+    lo, hi = hexa.motor.omega_min_rpm, hexa.motor.omega_max_rpm
+    rpm2rad = 2.0 * math.pi / 60.0
+    cmd = rng.uniform(0.2, 0.8, n)
+    if case == "saturating":
+        cmd[:3] = [1.0, 0.0, MOTOR_STOP]
+    dead = np.zeros(n, bool)
+    eff = np.ones(n)
+    shadow_on = case == "dead-and-shadow"
+    if shadow_on:
+        dead[2] = True
+        eff[4] = 0.6
+    omega = rng.uniform(lo, hi, n) if case != "saturating" else np.full(n, 0.5 * (lo + hi))
+    shadow = rng.uniform(lo, hi, n)
+    dts = np.array([1e-3, 1.1e-3, 0.9e-3, 1e-3])
+    pu, pd = rng.uniform(1e7, 3e7, (4, n)), np.full(4, 1e-3)
+    g0, g1 = rng.normal(0, 1, 3), rng.normal(0, 1, 3)
+    pw = rng.uniform(300, 600, n)
+    start = case == "start"
+    got = tick_front(cmd, float(lo), float(hi), dead, omega, start, dts, mm.tau_s, mm._eff,
+                     mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on, shadow, rpm2rad,
+                     True, pu, pd, g0, g1, -9.6, B_rot, kf, J, hexa.mass_kg, Jr, ys, pw)
+    ok, w_cmd, ue, w_end, mean, su, s_end, wbar, T_dt, r, sig, T_pred = got
+    w_applied = commands_to_rpm(hexa, cmd)
+    w_ref = np.where(dead, 0.0, w_applied)
+    u_ref, w_end_ref, mean_ref = motor_step(w_ref.copy() if start else omega, w_ref, dts,
+                                            mm.tau_s, mm._eff, mm._km, mm._jc, mm._taumax,
+                                            mm._brake)
+    ue_ref = u_ref * eff
+    wbar_ref = mean_ref * rpm2rad
+    r_ref, sig_ref, T_ref = tick_residual(pu, pd, ue_ref, dts, g0, g1, -9.6, B_rot, kf, J,
+                                          hexa.mass_kg, Jr, ys, wbar_ref, pw)
+    assert ok
+    for a, b in [(w_cmd, w_ref), (ue, ue_ref), (w_end, w_end_ref), (mean, mean_ref),
+                 (wbar, wbar_ref), (r, r_ref), (sig, sig_ref)]:
+        assert np.array_equal(a, b)
+    assert T_pred == T_ref and T_dt == float(np.sum(dts))
+    if shadow_on:
+        su_ref, s_end_ref, _ = motor_step(shadow, w_applied, dts, mm.tau_s, mm._eff, mm._km,
+                                          mm._jc, mm._taumax, mm._brake)
+        assert np.array_equal(su, su_ref) and np.array_equal(s_end, s_end_ref)
+    else:
+        assert su.shape == (0, n) and np.array_equal(s_end, shadow)
+    bad = cmd.copy()
+    bad[1] = math.nan
+    assert not tick_front(bad, float(lo), float(hi), dead, omega, start, dts, mm.tau_s,
+                          mm._eff, mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on,
+                          shadow, rpm2rad, True, pu, pd, g0, g1, -9.6, B_rot, kf, J,
+                          hexa.mass_kg, Jr, ys, pw)[0]
+
+
 def test_rpm_telemetry_path_declares_a_stopping_motor(hexa):
     sim = TruthHex(hexa, np.random.default_rng(8), disturbance_Nm=0.02)
     det = FailureDetector(hexa)

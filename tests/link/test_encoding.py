@@ -133,12 +133,12 @@ def test_one_pass_signed_packing_equals_pack_then_sign():
     [0.0] * 8,
 ])
 def test_fast_override_decode_matches_pymavlink(controls):
-    from sitl_plant.link.companion import ActuatorTarget
+    from hexcore.wire.payload import decode_checked
 
     raw = ref(M.MAVLink_set_actuator_control_target_message(123456789, 0, 1, 0, controls),
               sysid=1, compid=191)
     (f,) = split_frames(raw)
-    a = ActuatorTarget(f)
+    a = decode_checked(f.buf)  # what the plant reads the answers with
     b = new_codec().decode(bytearray(raw))
     assert a.time_usec == b.time_usec and a.group_mlx == b.group_mlx
     assert (a.target_system, a.target_component) == (b.target_system, b.target_component)
