@@ -17,7 +17,6 @@ watchdog only; everything the loop sees is simulation time from the plant.
 from __future__ import annotations
 
 import math
-import select
 import socket
 import sys
 import time
@@ -45,6 +44,7 @@ from hexcore.px4 import (
     PLANT_SYSID,
     px4_mode_from_custom,
 )
+from hexcore.realtime import LOCKSTEP_SPIN_S, wait_readable
 from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
@@ -60,6 +60,10 @@ SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
 ANSWER_EVERY_S = 0.02
 #: Datagrams waiting at once that make a backlog whose newest frame is looked at first.
 BACKLOG_DATAGRAMS = 3
+#: Frames arriving faster than this many times real time (an unpaced lockstep plant) are
+#: waited for with a short poll before select sleeps (hexcore.realtime.wait_readable); a
+#: plant paced to the wall clock (1-2x in every flight we run) never makes the companion spin
+SPIN_ABOVE_SPEED = 4.0
 _AHEAD_IDS = (M.MAVLINK_MSG_ID_HIGHRES_IMU, M.MAVLINK_MSG_ID_NAMED_VALUE_INT)
 
 
@@ -206,6 +210,7 @@ class CompanionLink:
         self._converged_said = False
         self._first_rx: tuple[float, int] | None = None
         self._last_frame_us = 0
+        self._spin = False  # poll before sleeping (frames faster than SPIN_ABOVE_SPEED)
         # the answer owed to the newest frame of a burst (see poll): frame, merged answer
         self._owed: tuple[SensorFrame, OverrideCommand] | None = None
         self._resets_seen = 0
@@ -326,7 +331,13 @@ class CompanionLink:
                 self.loop.on_engage_refused(int(ack.result))
         if frame is None:
             return
-        self._last_rx = self.clock()
+        now = self.clock()
+        if self._last_rx is not None and frame.time_us > self._last_frame_us:
+            # frames coming much faster than real time: an unpaced lockstep plant waiting
+            # for each answer; poll for the next one before sleeping (hexcore.realtime)
+            sim_s = (frame.time_us - self._last_frame_us) * 1e-6
+            self._spin = now - self._last_rx < sim_s / SPIN_ABOVE_SPEED
+        self._last_rx = now
         if self._first_rx is None:
             self._first_rx = (self._last_rx, frame.time_us)
         self._last_frame_us = frame.time_us
@@ -418,7 +429,7 @@ class CompanionLink:
         if now - self._last_hb >= (1.0 if talking else 0.2):
             self._last_hb = now
             self._send([self._heartbeat()])
-        r, _, _ = select.select([self.sock], [], [], timeout_s)
+        r = wait_readable([self.sock], timeout_s, LOCKSTEP_SPIN_S if self._spin else 0.0)
         if r:
             # step every frame that is there (the estimator needs every sample) but answer
             # the newest: after a stall of this process the backlog's answers would be stale

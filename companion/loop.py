@@ -426,7 +426,7 @@ class CompanionLoop:
         t = getattr(self.ekf, "last_imu_time_us", None)
         if t is None or len(t) == 0:
             return np.full(4, 1e-3)
-        t = [int(x) for x in t]
+        t = t.tolist() if isinstance(t, np.ndarray) else [int(x) for x in t]
         d = [(t[i] - t[i - 1]) * 1e-6 for i in range(1, len(t))]
         d.insert(0, d[0] if d else 1.0 / self.af.sensors.imu.rate_hz)
         total = 0.0

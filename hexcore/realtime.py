@@ -30,8 +30,11 @@ from __future__ import annotations
 
 import gc
 import os
+import select
+import time
 
-__all__ = ["settle", "raise_priority", "add_priority_argument", "PRIORITY_MODES", "HIGH_NICE", "RT_PRIORITY"]
+__all__ = ["settle", "raise_priority", "add_priority_argument", "wait_readable",
+           "PRIORITY_MODES", "HIGH_NICE", "RT_PRIORITY", "LOCKSTEP_SPIN_S"]
 
 #: ``--priority`` choices: ``auto`` (= ``high``), ``realtime`` (SCHED_FIFO), ``high`` (nice
 #: :data:`HIGH_NICE`), ``normal`` (leave the scheduler alone)
@@ -43,6 +46,11 @@ HIGH_NICE = -10
 #: must preempt it sit at 50 and above). Opt-in only: a FIFO process that cannot keep up (a
 #: plant asked for a speed factor the machine cannot give) never yields its core
 RT_PRIORITY = 10
+#: How long a process of a lockstep pair that runs as fast as it can (unpaced) polls for its
+#: peer's datagram before it sleeps in select (:func:`wait_readable`). Measured on the 2-core
+#: VM: a wake-up from select costs 50-150 µs of the ~0.7 ms a lockstep tick took, and the
+#: peer's answer comes within 0.1-0.4 ms of the request; docs/companion.md, "Lockstep"
+LOCKSTEP_SPIN_S = 0.0005
 #: the kernel's autogroup switch and this process's autogroup (sched(7) "The autogroup feature")
 AUTOGROUP_ENABLED = "/proc/sys/kernel/sched_autogroup_enabled"
 AUTOGROUP_SELF = "/proc/self/autogroup"
@@ -119,3 +127,26 @@ def add_priority_argument(parser) -> None:
              f"realtime: SCHED_FIFO {RT_PRIORITY}, as PX4 runs its tasks, for a machine that "
              "can keep up; normal: unchanged). Without the permission (root or CAP_SYS_NICE) "
              "it falls back and says so")
+
+
+def wait_readable(fds, timeout_s: float, spin_s: float = 0.0) -> list:
+    """``select``'s readable list of ``fds`` within ``timeout_s``, polled without sleeping for
+    the first ``spin_s`` of it.
+
+    A process woken from ``select`` by a datagram pays the kernel's wake-up and the
+    scheduler's latency on every tick; a lockstep pair running unpaced waits for each
+    other's datagram twice a tick. Polling for a short, bounded while first avoids the
+    sleep when the answer comes quickly, and costs at most ``spin_s`` of CPU per wait when it
+    does not. Only for loops that are meant to run flat out: a paced loop spins 0 s."""
+    if spin_s > 0.0 and timeout_s > 0.0:
+        spin = min(spin_s, timeout_s)
+        end = time.perf_counter() + spin
+        while True:
+            r, _, _ = select.select(fds, [], [], 0.0)
+            if r:
+                return r
+            if time.perf_counter() >= end:
+                break
+        timeout_s -= spin
+    r, _, _ = select.select(fds, [], [], max(timeout_s, 0.0))
+    return r

@@ -10,9 +10,11 @@ the receiver's signature check, so only the payload is left to read.
 :func:`decode_checked` reads it with the message class's own layout from pymavlink (its
 ``unpacker`` in wire order, ``lengths`` and ``ordered_fieldnames``), zero-extends a payload
 MAVLink 2 trimmed, gives arrays as lists and cuts char fields at the first NUL and decodes
-them as ASCII, as pymavlink does. The result carries the message's field attributes and
-pymavlink's accessors (``get_type``, ``get_msgId``, ``get_srcSystem``, ``get_srcComponent``)
-and nothing else: not ``pack`` (a decoded message is read, not resent). Only the messages in
+them as ASCII, as pymavlink does. The result is a named tuple (read-only) of the message's fields
+with pymavlink's accessors (``get_type``, ``get_msgId``, ``get_srcSystem``,
+``get_srcComponent``) and nothing else: not ``pack`` (a decoded message is read, not resent).
+A tuple because building it costs 0.2 µs where an object with sixteen attributes cost 1.5. The plant packs the
+same messages with the same layouts (:func:`layout`). Only the messages in
 :data:`FAST_IDS` (the per-tick stream) take this path; a receiver decodes every other
 message with pymavlink. ``tests/foundation/test_wire_payload.py`` holds every field of every
 fast message equal to pymavlink's decoding (random values, NaN, trimmed payloads, both
@@ -21,17 +23,23 @@ senders).
 
 from __future__ import annotations
 
+import collections
+
 from hexcore.mavframe import HEADER_V2, mavlink
 
-__all__ = ["FAST_IDS", "WireMessage", "decode_checked"]
+__all__ = ["FAST_IDS", "MESSAGE_CLASSES", "WireMessage", "decode_checked", "layout"]
 
 M = mavlink
 
 
 class WireMessage:
-    """A decoded message: its fields as attributes, with pymavlink's accessors."""
+    """What every decoded message has besides its fields: pymavlink's accessors. Each
+    message type is a named tuple of its fields in wire order (arrays as lists) plus
+    ``wire_source`` (sysid, compid), with this class mixed in (:data:`MESSAGE_CLASSES`)."""
 
-    __slots__ = ("_msgid", "_type", "_src", "__dict__")
+    __slots__ = ()
+    _type = ""
+    _msgid = -1
 
     def get_type(self) -> str:
         return self._type
@@ -40,14 +48,10 @@ class WireMessage:
         return self._msgid
 
     def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's name
-        return self._src[0]
+        return self.wire_source[0]
 
     def get_srcComponent(self) -> int:  # noqa: N802 - pymavlink's name
-        return self._src[1]
-
-    def __repr__(self) -> str:
-        fields = ", ".join(f"{k}={v!r}" for k, v in self.__dict__.items())
-        return f"{self._type} {{{fields}}}"
+        return self.wire_source[1]
 
 
 def _layout(cls):
@@ -85,30 +89,53 @@ FAST_IDS = frozenset({
     M.MAVLINK_MSG_ID_NAMED_VALUE_INT,
     M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET,
 })
-_LAYOUTS = {mid: (M.mavlink_map[mid].msgname,) + _layout(M.mavlink_map[mid]) for mid in FAST_IDS}
+def _message_class(cls):
+    names = tuple(cls.ordered_fieldnames)
+    if "wire_source" in names:  # pragma: no cover - no MAVLink field is called so
+        raise RuntimeError(f"{cls.msgname}: a field named wire_source")
+    fields = collections.namedtuple(cls.msgname, names + ("wire_source",))
+    return type(cls.msgname, (WireMessage, fields),
+                {"__slots__": (), "_type": cls.msgname, "_msgid": cls.id})
+
+
+#: The message type each id in :data:`FAST_IDS` decodes to.
+MESSAGE_CLASSES = {mid: _message_class(M.mavlink_map[mid]) for mid in sorted(FAST_IDS)}
+_LAYOUTS = {}
+for _mid in FAST_IDS:
+    _unpacker, _fields = _layout(M.mavlink_map[_mid])
+    # a message of scalars only: the unpacked tuple is its fields as they are
+    _plain = all(n == 1 and not char for _, _, n, char in _fields)
+    _LAYOUTS[_mid] = (MESSAGE_CLASSES[_mid], _unpacker, None if _plain else _fields)
+_new = tuple.__new__
+
+
+def layout(msgid: int):
+    """pymavlink's wire-order :class:`struct.Struct` of message ``msgid``: the one layout the
+    per-tick senders pack with (``layout(id).pack(*fields in wire order)``, then
+    :func:`hexcore.mavframe.pack_frame`) and :func:`decode_checked` reads with."""
+    return M.mavlink_map[msgid].unpacker
 
 
 def decode_checked(buf: bytes) -> WireMessage:
     """The message of one checked MAVLink 2 frame (its id in :data:`FAST_IDS`)."""
     msgid = buf[7] | (buf[8] << 8) | (buf[9] << 16)
-    name, unpacker, fields = _LAYOUTS[msgid]
+    cls, unpacker, fields = _LAYOUTS[msgid]
     size = unpacker.size
     plen = buf[1]
     payload = buf[HEADER_V2:HEADER_V2 + plen]
     if plen < size:  # MAVLink 2 trims trailing zero bytes
         payload = payload + bytes(size - plen)
     t = unpacker.unpack_from(payload)
-    d = {}
-    for fname, i, n, char in fields:
+    src = (buf[5], buf[6])
+    if fields is None:
+        return _new(cls, t + (src,))
+    vals = []
+    for _name, i, n, char in fields:
         if char:
-            d[fname] = t[i].split(b"\x00", 1)[0].decode("ascii", errors="replace")
+            vals.append(t[i].split(b"\x00", 1)[0].decode("ascii", errors="replace"))
         elif n == 1:
-            d[fname] = t[i]
+            vals.append(t[i])
         else:
-            d[fname] = list(t[i:i + n])
-    m = WireMessage()
-    m._msgid = msgid
-    m._type = name
-    m._src = (buf[5], buf[6])
-    m.__dict__.update(d)
-    return m
+            vals.append(list(t[i:i + n]))
+    vals.append(src)
+    return _new(cls, vals)

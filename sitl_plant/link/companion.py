@@ -16,11 +16,11 @@ motors only while the override is engaged.
 from __future__ import annotations
 
 import math
-import struct
 from collections import Counter
 
 import numpy as np
 
+from hexcore.wire.payload import layout
 from sitl_plant.link.mav import COMPANION_COMPID, COMPANION_SYSID, PLANT_SYSID, mavlink
 
 __all__ = ["encode_sensor_frame", "OverrideGuard", "IMU_FIELDS", "decode_controls"]
@@ -39,16 +39,17 @@ _ACC_GYRO = IMU_FIELDS["acc"] | IMU_FIELDS["gyro"]
 _BARO = IMU_FIELDS["abs_pressure"] | IMU_FIELDS["pressure_alt"] | IMU_FIELDS["temperature"]
 
 
-_HIGHRES_IMU = struct.Struct("<Q13fHB")  # wire order = declared order
-_HIL_GPS = struct.Struct("<QiiiHHHhhhHBBBH")  # fix_type moves behind cog on the wire
 ID_HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU
 ID_HIL_GPS = M.MAVLINK_MSG_ID_HIL_GPS
+_HIGHRES_IMU = layout(ID_HIGHRES_IMU)  # wire order = declared order
+_HIL_GPS = layout(ID_HIL_GPS)  # fix_type moves behind cog on the wire
 
 
 def encode_sensor_frame(frame) -> list[tuple[int, bytes]]:
     """The (message id, payload) pairs one SensorFrame becomes: HIGHRES_IMU ×n, HIL_GPS.
 
-    Payloads are packed straight into MAVLink wire order with :mod:`struct` (this runs every
+    Payloads are packed straight into MAVLink wire order with pymavlink's layouts
+    (:func:`hexcore.wire.payload.layout`, what the companion reads them with; this runs every
     tick); tests hold them byte for byte against pymavlink's own packing.
     ACTUATOR_OUTPUT_STATUS and POSITION_TARGET_LOCAL_NED are added by the server (they share
     builders with the telemetry links).

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import select
 import sys
 import time
 from collections import Counter, deque
@@ -33,11 +32,12 @@ import numpy as np
 from hexcore.errors import SimulationError
 from hexcore.frames import euler_from_quat
 from hexcore.mavframe import split_frames
+from hexcore.realtime import LOCKSTEP_SPIN_S, wait_readable
 from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import ftc_status
 from hexcore.wire.engagement import NAME as _OVR_NAME
 from hexcore.wire.engagement import encode_since
-from hexcore.wire.payload import decode_checked
+from hexcore.wire.payload import decode_checked, layout
 from hexcore.wire.signing import RejectionWatch
 from sitl_plant.geofence import Geofence, Zone
 from sitl_plant.link.commands import CommandArgs, CommandDispatcher, result_name
@@ -73,6 +73,8 @@ __all__ = ["ServerConfig", "PlantServer", "COMPANION_RATES_HZ"]
 
 M = mavlink
 ID_SACT = M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET
+ID_NVI = M.MAVLINK_MSG_ID_NAMED_VALUE_INT
+_NVI = layout(ID_NVI)  # time_boot_ms, value, name[10] (wire order)
 FAILED_RESULT = M.MAV_RESULT_FAILED
 
 #: Low-rate messages on the companion link (Hz, simulation time), besides the per-tick ones.
@@ -287,9 +289,13 @@ class PlantServer:
                             self._service(fds, 0.0)  # free-running: still hear the links
                         continue
                     timeout = due - now
+                    spin = 0.0
                 else:
                     timeout = self.gate.wait_deadline() - now
-                self._service(fds, min(max(timeout, 0.0), 0.05))
+                    # awaiting the companion's answer in an unpaced lockstep: it comes in
+                    # well under a millisecond, poll for it before sleeping (hexcore.realtime)
+                    spin = LOCKSTEP_SPIN_S if self.pacer.unpaced else 0.0
+                self._service(fds, min(max(timeout, 0.0), 0.05), spin)
         finally:
             summary = self.summary()
             self.close()
@@ -386,9 +392,9 @@ class PlantServer:
                 comp.queue_msg(m)
             comp.queue_msg(actuator_output_status(frame, now_us))
             # engagement as explicit state, every tick (hexcore.wire.engagement)
-            comp.queue_msg(M.MAVLink_named_value_int_message(
-                tb.time_boot_ms, OVR_SINCE_NAME,
-                encode_since(frame.override_engaged, frame.override_since_us)))
+            comp.queue_msg((ID_NVI, _NVI.pack(
+                tb.time_boot_ms, encode_since(frame.override_engaged, frame.override_since_us),
+                OVR_SINCE_NAME)))
             comp.queue_msg(position_target_local_ned(frame, tb.time_boot_ms))
             for mid in self.streams[comp.name].due(now_us):
                 # the companion's HOME_POSITION is the local frame's origin (never moves)
@@ -454,9 +460,9 @@ class PlantServer:
         """Handle whatever arrives within ``timeout`` seconds (used by run() and tests)."""
         self._service(list(self._by_fd), timeout)
 
-    def _service(self, fds, timeout: float) -> None:
+    def _service(self, fds, timeout: float, spin_s: float = 0.0) -> None:
         try:
-            r, _, _ = select.select(fds, [], [], timeout)
+            r = wait_readable(fds, timeout, spin_s)
         except InterruptedError:
             return
         if not r:

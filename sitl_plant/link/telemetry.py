@@ -15,11 +15,11 @@ fix (with its noise and latency), not the truth. None of this is ever sent to th
 from __future__ import annotations
 
 import math
-import struct
 
 import numpy as np
 
 from hexcore.frames import LocalProjection, euler_from_quat
+from hexcore.wire.payload import layout
 from sitl_plant.link.mav import PLANT_SYSID, mavlink, px4_custom_mode
 
 __all__ = ["StreamSchedule", "TelemetryBuilder", "DEFAULT_RATES_HZ", "STREAMABLE"]
@@ -481,10 +481,10 @@ class TelemetryBuilder:
         )
 
 
-_AOS = struct.Struct("<QI32f")
-_PTLN = struct.Struct("<I11fHB")  # time_boot_ms, x..yaw_rate, type_mask, coordinate_frame
 ID_AOS = M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS
 ID_PTLN = M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
+_AOS = layout(ID_AOS)  # time_usec, active, actuator[32]
+_PTLN = layout(ID_PTLN)  # time_boot_ms, x..yaw_rate, type_mask, coordinate_frame
 _NAN32 = (math.nan,) * 32
 
 

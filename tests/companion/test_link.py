@@ -146,3 +146,23 @@ def test_a_false_start_in_a_corrupted_frame_does_not_hide_the_next_signed_frame(
     fc = FrameChecker(key, clock=lambda: EPOCH_2015_UNIX_S + 10**12 / 100_000)
     assert fc.split(bytes(bad) + bytes(good)) == [bytes(good)]
     assert fc.counters["bad_crc"] == 1 and fc.counters["bad_flags"] == 1
+
+
+def test_only_frames_much_faster_than_real_time_make_the_companion_poll_before_sleeping(link):
+    """An unpaced lockstep plant (frames > SPIN_ABOVE_SPEED x real time) is answered by a
+    companion that polls for the next frame (hexcore.realtime.wait_readable); frames paced
+    to the wall clock at 1x or 2x never make it spin."""
+    from companion.link import SPIN_ABOVE_SPEED
+
+    lk, key, _sent, _loop = link
+    plant = make_encoder(1, 1, key)
+    wall = [100.0]
+    lk.clock = lambda: wall[0]
+    t_us = 8000
+    for speed, spins in [(1.0, False), (2.0, False), (SPIN_ABOVE_SPEED * 2, True),
+                         (1.0, False), (50.0, True)]:
+        for _ in range(3):
+            t_us += 4000
+            wall[0] += 0.004 / speed
+            lk.handle_datagram(_datagram(plant, _tick_msgs(t_us)), ("127.0.0.1", 1))
+        assert lk._spin is spins, speed

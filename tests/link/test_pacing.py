@@ -90,8 +90,27 @@ def test_gate_disabled_never_holds():
     assert g.is_open()
 
 
-def test_lockstep_over_udp_waits_for_each_answer():
-    """A tick's sensor datagram is sent only after the previous one was answered."""
+def _record_spins(monkeypatch) -> list:
+    """The spin each of the server's waits asked for (hexcore.realtime.wait_readable)."""
+    import sitl_plant.link.server as server
+
+    spins = []
+    real = server.wait_readable
+
+    def recording(fds, timeout_s, spin_s=0.0):
+        spins.append(spin_s)
+        return real(fds, timeout_s, spin_s)
+
+    monkeypatch.setattr(server, "wait_readable", recording)
+    return spins
+
+
+def test_lockstep_over_udp_waits_for_each_answer(monkeypatch):
+    """A tick's sensor datagram is sent only after the previous one was answered; unpaced,
+    the plant polls for the answer before it sleeps."""
+    from hexcore.realtime import LOCKSTEP_SPIN_S
+
+    spins = _record_spins(monkeypatch)
     rig = Rig(lockstep=True)
     rig.server.cfg.stop_at_s = 3.0
     rig.server.cfg.speed_factor = 0.0
@@ -130,6 +149,7 @@ def test_lockstep_over_udp_waits_for_each_answer():
         assert seen == [seen[0] + 4000 * k for k in range(len(seen))]  # no tick skipped
         assert rig.server.gate.counters["answered"] >= 299
         assert rig.server.gate.counters["answer_timeouts"] == 0
+        assert spins.count(LOCKSTEP_SPIN_S) >= 250  # awaiting the answers
     finally:
         rig.server.stop()
         t.join(5)
@@ -137,8 +157,10 @@ def test_lockstep_over_udp_waits_for_each_answer():
             c.close()
 
 
-def test_realtime_pacing_runs_near_the_speed_factor():
-    """Not a timing assertion on this machine's speed: 2x is far below what it can do."""
+def test_realtime_pacing_runs_near_the_speed_factor(monkeypatch):
+    """Not a timing assertion on this machine's speed: 2x is far below what it can do. A
+    paced plant never spins while it waits."""
+    spins = _record_spins(monkeypatch)
     rig = Rig()
     rig.server.cfg.stop_at_s = 1.0
     rig.server.pacer.speed = 2.0
@@ -150,3 +172,4 @@ def test_realtime_pacing_runs_near_the_speed_factor():
     assert summary["sim_time_s"] == pytest.approx(1.0, abs=0.005)
     assert wall >= 0.49  # never faster than asked
     assert summary["achieved_speed"] <= 2.05
+    assert spins and set(spins) == {0.0}
