@@ -730,7 +730,7 @@ class CompanionLoop:
         self.last_output = out
         self.saturation = out.saturation
         cmd = np.asarray(out.command, float)
-        if cmd.shape != (self.af.n_rotors,) or not np.all(np.isfinite(cmd)):
+        if cmd.shape != (self.af.n_rotors,) or not all(map(math.isfinite, cmd.tolist())):
             # a plugged-in controller returned garbage: keep the last good command
             self.counters["controller_invalid"] = self.counters.get("controller_invalid", 0) + 1
             return self._last_cmd

@@ -111,14 +111,15 @@ class Harness:
         tr = self.vehicle.truth
         r = self.rec
         r.t_s.append(tr.time_us * 1e-6)
-        r.pos_N_m.append(np.array(tr.pos_N_m, float))
-        r.vel_N_m_s.append(np.array(tr.vel_N_m_s, float))
-        r.tilt_deg.append(math.degrees(tilt_angle_rad(np.asarray(tr.q_NB, float))))
+        # Vehicle.truth's arrays are fresh float copies: kept as they are
+        r.pos_N_m.append(tr.pos_N_m)
+        r.vel_N_m_s.append(tr.vel_N_m_s)
+        r.tilt_deg.append(math.degrees(tilt_angle_rad(tr.q_NB)))
         r.yaw_rate_rad_s.append(float(tr.omega_B_rad_s[2]))
         tg = frame.target
         r.target_N_m.append(np.array(tg.pos_N_m, float) if tg is not None else np.full(3, np.nan))
         r.override.append(1.0 if tr.override else 0.0)
-        r.omega_rpm.append(np.array(tr.omega_rpm, float))
+        r.omega_rpm.append(tr.omega_rpm)
         if self.loop is not None:
             r.est_pos_N_m.append(self.loop.ekf.pos_N_m.copy())
             r.saturation.append(self.loop.saturation if self.loop.overriding else 0.0)

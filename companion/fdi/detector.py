@@ -243,6 +243,21 @@ def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff,
     return ok, w_cmd, ue, w_end, mean, su, s_end, wbar, T_dt, r, sig, T_pred
 
 
+@njit
+def adapt_tick(r, dist, sd1, a_dist, a_level, level):
+    """One tick of the detector's slow estimates: the disturbance estimate ``dist`` moves a
+    fraction ``a_dist`` towards the residual (in place), then the constant-false-alarm-rate
+    level — the mean whitened one-tick residual power, ``sd1`` the one-tick 1σ — a fraction
+    ``a_level`` towards this tick's (returned). When turbulence makes the residual noisier
+    than the model says, the alarm threshold rises in proportion (never below nominal)."""
+    p = 0.0
+    for i in range(r.shape[0]):
+        dist[i] += a_dist * (r[i] - dist[i])
+        z = (r[i] - dist[i]) / sd1[i]
+        p += z * z
+    return level + a_level * (p / 4.0 - level)
+
+
 def _signature(prev_u, prev_dts, u, dts, b_rot, kf: float) -> np.ndarray:
     """One motor's loss signature over a tick (``tick_residual``'s column for it): ω² per
     sample interval of the previous and this tick, the triangle-weighted torque impulse and
@@ -523,8 +538,7 @@ class FailureDetector:
         armed_s = (time_us - self._armed_since_us) * 1e-6
         if armed_s < self.cfg.arm_delay_s:
             self._steady_add(r, sig)
-            self._adapt_disturbance(r, T_dt)
-            self._adapt_level(r, T_dt)
+            self._adapt(r, T_dt)
             return out
         if self._steady_tested < self.cfg.steady_windows:
             if armed_s >= (self._steady_tested + 1) * self.cfg.arm_delay_s:
@@ -543,8 +557,7 @@ class FailureDetector:
         probing = self._probe_tick(time_us, r, sig_probe, shadow_prev_u is not None, T_dt, out)
         out += self._test(time_us, T_dt)
         if not st.active and not probing:  # a probe's window is tested against this estimate
-            self._adapt_disturbance(r, T_dt)
-            self._adapt_level(r, T_dt)
+            self._adapt(r, T_dt)
         return out
 
     # ------------------------------------------------------------------ restoration probes
@@ -614,21 +627,17 @@ class FailureDetector:
         self.detections.append(d)
         return d
 
-    def _adapt_level(self, r: np.ndarray, dt: float) -> None:
-        """Constant false-alarm rate: the mean whitened one-tick residual power, slowly
-        tracked; when turbulence makes the residual noisier than the model says, the alarm
-        threshold rises in proportion (never below its nominal value)."""
-        zt = (r - self._dist) / self._sd_table(dt)[0]
-        a = min(1.0, dt / self.cfg.level_tau_s)
-        self._level += a * (float(zt @ zt) / 4.0 - self._level)
+    def _adapt(self, r: np.ndarray, dt: float) -> None:
+        """The slowly adapted disturbance estimate (``disturbance_tau_s``), then the
+        constant-false-alarm-rate level (:func:`adapt_tick`)."""
+        c = self.cfg
+        self._level = adapt_tick(r, self._dist, self._sd_table(dt)[0],
+                                 min(1.0, dt / c.disturbance_tau_s), min(1.0, dt / c.level_tau_s),
+                                 self._level)
 
     @property
     def threshold_now(self) -> float:
         return self.cfg.threshold * max(1.0, self._level / self.cfg.level_ref)
-
-    def _adapt_disturbance(self, r: np.ndarray, dt: float) -> None:
-        a = min(1.0, dt / self.cfg.disturbance_tau_s)
-        self._dist += a * (r - self._dist)
 
     def _steady_add(self, r, sig) -> None:
         if self._steady_k == 0:
@@ -710,8 +719,8 @@ class FailureDetector:
         self.last_g, self.last_eta = g_best, eta_best
         for m in list(self._tracking):
             out += self._track(time_us, m, dt)
-        candidates = [i for i in range(self.n)
-                      if self.effectiveness[i] > 0 and (i + 1) not in self._tracking]
+        eff = self.effectiveness.tolist()  # plain floats: cheaper to index than numpy's
+        candidates = [i for i in range(self.n) if eff[i] > 0 and (i + 1) not in self._tracking]
         if self._holdoff_until_us >= 0:
             if time_us < self._holdoff_until_us:
                 return out
@@ -721,9 +730,10 @@ class FailureDetector:
             return out
         if not candidates or self._tracking:  # no new isolation while one is being refined
             return out
-        order = sorted(candidates, key=lambda i: -g_best[i])
+        g_list = g_best.tolist()
+        order = sorted(candidates, key=lambda i: -g_list[i])
         i = order[0]
-        gi = g_best[i]
+        gi = g_list[i]
         st.last_g, st.last_best = float(gi), i + 1
         thr = self.threshold_now
         st.active = gi > 0.25 * thr
