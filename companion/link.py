@@ -163,7 +163,7 @@ class FrameDecoder:
             target.time_us = t_us
             # the heartbeat may come after the target in a datagram; a target with neither a
             # position nor a velocity is the autopilot saying it has no setpoint (idle)
-            idle = not (np.any(np.isfinite(target.pos_N_m)) or np.any(np.isfinite(target.vel_N_m_s)))
+            idle = not any(map(math.isfinite, target.pos_N_m.tolist() + target.vel_N_m_s.tolist()))
             target.kind = "idle" if idle else self.kind
         return SensorFrame(time_us=t_us, imu=imu, mag=mag, baro=baro, gps=gps, motors=motors,
                            target=target, home=self.home, armed=self.armed,

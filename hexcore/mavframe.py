@@ -200,8 +200,26 @@ def split_frames(data: bytes, counters: Counter | None = None) -> list[RawFrame]
     out: list[RawFrame] = []
     n = len(data)
     i = 0
+    crc_table = _CRC_EXTRA
     while i < n:
         magic = data[i]
+        if magic == MAGIC_V2 and i + HEADER_V2 <= n:
+            # the common case inline (a sound MAVLink 2 frame; every tick brings seven):
+            # the same checks as _frame_at, in the same order, and the same RawFrame
+            incompat = data[i + 2]
+            body_end = i + HEADER_V2 + data[i + 1]
+            end = body_end + 2 + (SIGNATURE_LEN if incompat & IFLAG_SIGNED else 0)
+            msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+            extra = crc_table.get(msgid)
+            if (end <= n and not incompat & ~IFLAG_SIGNED and extra is not None
+                    and crc_of(data[i + 1:body_end], extra)
+                    == data[body_end] | (data[body_end + 1] << 8)):
+                out.append(RawFrame(bytes(data[i:end]), msgid, data[i + 5], data[i + 6],
+                                    data[i + 4], True, bool(incompat & IFLAG_SIGNED)))
+                if counters is not None:
+                    counters["frames_ok"] += 1
+                i = end
+                continue
         if magic != MAGIC_V2 and magic != MAGIC_V1:
             j = _next_magic(data, i + 1)
             _count(counters, "garbage")

@@ -108,5 +108,7 @@ def command_vector_valid(c, n: int) -> bool:
         a = np.asarray(c, dtype=float)
     except (TypeError, ValueError):
         return False
-    return bool(a.shape == (n,) and np.all(np.isfinite(a))
-                and np.all(((a >= 0.0) & (a <= 1.0)) | (a == MOTOR_STOP)))
+    if a.shape != (n,):
+        return False
+    # the scalar rule on plain floats: for a handful of motors faster than numpy's reductions
+    return all(map(command_value_valid, a.tolist()))

@@ -22,6 +22,7 @@ no simulation maths depends on it. Clocks are arguments (tests pass fake ones).
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import time
 from collections import Counter
@@ -29,7 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hexcore.errors import ConfigError
-from hexcore.mavframe import RawFrame, signature_of
+from hexcore.mavframe import RawFrame
 
 __all__ = [
     "EPOCH_2015_UNIX_S",
@@ -117,6 +118,7 @@ class SignatureVerifier:
         if len(key) != 32:
             raise ConfigError("signing key must be 32 bytes")
         self._key = bytes(key)
+        self._key_hash = hashlib.sha256(self._key)  # copied per frame (signature_of's hash)
         self._clock = clock
         self._streams: dict[tuple[int, int, int], int] = {}
         self._local_ts = signing_time_now(clock)
@@ -133,7 +135,9 @@ class SignatureVerifier:
         if not frame.signed:
             return "unsigned"
         buf = frame.buf
-        if not hmac.compare_digest(signature_of(self._key, memoryview(buf)[:-6]), buf[-6:]):
+        h = self._key_hash.copy()  # = signature_of(key, buf[:-6]), without hashing the key
+        h.update(memoryview(buf)[:-6])
+        if not hmac.compare_digest(h.digest()[:6], buf[-6:]):
             return "bad_signature"
         ts = int.from_bytes(buf[-12:-6], "little")
         last = self._streams.get((frame.sysid, frame.compid, buf[-13]))
