@@ -75,7 +75,7 @@ class ReferenceShaper:
         # C-contiguous float64: one compiled signature, the one warmed up at start
         p_t = np.ascontiguousarray(pos_N_m, dtype=np.float64)
         v_t = np.ascontiguousarray(vel_N_m_s, dtype=np.float64)
-        if not (np.all(np.isfinite(p_t)) and np.all(np.isfinite(v_t))):
+        if not all(map(math.isfinite, p_t.tolist() + v_t.tolist())):
             if not self.started:
                 raise ValueError("reference shaper needs a finite first target")
             p_t, v_t = self.pos_N_m.copy(), np.zeros(3)
