@@ -10,13 +10,13 @@ the receiver's signature check, so only the payload is left to read.
 :func:`decode_checked` reads it with the message class's own layout from pymavlink (its
 ``unpacker`` in wire order, ``lengths`` and ``ordered_fieldnames``), zero-extends a payload
 MAVLink 2 trimmed, gives arrays as lists and cuts char fields at the first NUL and decodes
-them as ASCII, as pymavlink does. The result is a named tuple (read-only) of the message's fields
-with pymavlink's accessors (``get_type``, ``get_msgId``, ``get_srcSystem``,
-``get_srcComponent``) and nothing else: not ``pack`` (a decoded message is read, not resent).
-A tuple because building it costs 0.2 µs where an object with sixteen attributes cost 1.5. The plant packs the
-same messages with the same layouts (:func:`layout`). Only the messages in
-:data:`FAST_IDS` (the per-tick stream) take this path; a receiver decodes every other
-message with pymavlink. ``tests/foundation/test_wire_payload.py`` holds every field of every
+them as ASCII, as pymavlink does. The result is a named tuple (read-only) of the message's
+fields with pymavlink's accessors (``get_type``, ``get_msgId``, ``get_srcSystem``,
+``get_srcComponent``) and nothing else: not ``pack`` (a decoded message is read, not
+resent). A tuple because building it costs 0.2 µs where an object with sixteen attributes
+cost 1.5. The plant packs the same messages with the same layouts (:func:`layout`). Only
+the messages in :data:`FAST_IDS` (the per-tick stream) take this path; a receiver decodes
+every other message with pymavlink. ``tests/foundation/test_wire_payload.py`` holds every field of every
 fast message equal to pymavlink's decoding (random values, NaN, trimmed payloads, both
 senders).
 """
