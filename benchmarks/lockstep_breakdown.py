@@ -25,7 +25,6 @@ import json
 import os
 import re
 import secrets
-import socket
 import subprocess
 import sys
 import tempfile
@@ -60,27 +59,37 @@ def _dump(path: str, per: str) -> None:
     Path(path).write_text(json.dumps({"ticks": CNT[per], "rows": rows}))
 
 
+def _timed_cli(out: str, per: str, stages, rebind, main, argv: list[str]) -> int:
+    """Wrap each ``(module or class, attribute, label)`` of ``stages`` with a timer, point the
+    modules of ``rebind`` (``(module, name, source module)``) at the wrapped function they
+    imported by name, dump the table at exit (per call of the stage labelled ``per``), run
+    the CLI."""
+    for obj, name, label in stages:
+        _wrap(obj, name, label)
+    for mod, name, src in rebind:
+        setattr(mod, name, getattr(src, name))
+    atexit.register(_dump, out, per)
+    return main(argv)
+
+
 def _companion_side(out: str, argv: list[str]) -> int:
     import companion.link as link
     import companion.loop as loop
     import companion.mavwire as mavwire
     import hexcore.realtime as rt
     import hexcore.wire.payload as payload
-
-    _wrap(link.CompanionLink, "_ingest", "datagram in, all of it")
-    _wrap(mavwire.FrameChecker, "split", "  split, CRC and signatures")
-    _wrap(payload, "decode_checked", "  payloads read")
-    link.decode_checked = payload.decode_checked
-    _wrap(link.FrameDecoder, "frame", "  SensorFrame built")
-    _wrap(loop.CompanionLoop, "step", "  CompanionLoop.step")
-    _wrap(link.CompanionLink, "_answer_owed", "answer, all of it")
-    _wrap(link.CompanionLink, "_pack", "  pack and sign")
-    _wrap(rt, "wait_readable", "waiting for the plant")
-    link.wait_readable = rt.wait_readable
-    atexit.register(_dump, out, "  CompanionLoop.step")
     from companion.cli import main
 
-    return main(argv)
+    stages = [(link.CompanionLink, "_ingest", "datagram in, all of it"),
+              (mavwire.FrameChecker, "split", "  split, CRC and signatures"),
+              (payload, "decode_checked", "  payloads read"),
+              (link.FrameDecoder, "frame", "  SensorFrame built"),
+              (loop.CompanionLoop, "step", "  CompanionLoop.step"),
+              (link.CompanionLink, "_answer_owed", "answer, all of it"),
+              (link.CompanionLink, "_pack", "  pack and sign"),
+              (rt, "wait_readable", "waiting for the plant")]
+    rebind = [(link, "decode_checked", payload), (link, "wait_readable", rt)]
+    return _timed_cli(out, "  CompanionLoop.step", stages, rebind, main, argv)
 
 
 def _plant_side(out: str, argv: list[str]) -> int:
@@ -88,24 +97,16 @@ def _plant_side(out: str, argv: list[str]) -> int:
     import sitl_plant.link.server as server
     import sitl_plant.link.transport as transport
     import sitl_plant.vehicle as vehicle
-
-    _wrap(server.PlantServer, "tick", "tick, all of it")
-    _wrap(vehicle.Vehicle, "tick", "  Vehicle.tick")
-    _wrap(transport.UdpLink, "queue_msg", "  messages packed and signed")
-    _wrap(transport.UdpLink, "flush", "  flush (sendto)")
-    _wrap(server.PlantServer, "_datagram", "answer in, all of it")
-    _wrap(rt, "wait_readable", "waiting for the companion")
-    server.wait_readable = rt.wait_readable
-    atexit.register(_dump, out, "  Vehicle.tick")
     from sitl_plant.link.cli import main
 
-    return main(argv)
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    stages = [(server.PlantServer, "tick", "tick, all of it"),
+              (vehicle.Vehicle, "tick", "  Vehicle.tick"),
+              (transport.UdpLink, "queue_msg", "  messages packed and signed"),
+              (transport.UdpLink, "flush", "  flush (sendto)"),
+              (server.PlantServer, "_datagram", "answer in, all of it"),
+              (rt, "wait_readable", "waiting for the companion")]
+    return _timed_cli(out, "  Vehicle.tick", stages, [(server, "wait_readable", rt)], main,
+                      argv)
 
 
 def _table(title: str, data: dict) -> None:
@@ -124,12 +125,14 @@ def main() -> None:
         sys.exit(_companion_side(args.out, rest))
     if args.side == "plant":
         sys.exit(_plant_side(args.out, rest))
+    from hexftc.run import free_udp_port
+
     me = [sys.executable, str(Path(__file__).resolve())]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory() as d:
         key = Path(d) / "k"
         key.write_text(secrets.token_hex(32))
-        port = _free_port()
+        port = free_udp_port()
         c_out, p_out = str(Path(d) / "c.json"), str(Path(d) / "p.json")
         comp = subprocess.Popen(me + ["--side", "companion", "--out", c_out, "--connect",
                                       f"udpout:127.0.0.1:{port}", "--signing-key", str(key)],
@@ -141,7 +144,7 @@ def main() -> None:
         plant = subprocess.run(
             me + ["--side", "plant", "--out", p_out, "--signing-key", str(key),
                   "--companion-port", str(port), "--companion-bind", "127.0.0.1",
-                  "--api-port", str(_free_port()), "--gcs-port", str(_free_port()),
+                  "--api-port", str(free_udp_port()), "--gcs-port", str(free_udp_port()),
                   "--lockstep", "--speed-factor", "0", "--initial-altitude", "3",
                   "--fail", f"1@{args.sim_s - 10:g}", "--duration", str(args.sim_s), "-q"],
             capture_output=True, text=True, env=env, timeout=900)
