@@ -179,6 +179,10 @@ class _CommandFilter:
         self.x = None
         self.v = 0.0
 
+    def reset(self) -> None:
+        """Start again from the next reference (no value, at rest)."""
+        self.x, self.v = None, 0.0
+
     def step(self, r: float, dt: float):
         if self.x is None:
             self.x = r
@@ -220,6 +224,7 @@ class Seed002Controller:
         # per observer state (φ, θ, ψ rates; x, y, z velocities): Â from the injection
         self._use_nu = np.array([gn.estimate_rotational == "injection"] * 3
                                 + [gn.estimate == "injection"] * 3)
+        self._any_nu = bool(self._use_nu.any())
         self.f_phi = _CommandFilter(gn.filter_rad_s)
         self.f_theta = _CommandFilter(gn.filter_rad_s)
         self._vref_prev = None
@@ -255,8 +260,8 @@ class Seed002Controller:
         self._obs_started = False
         self._vref_prev = None
         self._acc_ref = np.zeros(3)
-        for f in (self.f_phi, self.f_theta):
-            f.x, f.v = None, 0.0
+        self.f_phi.reset()
+        self.f_theta.reset()
 
     # ------------------------------------------------------------------ model
     def _model_f(self, rates, U):
@@ -290,7 +295,7 @@ class Seed002Controller:
             self.obs.start_at(meas)
             self._obs_started = True
         A = self.obs.update(meas, self._model_f(rates, self.U), dt)
-        if self._use_nu.any():
+        if self._any_nu:
             if self._nu_f is None:
                 self._nu_f = self.obs.nu.copy()
             else:
