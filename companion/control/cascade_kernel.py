@@ -26,11 +26,21 @@ from hexcore.jit import njit
 from hexcore.wire.motor_command import MOTOR_STOP, rpm_to_command_scalar
 
 __all__ = ["cascade_tick", "YAW_HELD", "YAW_RELAXED", "YAW_NONE", "TICK_OK", "TICK_CUTOFF",
-           "TICK_BAD_WRENCH", "YAW_CODES"]
+           "TICK_BAD_WRENCH", "YAW_CODES", "PAR_NAMES", "IPAR_NAMES"]
 
 YAW_HELD, YAW_RELAXED, YAW_NONE = 0, 1, 2
 YAW_CODES = {"held": YAW_HELD, "relaxed": YAW_RELAXED, "none": YAW_NONE}
 TICK_OK, TICK_CUTOFF, TICK_BAD_WRENCH = 0, 1, 2
+
+# the kernel's packed scalars: float ones in ``par``, integer ones in ``ipar``, in this order
+PAR_NAMES = ("mass_kg", "g_m_s2", "Mz_pref", "tau_s", "tick_s", "max_tilt_rad", "max_acc_h",
+             "offset_tau_s", "offset_along_tau_s", "ff_tau_s", "yaw_rate_max_rad_s",
+             "descent_speed_m_s", "cos_cutoff_tilt", "omega_min_rpm", "omega_max_rpm")
+IPAR_NAMES = ("yaw_mode", "descend", "allow_stop")
+(P_MASS, P_G, P_MZ_PREF, P_TAU, P_TICK, P_MAX_TILT, P_MAX_ACC_H, P_OFFSET_TAU,
+ P_OFFSET_ALONG_TAU, P_FF_TAU, P_YAW_RATE_MAX, P_DESCENT_SPEED, P_COS_CUTOFF, P_OMEGA_MIN,
+ P_OMEGA_MAX) = range(len(PAR_NAMES))
+I_YAW_MODE, I_DESCEND, I_ALLOW_STOP = range(len(IPAR_NAMES))
 
 
 @njit
@@ -50,20 +60,26 @@ def cascade_tick(
         omega_pred_rpm, has_pred,
         # state, updated in place
         int_N, ref_offset_N, a_ff, vref_prev,
-        # vehicle and gains
-        mass_kg, g_m_s2, J, Jinv, B, running, Mz_pref, tau_s, tick_s,
-        k_att, k_yaw, k_pos, k_z, max_tilt_rad, max_acc_h, offset_tau_s, offset_along_tau_s,
-        ff_tau_s,
-        # strategy
-        yaw_mode, yaw_rate_max_rad_s, descend, descent_speed_m_s, cos_cutoff_tilt, allow_stop,
-        omega_min_rpm, omega_max_rpm,
+        # vehicle, gains and strategy: the scalars packed (PAR_NAMES, IPAR_NAMES)
+        par, ipar, J, Jinv, B, running, k_att, k_yaw, k_pos, k_z,
         # allocator (its arrays, warm start updated in place)
         Bn, As, Ws, level_of_row, n_levels, sqrt_eps, pref, lo, hi, rowscale, cols, u_scale,
         lo_rpm2, hi_rpm2, x_last,
         # outputs
         cmd, u_rpm2, req, ach, a_N, out):
     """One tick; ``out`` receives [saturation, tilt error (rad), allocator iterations,
-    converged]. Returns a ``TICK_*`` code."""
+    converged]. ``par`` holds the float scalars in the order of :data:`PAR_NAMES`, ``ipar``
+    the integer ones in that of :data:`IPAR_NAMES` (one array each instead of eighteen
+    arguments: numba's dispatch costs per argument). Returns a ``TICK_*`` code."""
+    mass_kg, g_m_s2, Mz_pref, tau_s = par[P_MASS], par[P_G], par[P_MZ_PREF], par[P_TAU]
+    tick_s, max_tilt_rad, max_acc_h = par[P_TICK], par[P_MAX_TILT], par[P_MAX_ACC_H]
+    offset_tau_s, offset_along_tau_s = par[P_OFFSET_TAU], par[P_OFFSET_ALONG_TAU]
+    ff_tau_s, yaw_rate_max_rad_s = par[P_FF_TAU], par[P_YAW_RATE_MAX]
+    descent_speed_m_s, cos_cutoff_tilt = par[P_DESCENT_SPEED], par[P_COS_CUTOFF]
+    omega_min_rpm, omega_max_rpm = par[P_OMEGA_MIN], par[P_OMEGA_MAX]
+    yaw_mode = ipar[I_YAW_MODE]
+    descend = ipar[I_DESCEND] != 0
+    allow_stop = ipar[I_ALLOW_STOP] != 0
     dt = tick_s
     n = cmd.shape[0]
     # ---------------------------------------------------------------- position loop

@@ -38,6 +38,7 @@ from hexcore.effectiveness import hover_effectiveness, hover_u_rpm2
 from hexcore.gains import bryson, lqr
 from hexcore.wire.motor_command import rpm_to_command
 
+from . import cascade_kernel as ck
 from .cascade_kernel import TICK_BAD_WRENCH, TICK_CUTOFF, YAW_CODES, YAW_NONE, cascade_tick
 
 __all__ = ["Strategy", "ControlInput", "ControlOutput", "CascadeController", "attitude_gains",
@@ -129,12 +130,62 @@ def _position_gains(max_int_m_s, max_pos_m, max_vel_m_s, max_acc_m_s2):
     return lqr(A, B, Q, R).K[0]
 
 
+def _param(i: int) -> property:
+    def get(self) -> float:
+        return float(self._par[i])
+
+    def put(self, value: float) -> None:
+        self._par[i] = value
+
+    return property(get, put)
+
+
+def _state(name: str) -> property:
+    def get(self) -> np.ndarray:
+        return getattr(self, name)
+
+    def put(self, value) -> None:
+        setattr(self, name, _c(value))
+
+    return property(get, put)
+
+
 class CascadeController:
     """Position → thrust vector → reduced attitude → bounded allocation, for one Strategy."""
+
+    # the kernel's scalars live in one array (``_par``, cascade_kernel.PAR_NAMES); these
+    # attributes read and write it, so a changed gain or limit reaches the next tick
+    m = _param(ck.P_MASS)
+    g = _param(ck.P_G)
+    Mz_pref = _param(ck.P_MZ_PREF)
+    tau = _param(ck.P_TAU)
+    tick_s = _param(ck.P_TICK)
+    max_tilt_rad = _param(ck.P_MAX_TILT)
+    max_acc_h = _param(ck.P_MAX_ACC_H)
+    offset_tau_s = _param(ck.P_OFFSET_TAU)
+    offset_along_tau_s = _param(ck.P_OFFSET_ALONG_TAU)
+    ff_tau_s = _param(ck.P_FF_TAU)
+    # the state arrays the kernel updates in place: C-contiguous float64 whatever is assigned
+    # (one layout means one compiled signature, the one the companion warms up at start; a
+    # second would be loaded inside the first override tick: 0.1 s)
+    int_N = _state("_int_N")
+    ref_offset_N = _state("_ref_offset_N")
+    a_ff = _state("_a_ff")
+    vref_prev = _state("_vref_prev")
 
     def __init__(self, af: Airframe, strategy: Strategy, tick_s: float = 0.004):
         self.af = af
         self.s = strategy
+        self._par = np.zeros(len(ck.PAR_NAMES))
+        # the strategy's part is read here, once, as the allocator is built from it here
+        self._ipar = np.array([YAW_CODES.get(strategy.yaw_mode, YAW_NONE), strategy.descend,
+                               strategy.allow_stop], dtype=np.int64)
+        p = self._par
+        p[ck.P_YAW_RATE_MAX] = strategy.yaw_rate_max_rad_s
+        p[ck.P_DESCENT_SPEED] = strategy.descent_speed_m_s
+        p[ck.P_COS_CUTOFF] = math.cos(strategy.cutoff_tilt_rad)
+        p[ck.P_OMEGA_MIN] = af.motor.omega_min_rpm
+        p[ck.P_OMEGA_MAX] = af.motor.omega_max_rpm
         self.tick_s = tick_s
         n = af.n_rotors
         self.n = n
@@ -188,30 +239,19 @@ class CascadeController:
 
     def step(self, x: ControlInput) -> ControlOutput:
         """One tick, in one compiled call (:func:`~companion.control.cascade_kernel.cascade_tick`)."""
-        s, al, n = self.s, self.alloc, self.n
+        al, n = self.alloc, self.n
         cmd, u, req, ach = np.empty(n), np.empty(n), np.empty(4), np.empty(4)
         a_N, out = np.empty(3), self._out
         pred = x.omega_pred_rpm
         has_pred = pred is not None
         pred = self._no_pred if pred is None else _c(pred)
-        # the state as C-contiguous float64 arrays (a caller may have assigned a list or a
-        # view): the kernel updates them in place, and one layout means one compiled
-        # signature, the one the companion warms up at start (a second one would be loaded
-        # inside the first override tick: 0.1 s)
-        self.int_N, self.ref_offset_N = _c(self.int_N), _c(self.ref_offset_N)
-        self.a_ff, self.vref_prev = _c(self.a_ff), _c(self.vref_prev)
+        # the inputs as C-contiguous float64 arrays (a caller may pass a list or a view)
         code = cascade_tick(
             _c(x.pos_N_m), _c(x.vel_N_m_s), _c(x.R_NB), _c(x.omega_B_rad_s), _c(x.pos_ref_N_m),
-            _c(x.vel_ref_N_m_s), float(x.yaw_ref_rad), pred, bool(has_pred),
-            self.int_N, self.ref_offset_N, self.a_ff, self.vref_prev,
-            float(self.m), float(self.g), self.J, self.Jinv, self.B, al.running,
-            float(self.Mz_pref), float(self.tau), float(self.tick_s), self.k_att, self.k_yaw,
-            self.k_pos, self.k_z, float(self.max_tilt_rad), float(self.max_acc_h),
-            float(self.offset_tau_s), float(self.offset_along_tau_s), float(self.ff_tau_s),
-            YAW_CODES.get(s.yaw_mode, YAW_NONE), float(s.yaw_rate_max_rad_s), bool(s.descend),
-            float(s.descent_speed_m_s), math.cos(s.cutoff_tilt_rad), bool(s.allow_stop),
-            float(self.af.motor.omega_min_rpm), float(self.af.motor.omega_max_rpm),
-            *al.kernel_args(), cmd, u, req, ach, a_N, out)
+            _c(x.vel_ref_N_m_s), float(x.yaw_ref_rad), pred, has_pred,
+            self._int_N, self._ref_offset_N, self._a_ff, self._vref_prev,
+            self._par, self._ipar, self.J, self.Jinv, self.B, al.running, self.k_att,
+            self.k_yaw, self.k_pos, self.k_z, *al.kernel_args(), cmd, u, req, ach, a_N, out)
         if code == TICK_BAD_WRENCH:
             raise ValueError(f"wrench must be 4 finite numbers [Mx, My, Mz, T], got {req!r}")
         info = {"a_N": a_N}

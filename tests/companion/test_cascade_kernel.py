@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from companion.control import CascadeController, ControlInput, Strategy, plan
+from companion.control import cascade_kernel as ck
 from hexcore.airframe import load_airframe
 from hexcore.effectiveness import hover_effectiveness
 from hexcore.wire.motor_command import MOTOR_STOP
@@ -60,6 +61,20 @@ def test_horizontal_acceleration_and_tilt_are_capped():
     out = c.step(_x(pos_ref=(100.0, 0.0, -5.0)))
     assert math.hypot(*out.info["a_N"][:2]) == pytest.approx(c.max_acc_h, rel=1e-12)
     assert out.tilt_err_rad == pytest.approx(math.atan2(c.max_acc_h, AF.gravity_m_s2), rel=1e-9)
+
+
+def test_a_limit_or_state_changed_after_construction_reaches_the_next_tick():
+    """The kernel's scalars live in one packed array: the attributes write through to it,
+    and assigned state arrays become the ones the kernel updates."""
+    c = _nominal()
+    c.max_acc_h = 1.0
+    assert c.max_acc_h == 1.0 and c._par[ck.P_MAX_ACC_H] == 1.0
+    out = c.step(_x(pos_ref=(100.0, 0.0, -5.0)))
+    assert math.hypot(*out.info["a_N"][:2]) == pytest.approx(1.0, rel=1e-12)
+    c.int_N = [0.5, 0.0, 0.0]  # a list: stored as the kernel's float64 array
+    assert isinstance(c.int_N, np.ndarray) and c.int_N.dtype == np.float64
+    c.step(_x())
+    assert c.int_N[0] == pytest.approx(0.5)  # on the reference: the integral holds
 
 
 def test_held_yaw_is_a_pd_on_the_heading_error():
