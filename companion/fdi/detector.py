@@ -67,8 +67,9 @@ __all__ = ["DetectorConfig", "Detection", "FailureDetector", "MotorModel", "comm
 
 
 @njit
-def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table):
-    """Best GLR statistic and loss estimate per motor over the sliding windows.
+def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table, g_best, eta_best):
+    """Best GLR statistic and loss estimate per motor over the sliding windows, written into
+    ``g_best`` and ``eta_best`` (n each; 0 where no window shows a loss).
 
     ``r_ring`` (Kmax, 4) residuals and ``sig_ring`` (Kmax, 4, n) signatures, newest at
     ``head − 1``; ``sd_table[K − 1]`` the 1σ of a K-tick window sum per row. For each window K
@@ -77,8 +78,9 @@ def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table):
     """
     kmax = r_ring.shape[0]
     n = sig_ring.shape[2]
-    g_best = np.zeros(n)
-    eta_best = np.zeros(n)
+    for i in range(n):
+        g_best[i] = 0.0
+        eta_best[i] = 0.0
     for wi in range(windows.shape[0]):
         K = windows[wi]
         if K > filled:
@@ -105,7 +107,6 @@ def glr_bank(r_ring, sig_ring, head, filled, windows, dist, sd_table):
                 if g > g_best[i]:
                     g_best[i] = g
                     eta_best[i] = eta
-    return g_best, eta_best
 
 
 @njit
@@ -196,21 +197,26 @@ def tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot, kf, J
 @njit
 def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff, km, jc, taumax,
                brake, model_eff, shadow_on, shadow_rpm, rpm2rad, has_prev, prev_ue, prev_dts,
-               prev_gyro, gyro, f_z, B_rot, kf, J, m, Jr, yaw_signs, prev_wbar):
+               prev_gyro, gyro, f_z, B_rot, kf, J, m, Jr, yaw_signs, prev_wbar,
+               w_cmd, ue, omega_end, mean_rpm, shadow_u, shadow_end, wbar, r, sig, scalars):
     """The model side of one tick in one call: the applied commands as speeds
     (:func:`hexcore.wire.motor_command.command_to_rpm_scalar`; dead motors commanded 0), the
     rotors through :func:`motor_step`, ω² scaled by the modelled effectiveness, and (with
     ``shadow_on``) the failed motors' shadow speeds were they working; ``start``: the rotors
     start at the commanded speeds instead of ``omega_rpm`` (:meth:`MotorModel.step`); with
     ``has_prev`` (the previous tick's ``prev_*``) the tick's :func:`tick_residual` too.
-    Returns ``(ok, w_cmd, ue, omega_end, mean_rpm, shadow_u, shadow_end, wbar_rad_s, T_dt,
-    r, sig, T_pred)``; ``ok`` False (a non-finite command) leaves everything else
-    meaningless, and without ``has_prev`` r, sig and T_pred are. Arithmetic and order as the
-    separate steps it replaces (bit for bit)."""
+
+    The results go into the arrays after ``prev_wbar`` (allocated once by the caller: numba
+    boxes every returned array, ~0.3 µs each): ``w_cmd`` (n), ``ue`` (k, n), ``omega_end``,
+    ``mean_rpm`` (n), ``shadow_u`` (k, n; only with ``shadow_on``), ``shadow_end``, ``wbar``
+    (n, rad/s), ``r`` (4), ``sig`` (4, n), ``scalars`` [T_dt, T_pred]. ``omega_end`` may be
+    ``omega_rpm`` and ``shadow_end`` ``shadow_rpm`` (they are read before written). Returns
+    ``ok``: False (a non-finite command) leaves the outputs meaningless, and without
+    ``has_prev`` r, sig and T_pred are zero. Arithmetic and order as the separate steps it
+    replaces (bit for bit)."""
     n = command.shape[0]
     k = dts.shape[0]
     w_applied = np.empty(n)
-    w_cmd = np.empty(n)
     ok = True
     for i in range(n):
         if not np.isfinite(command[i]):
@@ -219,28 +225,43 @@ def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff,
         w_cmd[i] = 0.0 if dead[i] else w_applied[i]
     u, w_end, mean = motor_step(w_cmd if start else omega_rpm, w_cmd, dts, tau_s, eff, km, jc,
                                 taumax, brake)
-    ue = np.empty((k, n))
     for j in range(k):
         for i in range(n):
             ue[j, i] = u[j, i] * model_eff[i]
     if shadow_on:
         su, s_end, _ = motor_step(shadow_rpm, w_applied, dts, tau_s, eff, km, jc, taumax,
                                   brake)
+        for j in range(k):
+            for i in range(n):
+                shadow_u[j, i] = su[j, i]
+        for i in range(n):
+            shadow_end[i] = s_end[i]
     else:
-        su = np.empty((0, n))
-        s_end = shadow_rpm.copy()
-    wbar = np.empty(n)
+        for i in range(n):
+            shadow_end[i] = shadow_rpm[i]
     for i in range(n):
+        omega_end[i] = w_end[i]
+        mean_rpm[i] = mean[i]
         wbar[i] = mean[i] * rpm2rad
     T_dt = 0.0
     for j in range(k):
         T_dt += dts[j]
+    scalars[0] = T_dt
     if has_prev and ok:
-        r, sig, T_pred = tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot,
+        rr, ss, T_pred = tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot,
                                        kf, J, m, Jr, yaw_signs, wbar, prev_wbar)
+        for row in range(4):
+            r[row] = rr[row]
+            for i in range(n):
+                sig[row, i] = ss[row, i]
+        scalars[1] = T_pred
     else:
-        r, sig, T_pred = np.zeros(4), np.zeros((4, n)), 0.0
-    return ok, w_cmd, ue, w_end, mean, su, s_end, wbar, T_dt, r, sig, T_pred
+        for row in range(4):
+            r[row] = 0.0
+            for i in range(n):
+                sig[row, i] = 0.0
+        scalars[1] = 0.0
+    return ok
 
 
 @njit
@@ -446,6 +467,14 @@ class FailureDetector:
         self._hi_rpm = float(mot.omega_max_rpm)
         self._zero_rpm = np.zeros(n)
         self._zero_u = np.zeros((1, n))  # stand-ins for tick_front's previous tick, unused
+        # tick_front's outputs, allocated once: these live for one tick (omega_end is the
+        # motor model's state and mean_rpm its tick mean, both rewritten every tick)...
+        self._w_cmd, self._w_end, self._mean_rpm = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._r_now, self._sig_now, self._scalars = np.zeros(4), np.zeros((4, n)), np.zeros(2)
+        # ...these are kept as the previous tick's as well: two of each, used in turn
+        self._ue_pair: tuple[np.ndarray, np.ndarray] | None = None
+        self._wbar_pair: tuple[np.ndarray, np.ndarray] | None = None
+        self._su_pair: tuple[np.ndarray, np.ndarray] | None = None
         self.state = DetectorState()
         self.failed: set[int] = set()  # 1-based
         self.detections: list[Detection] = []
@@ -462,6 +491,15 @@ class FailureDetector:
         self._armed_since_us = -1
         self._shadow_prev_u = None
         self._probe = None
+
+    def _spare(self, name: str, shape: tuple, held: np.ndarray | None) -> np.ndarray:
+        """The one of the pair ``name`` that is not ``held`` (the previous tick's, still read
+        this tick); a new pair when the shape changes (another number of IMU samples)."""
+        pair = getattr(self, name)
+        if pair is None or pair[0].shape != shape:
+            pair = (np.zeros(shape), np.zeros(shape))
+            setattr(self, name, pair)
+        return pair[1] if held is pair[0] else pair[0]
 
     # ------------------------------------------------------------------ main entry
     def update(self, time_us: int, gyro_mean_B: np.ndarray, f_mean_B: np.ndarray,
@@ -487,20 +525,28 @@ class FailureDetector:
             pu, pd, pg, pw = self._prev_u, self._prev_dts, self._prev_omega, self._prev_wbar
         else:
             pu, pd, pg, pw = self._zero_u, dts, gyro, self._zero_rpm
-        (ok, w_cmd, ue, w_end, mean, shadow_u, s_end, wbar, T_dt, r, sig, T_pred) = tick_front(
+        k = dts.shape[0]
+        ue = self._spare("_ue_pair", (k, self.n), self._prev_u)
+        wbar = self._spare("_wbar_pair", (self.n,), self._prev_wbar if has_prev else None)
+        shadow_on = bool(self.failed)
+        shadow_u = self._spare("_su_pair", (k, self.n), self._shadow_prev_u) if shadow_on \
+            else self._zero_u
+        w_cmd, w_end, mean, r, sig, sc = (self._w_cmd, self._w_end, self._mean_rpm,
+                                          self._r_now, self._sig_now, self._scalars)
+        ok = tick_front(
             command, self._lo_rpm, self._hi_rpm, self._dead,
             self._zero_rpm if start else mm.omega_rpm, start, dts, mm.tau_s, mm._eff,
-            mm._km, mm._jc, mm._taumax, mm._brake, self._model_eff, bool(self.failed),
+            mm._km, mm._jc, mm._taumax, mm._brake, self._model_eff, shadow_on,
             self._shadow_rpm, self._rpm2rad, has_prev, pu, pd, pg, gyro, float(f_mean_B[2]),
-            self.B_rot, self.kf, self.J, self.m, self.Jr, self.yaw_signs, pw)
+            self.B_rot, self.kf, self.J, self.m, self.Jr, self.yaw_signs, pw,
+            w_cmd, ue, w_end, mean, shadow_u, self._shadow_rpm, wbar, r, sig, sc)
         if not ok:
             st.counters["skipped"] += 1
             self.reset_history()
             return out
+        T_dt, T_pred = sc.tolist()
         mm.omega_rpm, mm.mean_rpm = w_end, mean
-        if self.failed:
-            self._shadow_rpm = s_end
-        else:
+        if not shadow_on:
             shadow_u = None
         if rpm is not None:
             out += self._rpm_check(time_us, rpm, w_cmd)
@@ -714,13 +760,12 @@ class FailureDetector:
         c = self.cfg
         st = self.state
         out: list[Detection] = []
-        g_best, eta_best = glr_bank(self._r, self._sig, self._head, self._filled,
-                                    self._windows, self._dist, self._sd_table(dt))
-        self.last_g, self.last_eta = g_best, eta_best
+        # last_g / last_eta: this tick's statistics, rewritten in place every tick
+        g_best, eta_best = self.last_g, self.last_eta
+        glr_bank(self._r, self._sig, self._head, self._filled, self._windows, self._dist,
+                 self._sd_table(dt), g_best, eta_best)
         for m in list(self._tracking):
             out += self._track(time_us, m, dt)
-        eff = self.effectiveness.tolist()  # plain floats: cheaper to index than numpy's
-        candidates = [i for i in range(self.n) if eff[i] > 0 and (i + 1) not in self._tracking]
         if self._holdoff_until_us >= 0:
             if time_us < self._holdoff_until_us:
                 return out
@@ -728,10 +773,15 @@ class FailureDetector:
             self._holdoff_until_us = -1
             self._filled = 0
             return out
-        if not candidates or self._tracking:  # no new isolation while one is being refined
+        if self._tracking:  # no new isolation while one is being refined
+            return out
+        eff = self.effectiveness.tolist()  # plain floats: cheaper to index than numpy's
+        candidates = [i for i in range(self.n) if eff[i] > 0]
+        if not candidates:
             return out
         g_list = g_best.tolist()
-        order = sorted(candidates, key=lambda i: -g_list[i])
+        # the largest statistic first, ties in motor order (the sort is stable when reversed)
+        order = sorted(candidates, key=g_list.__getitem__, reverse=True)
         i = order[0]
         gi = g_list[i]
         st.last_g, st.last_best = float(gi), i + 1

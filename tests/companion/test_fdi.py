@@ -215,10 +215,22 @@ def test_the_fused_tick_kernel_equals_the_separate_steps_bit_for_bit(hexa, case)
     g0, g1 = rng.normal(0, 1, 3), rng.normal(0, 1, 3)
     pw = rng.uniform(300, 600, n)
     start = case == "start"
-    got = tick_front(cmd, float(lo), float(hi), dead, omega, start, dts, mm.tau_s, mm._eff,
-                     mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on, shadow, rpm2rad,
-                     True, pu, pd, g0, g1, -9.6, B_rot, kf, J, hexa.mass_kg, Jr, ys, pw)
-    ok, w_cmd, ue, w_end, mean, su, s_end, wbar, T_dt, r, sig, T_pred = got
+    k = len(dts)
+
+    def outputs():
+        # the update's buffers; omega_end and shadow_end are the inputs themselves (in place,
+        # as FailureDetector.update passes them), so the inputs are read before written
+        w_io, s_io = omega.copy(), shadow.copy()
+        return (w_io, s_io, np.full(n, np.nan), np.full((k, n), np.nan), w_io,
+                np.full(n, np.nan), np.full((k, n), np.nan), s_io, np.full(n, np.nan),
+                np.full(4, np.nan), np.full((4, n), np.nan), np.full(2, np.nan))
+
+    w_io, s_io, *outs = outputs()
+    ok = tick_front(cmd, float(lo), float(hi), dead, w_io, start, dts, mm.tau_s, mm._eff,
+                    mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on, s_io, rpm2rad,
+                    True, pu, pd, g0, g1, -9.6, B_rot, kf, J, hexa.mass_kg, Jr, ys, pw, *outs)
+    w_cmd, ue, w_end, mean, su, s_end, wbar, r, sig, scalars = outs
+    T_dt, T_pred = scalars
     w_applied = commands_to_rpm(hexa, cmd)
     w_ref = np.where(dead, 0.0, w_applied)
     u_ref, w_end_ref, mean_ref = motor_step(w_ref.copy() if start else omega, w_ref, dts,
@@ -238,13 +250,21 @@ def test_the_fused_tick_kernel_equals_the_separate_steps_bit_for_bit(hexa, case)
                                           mm._jc, mm._taumax, mm._brake)
         assert np.array_equal(su, su_ref) and np.array_equal(s_end, s_end_ref)
     else:
-        assert su.shape == (0, n) and np.array_equal(s_end, shadow)
+        assert np.all(np.isnan(su)) and np.array_equal(s_end, shadow)  # not written
     bad = cmd.copy()
     bad[1] = math.nan
-    assert not tick_front(bad, float(lo), float(hi), dead, omega, start, dts, mm.tau_s,
+    w_io, s_io, *outs = outputs()
+    assert not tick_front(bad, float(lo), float(hi), dead, w_io, start, dts, mm.tau_s,
                           mm._eff, mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on,
-                          shadow, rpm2rad, True, pu, pd, g0, g1, -9.6, B_rot, kf, J,
-                          hexa.mass_kg, Jr, ys, pw)[0]
+                          s_io, rpm2rad, True, pu, pd, g0, g1, -9.6, B_rot, kf, J,
+                          hexa.mass_kg, Jr, ys, pw, *outs)
+    # without the previous tick the residual outputs are zeros
+    w_io, s_io, *outs = outputs()
+    assert tick_front(cmd, float(lo), float(hi), dead, w_io, start, dts, mm.tau_s, mm._eff,
+                      mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on, s_io, rpm2rad,
+                      False, pu, pd, g0, g1, -9.6, B_rot, kf, J, hexa.mass_kg, Jr, ys, pw,
+                      *outs)
+    assert not np.any(outs[7]) and not np.any(outs[8]) and outs[9][1] == 0.0
 
 
 def test_rpm_telemetry_path_declares_a_stopping_motor(hexa):
