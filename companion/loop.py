@@ -37,6 +37,7 @@ import numpy as np
 
 from hexcore.airframe import Airframe
 from hexcore.errors import ConfigError
+from hexcore.jit import njit
 from hexcore.mavframe import mavlink
 from hexcore.messages import MOTOR_STOP, CompanionStatus, OverrideCommand, SensorFrame
 
@@ -422,18 +423,15 @@ class CompanionLoop:
 
     def _tick_dts(self) -> np.ndarray:
         """The tick's IMU sample intervals (s), clipped to [0.1, 5] ms; the first is taken equal
-        to the second. Sets ``_tick_s`` (their unclipped sum). Scalar Python: four samples."""
+        to the second. Sets ``_tick_s`` (their unclipped sum). One compiled call."""
         t = getattr(self.ekf, "last_imu_time_us", None)
         if t is None or len(t) == 0:
             return np.full(4, 1e-3)
-        t = t.tolist() if isinstance(t, np.ndarray) else [int(x) for x in t]
-        d = [(t[i] - t[i - 1]) * 1e-6 for i in range(1, len(t))]
-        d.insert(0, d[0] if d else 1.0 / self.af.sensors.imu.rate_hz)
-        total = 0.0
-        for x in d:
-            total += x
-        self._tick_s = total
-        return np.array([min(max(x, 1e-4), 5e-3) for x in d])
+        if not isinstance(t, np.ndarray) or t.dtype != np.int64:
+            t = np.asarray(t, dtype=np.int64)
+        out = np.empty(len(t))
+        self._tick_s = _tick_intervals(t, 1.0 / self.af.sensors.imu.rate_hz, out)
+        return out
 
     def _answer(self, t: int, cmd) -> OverrideCommand:
         if cmd is None or not self.cfg.enable_override:
@@ -741,6 +739,26 @@ class CompanionLoop:
         return cmd
 
 
+@njit
+def _tick_intervals(t_us, first_s, out):
+    """``out[i]`` = the interval before sample i (s) clipped to [0.1, 5] ms, the first one
+    equal to the second (``first_s`` for a single sample); returns their unclipped sum."""
+    k = t_us.shape[0]
+    total = 0.0
+    for i in range(k):
+        if i > 0:
+            d = (t_us[i] - t_us[i - 1]) * 1e-6
+        elif k > 1:
+            d = (t_us[1] - t_us[0]) * 1e-6
+        else:
+            d = first_s
+        total += d
+        out[i] = min(max(d, 1e-4), 5e-3)
+    return total
+
+
 def _finite3(v) -> bool:
-    """Every element of a short vector finite (the per-tick checks: cheaper than numpy's)."""
-    return all(math.isfinite(x) for x in v)
+    """The three elements of a vector finite (the per-tick checks: cheaper than numpy's, and
+    than iterating over a numpy array); a vector of another length is not a 3-vector."""
+    return (len(v) == 3 and math.isfinite(v[0]) and math.isfinite(v[1])
+            and math.isfinite(v[2]))

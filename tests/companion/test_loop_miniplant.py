@@ -87,3 +87,21 @@ def test_stale_duplicated_and_bad_frames_are_counted(hexa):
     assert "companion: link lost, override stopped" in texts
     assert "companion: link back" in texts
     assert loop.state != "link-lost"
+
+
+@pytest.mark.parametrize("t_us, first_s, expect, total", [
+    ([1000, 2000, 3000, 4000], 1e-3, [1e-3, 1e-3, 1e-3, 1e-3], 4e-3),
+    ([1000, 2500, 3000, 3000], 1e-3, [1.5e-3, 1.5e-3, 0.5e-3, 1e-4], 3.5e-3),  # 0 → 0.1 ms
+    ([0, 9000], 1e-3, [5e-3, 5e-3], 18e-3),  # a gap: clipped to 5 ms, the sum is not
+    ([7000], 1e-3, [1e-3], 1e-3),  # one sample: the nominal interval
+])
+def test_tick_intervals_by_hand(t_us, first_s, expect, total):
+    """The detector's sample intervals (CompanionLoop._tick_dts's compiled part): the
+    intervals between the tick's IMU samples, the first equal to the second, clipped to
+    [0.1, 5] ms; the unclipped sum is the tick's length."""
+    from companion.loop import _tick_intervals
+
+    out = np.full(len(t_us), np.nan)
+    got = _tick_intervals(np.array(t_us, dtype=np.int64), first_s, out)
+    assert out == pytest.approx(expect, abs=1e-15)
+    assert got == pytest.approx(total, abs=1e-15)
