@@ -272,9 +272,12 @@ class PlantServer:
                 if self.gate.is_open(now):
                     due = self.pacer.due_at(next_us)
                     if now >= due:
-                        if v.override_engaged:
-                            # hear the companion before every tick while it flies (also
-                            # between the ticks of a catch-up), and never sprint far
+                        if v.override_engaged or not self.pacer.unpaced:
+                            # hear the links before every tick, also between the ticks of
+                            # a catch-up burst: while the companion flies (and never sprint
+                            # far, catch_up_limit_s), and paced whatever the engagement. A
+                            # burst after the override timed out once ran 12 ticks without
+                            # reading the companion's engagement request (stress flight 12)
                             self._service(fds, 0.0)
                         self.pacer.check_lag(next_us, now, self.catch_up_limit_s())
                         try:

@@ -177,6 +177,60 @@ def test_server_catch_up_limit_follows_engagement_and_com_ovr_loss_t():
         rig.close()
 
 
+def test_a_paced_plant_hears_the_companion_between_the_ticks_of_a_catch_up():
+    """The plant, not engaged, falls 60 ms behind (descheduled: here one tick sleeps) and
+    catches up in a burst of ticks. A datagram the companion sent meanwhile is read before
+    the burst's first tick. Such a burst once ran 12 ticks without reading the companion's
+    engagement request after an override timeout (stress flight 12). Engaged, the plant
+    already heard the companion before every tick, and never bursts far
+    (test_catch_up_never_bursts_far_while_engaged)."""
+    import threading
+    import time
+
+    from sitl_plant.link.mav import mavlink as M
+    from tests.link.rig import Rig
+
+    rig = Rig(vehicle=Vehicle(seed=0, config=PlantConfig(initial_altitude_m=5.0)))
+    s, v = rig.server, rig.vehicle
+    s.cfg.stop_at_s = 1.0
+    s.pacer.speed = 1.0
+    heard: list[int] = []
+    stalled = threading.Event()
+    stall_end_us: list[int] = []
+    real_datagram, real_tick = s._datagram, s.tick
+
+    def datagram(link, data, addr):
+        if link is s.companion and stalled.is_set():
+            heard.append(int(v.time_us))
+        real_datagram(link, data, addr)
+
+    def tick():
+        real_tick()
+        if s.ticks == 50:
+            stalled.set()
+            time.sleep(0.06)  # descheduled: the companion's datagram arrives meanwhile
+            stall_end_us.append(int(v.time_us))
+
+    s._datagram, s.tick = datagram, tick
+    t = threading.Thread(target=s.run, daemon=True)
+    try:
+        t.start()
+        assert stalled.wait(10.0)
+        ovr = [0.5] * 6 + [0.0] * 2
+        rig.comp.send(M.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3),
+                      M.MAVLink_set_actuator_control_target_message(v.time_us, 0, 1, 1, ovr))
+        t.join(10.0)
+        assert not t.is_alive()
+    finally:
+        s.stop()
+        t.join(5)
+        rig.close()
+    assert stall_end_us and heard, "the stall did not happen or nothing was heard"
+    # read at the end of the stalled tick, before the burst (15 ticks) ran
+    assert heard[0] <= stall_end_us[0] + TICK_US
+    assert s.pacer.slips == 0  # a burst, not a re-anchoring: the case this is about
+
+
 def test_every_companion_datagram_reports_the_engagement():
     """On the link: NAMED_VALUE_INT OVR_SINCE from 1/1 in every tick's datagram, -1 before
     the engagement, then the engagement's simulation time in ms; a timeout makes it -1."""
