@@ -70,9 +70,11 @@ __all__ = ["Vehicle", "PlantConfig", "CommandResult", "TruthState", "PlantEvent"
 CONTACT_CHATTER_S = 0.05
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TruthState:
-    """Ground truth at the end of the last tick (for logs and scoring only)."""
+    """Ground truth at the end of the last tick (for logs and scoring only): a fresh record
+    on every read of :attr:`Vehicle.truth`, whose arrays are copies (the harness reads it
+    every tick: not frozen, whose ``__init__`` costs several times as much)."""
 
     time_us: int
     pos_N_m: np.ndarray
