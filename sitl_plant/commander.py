@@ -13,8 +13,11 @@ knows none. The companion's override arbitration is the vehicle's
 
 from __future__ import annotations
 
+import numpy as np
+
+from hexcore.jit import njit
 from hexcore.px4 import MODE, PX4_MAIN
-from hexcore.wire.motor_command import command_to_rpm
+from hexcore.wire.motor_command import command_to_rpm_scalar
 
 from .autopilot_state import (
     MAV_LANDED_STATE,
@@ -60,6 +63,9 @@ class Commander:
         self.fence_breached = False
         self._kf = af.kf_N_per_rpm2
         self._w_range_rpm = (af.motor.omega_min_rpm, af.motor.omega_max_rpm)
+        # load (on a fresh checkout: compile) the override-thrust kernel now, not in the
+        # plant's first override tick, right after a failure, where it would stall real time
+        self._override_thrust_N(np.zeros(self._kf.shape))
 
     # ------------------------------------------------------------------ arming
     def arm(self) -> CommandResult:
@@ -220,8 +226,11 @@ class Commander:
         """Collective thrust of normalised motor commands (what ACTUATOR_OUTPUT_STATUS
         reports), assuming every motor delivers what it is told (the autopilot knows no
         failure)."""
-        w = command_to_rpm(cmd, *self._w_range_rpm)
-        return float(self._kf @ (w * w))
+        c = np.ascontiguousarray(cmd, dtype=np.float64)
+        if c.shape != self._kf.shape:  # the vehicle checked the length: not reached in flight
+            raise ValueError(f"{c.size} motor commands for {self._kf.size} motors")
+        lo, hi = self._w_range_rpm
+        return _thrust_of_commands(c, float(lo), float(hi), self._kf)
 
     def detect_landing(self, t_s: float, est, thrust_N: float, motor_cmd=None) -> None:
         """One land-detector update. ``thrust_N``: the collective thrust the controller
@@ -261,3 +270,14 @@ class Commander:
         elif was and not now:
             s.landed = False
             self._took_off_since_arm = True
+
+
+@njit
+def _thrust_of_commands(cmd, omega_min_rpm, omega_max_rpm, kf_N_per_rpm2):
+    """Σ kf ω² of normalised commands (the wire contract's command → speed map), in motor
+    order as ``kf @ (w * w)`` sums them (one compiled call instead of four numpy ones)."""
+    T = 0.0
+    for i in range(cmd.shape[0]):
+        w = command_to_rpm_scalar(cmd[i], omega_min_rpm, omega_max_rpm)
+        T += kf_N_per_rpm2[i] * (w * w)
+    return T

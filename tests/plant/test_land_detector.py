@@ -221,3 +221,25 @@ def test_override_lost_low_in_a_landing_the_plant_lands_and_disarms():
     kinds = [e.kind for e in ev]
     assert "crash" not in kinds and kinds.count("touchdown") == 1 and "takeoff" not in kinds
     assert "landed" in kinds and kinds[-1] == "disarm"
+
+
+def test_the_override_thrust_is_the_wire_contracts_speeds_and_compiled_before_flight():
+    """The land detector reads an override's collective thrust from its motor commands:
+    Σ kf ω², ω from the wire contract's command → speed map (MOTOR_STOP is 0 rpm). Its
+    kernel is loaded when the vehicle is built, not in the first override tick."""
+    from hexcore import jit
+    from hexcore.wire.motor_command import MOTOR_STOP, command_to_rpm
+    from sitl_plant import commander
+
+    v = Vehicle(seed=0, config=PlantConfig(initial_altitude_m=5.0))
+    if jit.ENABLED:
+        assert len(commander._thrust_of_commands.signatures) >= 1
+    cmdr = v.autopilot.commander
+    af = v.airframe
+    cmd = np.array([0.0, 0.25, 0.5, 0.75, 1.0, MOTOR_STOP])
+    w = command_to_rpm(cmd, af.motor.omega_min_rpm, af.motor.omega_max_rpm)
+    assert w[0] == af.motor.omega_min_rpm and w[5] == 0.0
+    assert cmdr._override_thrust_N(cmd) == float(af.kf_N_per_rpm2 @ (w * w))
+    assert cmdr._override_thrust_N(list(cmd)) == float(af.kf_N_per_rpm2 @ (w * w))
+    with pytest.raises(ValueError, match="5 motor commands for 6 motors"):
+        cmdr._override_thrust_N(cmd[:5])
