@@ -211,9 +211,9 @@ def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff,
     ``mean_rpm`` (n), ``shadow_u`` (k, n; only with ``shadow_on``), ``shadow_end``, ``wbar``
     (n, rad/s), ``r`` (4), ``sig`` (4, n), ``scalars`` [T_dt, T_pred]. ``omega_end`` may be
     ``omega_rpm`` and ``shadow_end`` ``shadow_rpm`` (they are read before written). Returns
-    ``ok``: False (a non-finite command) leaves the outputs meaningless, and without
-    ``has_prev`` r, sig and T_pred are zero. Arithmetic and order as the separate steps it
-    replaces (bit for bit)."""
+    ``ok``: False (a non-finite command) writes nothing but ``w_cmd`` — the motor model's
+    and the shadow's speeds stay as they were — and without ``has_prev`` r, sig and T_pred
+    are zero. Arithmetic and order as the separate steps it replaces (bit for bit)."""
     n = command.shape[0]
     k = dts.shape[0]
     w_applied = np.empty(n)
@@ -223,6 +223,8 @@ def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff,
             ok = False
         w_applied[i] = command_to_rpm_scalar(command[i], lo_rpm, hi_rpm)
         w_cmd[i] = 0.0 if dead[i] else w_applied[i]
+    if not ok:
+        return False
     u, w_end, mean = motor_step(w_cmd if start else omega_rpm, w_cmd, dts, tau_s, eff, km, jc,
                                 taumax, brake)
     for j in range(k):
@@ -247,7 +249,7 @@ def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff,
     for j in range(k):
         T_dt += dts[j]
     scalars[0] = T_dt
-    if has_prev and ok:
+    if has_prev:
         rr, ss, T_pred = tick_residual(prev_ue, prev_dts, ue, dts, prev_gyro, gyro, f_z, B_rot,
                                        kf, J, m, Jr, yaw_signs, wbar, prev_wbar)
         for row in range(4):
@@ -261,7 +263,7 @@ def tick_front(command, lo_rpm, hi_rpm, dead, omega_rpm, start, dts, tau_s, eff,
             for i in range(n):
                 sig[row, i] = 0.0
         scalars[1] = 0.0
-    return ok
+    return True
 
 
 @njit

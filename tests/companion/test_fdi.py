@@ -258,6 +258,10 @@ def test_the_fused_tick_kernel_equals_the_separate_steps_bit_for_bit(hexa, case)
                           mm._eff, mm._km, mm._jc, mm._taumax, mm._brake, eff, shadow_on,
                           s_io, rpm2rad, True, pu, pd, g0, g1, -9.6, B_rot, kf, J,
                           hexa.mass_kg, Jr, ys, pw, *outs)
+    # a rejected tick leaves the model's and the shadow's speeds as they were (no NaN in)
+    assert np.array_equal(w_io, omega) and np.array_equal(s_io, shadow)
+    ue_, _, mean_, su_, _, *rest = outs[1:]
+    assert all(np.all(np.isnan(o)) for o in [ue_, mean_, su_, *rest])  # nothing written
     # without the previous tick the residual outputs are zeros
     w_io, s_io, *outs = outputs()
     assert tick_front(cmd, float(lo), float(hi), dead, w_io, start, dts, mm.tau_s, mm._eff,
@@ -265,6 +269,33 @@ def test_the_fused_tick_kernel_equals_the_separate_steps_bit_for_bit(hexa, case)
                       False, pu, pd, g0, g1, -9.6, B_rot, kf, J, hexa.mass_kg, Jr, ys, pw,
                       *outs)
     assert not np.any(outs[7]) and not np.any(outs[8]) and outs[9][1] == 0.0
+
+
+def test_a_non_finite_command_skips_the_tick_and_poisons_no_model_state(hexa):
+    """A tick whose applied commands hold a NaN is skipped (counted, history reset); the
+    failed motor's shadow speeds — which the restoration probes read — and the detections
+    carry on untouched."""
+    sim = TruthHex(hexa, np.random.default_rng(8), disturbance_Nm=0.02)
+    det = FailureDetector(hexa)
+    for k in range(400):
+        if k == 300:
+            sim.fail(2, "off")
+        gy, ac, cmd = sim.tick()
+        det.update(sim.t_us, gy.mean(0), ac.mean(0), cmd, DTS, True)
+    assert det.failed == {2}
+    shadow = det._shadow_rpm.copy()
+    skipped = det.state.counters["skipped"]
+    gy, ac, cmd = sim.tick()
+    bad = np.array(cmd, float)
+    bad[3] = math.nan
+    assert det.update(sim.t_us, gy.mean(0), ac.mean(0), bad, DTS, True) == []
+    assert det.state.counters["skipped"] == skipped + 1
+    assert np.array_equal(det._shadow_rpm, shadow) and np.all(np.isfinite(shadow))
+    assert det.motor.omega_rpm is None  # the model restarts from the next commands
+    for _ in range(50):
+        gy, ac, cmd = sim.tick()
+        det.update(sim.t_us, gy.mean(0), ac.mean(0), cmd, DTS, True)
+    assert det.failed == {2} and np.all(np.isfinite(det.motor.omega_rpm))
 
 
 def test_rpm_telemetry_path_declares_a_stopping_motor(hexa):
