@@ -2,14 +2,18 @@
 
 1. Cost per tick of ``CompanionLoop.step`` (EKF + detection + control), measured around the
    call in an in-process flight (hover at 3 m, motor 1 fails at t = 6 s): median and p99 in
-   the monitoring phase and while overriding. Goal ≤ 400 µs.
+   the monitoring phase and while overriding. Goal ≤ 400 µs (issue 11: ≤ 40 µs monitoring,
+   ≤ 60 µs overriding, p99 ≤ 200 µs).
 2. In-process closed loop (plant + companion, hexftc.harness): simulated / wall time over the
    same flight. Goal ≥ 100×.
 3. Two processes over UDP in lockstep (``hexftc plant --lockstep --speed-factor 0`` and
    ``hexftc companion``): simulated / wall time between the companion's first and last frame
    over 60 s of simulation, motor 1 failing 10 s before the end. Goal ≥ 20×.
 
-The last line is the summary figure.
+``--rounds N`` (default 3) repeats both measurements and reports each round, then every
+figure as the best of the rounds with their median beside it (issue 11's acceptance form;
+this 2-core VM's speed drifts by up to 2× within minutes, so one round says little). The last
+line is the summary figure.
 """
 
 from __future__ import annotations
@@ -109,24 +113,63 @@ def over_udp(sim_s: float = 60.0):
         return rtf, s, out
 
 
-def main() -> None:
-    cost, rtf, plant_rtf, failed = in_process()
-    for k, v in cost.items():
-        us = np.asarray(v) * 1e6
-        print(f"companion tick, {k:11s}: median {np.median(us):6.0f} µs, p99 "
-              f"{np.percentile(us, 99):6.0f} µs over {len(us)} ticks")
-    print(f"in-process closed loop: {rtf:.1f}x real time (plant alone {plant_rtf:.1f}x; "
-          f"isolated {list(failed)})")
-    udp_rtf, stats, comp_out = over_udp()
-    lines = [s for s in comp_out.splitlines() if "real time" in s or "converged" in s]
-    print(f"lockstep over UDP: {udp_rtf:.1f}x real time "
-          f"(lockstep counters {stats.get('lockstep')})")
-    for s in lines[:3]:
-        print("  companion:", s)
-    all_us = np.concatenate([np.asarray(v) for v in cost.values()]) * 1e6
-    print(f"companion: {np.median(all_us):.0f} µs/tick median "
-          f"(overriding {np.median(np.asarray(cost['overriding']) * 1e6):.0f} µs), "
-          f"in-process {rtf:.1f}x, UDP lockstep {udp_rtf:.1f}x real time")
+def _best_median(values, best=max) -> str:
+    """``best (median m)`` of per-round figures: the issue's acceptance form."""
+    return f"{best(values):.1f} (median {float(np.median(values)):.1f})"
+
+
+def main(argv=None) -> None:
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rounds", type=int, default=3,
+                   help="rounds of both measurements, each reported, then best and median "
+                        "(default 3)")
+    p.add_argument("--seconds", type=float, default=20.0,
+                   help="simulated in-process flight per round (default 20)")
+    p.add_argument("--udp-seconds", type=float, default=60.0,
+                   help="simulated lockstep flight per round (default 60)")
+    a = p.parse_args(argv)
+    if a.rounds < 1 or not a.seconds >= 8.0 or not a.udp_seconds >= 15.0:
+        p.error("--rounds must be >= 1, --seconds >= 8 (the failure is at 6 s), "
+                "--udp-seconds >= 15 (the failure is 10 s before the end)")
+    rounds = []
+    for k in range(1, a.rounds + 1):
+        cost, rtf, plant_rtf, failed = in_process(a.seconds)
+        r = {"in_process": rtf, "plant_alone": plant_rtf}
+        print(f"round {k}/{a.rounds}:")
+        for name, v in cost.items():
+            us = np.asarray(v) * 1e6
+            r[name] = float(np.median(us))
+            r[name + "_p99"] = float(np.percentile(us, 99))
+            print(f"  companion tick, {name:11s}: median {r[name]:6.0f} µs, p99 "
+                  f"{r[name + '_p99']:6.0f} µs over {len(us)} ticks")
+        print(f"  in-process closed loop: {rtf:.1f}x real time (plant alone {plant_rtf:.1f}x; "
+              f"isolated {list(failed)})")
+        udp_rtf, stats, comp_out = over_udp(a.udp_seconds)
+        r["udp"] = udp_rtf
+        print(f"  lockstep over UDP: {udp_rtf:.1f}x real time "
+              f"(lockstep counters {stats.get('lockstep')})")
+        for line in [x for x in comp_out.splitlines() if "real time" in x][:1]:
+            print("    companion:", line)
+        rounds.append(r)
+
+    def col(key):
+        return [r[key] for r in rounds if key in r]
+
+    print(f"over {len(rounds)} rounds, best (median):")
+    for name in ("monitoring", "overriding"):
+        if col(name):
+            print(f"  {name} tick: {_best_median(col(name), min)} µs, "
+                  f"p99 {_best_median(col(name + '_p99'), min)} µs")
+    print(f"  in-process: {_best_median(col('in_process'))}x, plant alone "
+          f"{_best_median(col('plant_alone'))}x; lockstep over UDP {_best_median(col('udp'))}x")
+    mon, ovr = col("monitoring"), col("overriding")
+    print(f"companion: monitoring {min(mon):.0f} µs (median {np.median(mon):.0f}), "
+          f"overriding {min(ovr):.0f} µs (median {np.median(ovr):.0f}), "
+          f"in-process {max(col('in_process')):.1f}x (median {np.median(col('in_process')):.1f}), "
+          f"UDP lockstep {max(col('udp')):.1f}x (median {np.median(col('udp')):.1f}) "
+          f"real time, best of {len(rounds)}")
 
 
 if __name__ == "__main__":
