@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import secrets
-import socket
 import subprocess
 import sys
 import tempfile
@@ -72,19 +71,15 @@ def in_process(seconds: float = 20.0):
     return cost, rtf, plant_rtf, h.loop.failed
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def over_udp(sim_s: float = 60.0):
+    from hexftc.run import free_udp_port
+
     exe = str(Path(sys.executable).parent / "hexftc")
     with tempfile.TemporaryDirectory() as d:
         key = Path(d) / "k"
         key.write_text(secrets.token_hex(32))
         stats = Path(d) / "stats.json"
-        port = _free_port()
+        port = free_udp_port()
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         comp = subprocess.Popen([exe, "companion", "--connect", f"udpout:127.0.0.1:{port}",
                                  "--signing-key", str(key)], stdout=subprocess.PIPE,
@@ -94,8 +89,8 @@ def over_udp(sim_s: float = 60.0):
             raise SystemExit(f"companion failed to start: {first}")
         plant = subprocess.run(
             [exe, "plant", "--signing-key", str(key), "--companion-port", str(port),
-             "--companion-bind", "127.0.0.1", "--api-port", str(_free_port()),
-             "--gcs-port", str(_free_port()), "--lockstep", "--speed-factor", "0",
+             "--companion-bind", "127.0.0.1", "--api-port", str(free_udp_port()),
+             "--gcs-port", str(free_udp_port()), "--lockstep", "--speed-factor", "0",
              "--initial-altitude", "3", "--fail", f"1@{sim_s - 10:g}", "--duration", str(sim_s),
              "--stats-json", str(stats), "-q"],
             capture_output=True, text=True, env=env, timeout=600)
@@ -155,20 +150,17 @@ def main(argv=None) -> None:
         rounds.append(r)
 
     def col(key):
-        return [r[key] for r in rounds if key in r]
+        return [r[key] for r in rounds]
 
     print(f"over {len(rounds)} rounds, best (median):")
     for name in ("monitoring", "overriding"):
-        if col(name):
-            print(f"  {name} tick: {_best_median(col(name), min)} µs, "
-                  f"p99 {_best_median(col(name + '_p99'), min)} µs")
+        print(f"  {name} tick: {_best_median(col(name), min)} µs, "
+              f"p99 {_best_median(col(name + '_p99'), min)} µs")
     print(f"  in-process: {_best_median(col('in_process'))}x, plant alone "
           f"{_best_median(col('plant_alone'))}x; lockstep over UDP {_best_median(col('udp'))}x")
-    mon, ovr = col("monitoring"), col("overriding")
-    print(f"companion: monitoring {min(mon):.0f} µs (median {np.median(mon):.0f}), "
-          f"overriding {min(ovr):.0f} µs (median {np.median(ovr):.0f}), "
-          f"in-process {max(col('in_process')):.1f}x (median {np.median(col('in_process')):.1f}), "
-          f"UDP lockstep {max(col('udp')):.1f}x (median {np.median(col('udp')):.1f}) "
+    print(f"companion: monitoring {_best_median(col('monitoring'), min)} µs, overriding "
+          f"{_best_median(col('overriding'), min)} µs, in-process "
+          f"{_best_median(col('in_process'))}x, UDP lockstep {_best_median(col('udp'))}x "
           f"real time, best of {len(rounds)}")
 
 
