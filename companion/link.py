@@ -17,6 +17,7 @@ watchdog only; everything the loop sees is simulation time from the plant.
 from __future__ import annotations
 
 import math
+import operator
 import socket
 import sys
 import time
@@ -49,12 +50,15 @@ from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
 from hexcore.wire.motor_command import command_value_valid
-from hexcore.wire.payload import FAST_IDS, decode_checked
+from hexcore.mavframe import pack_frame
+from hexcore.wire.payload import FAST_IDS, MESSAGE_CLASSES, WireMessage, decode_checked, encode
 from hexcore.wire.signing import RejectionWatch
 
 from .mavwire import FrameChecker, Signer, make_decoder, make_encoder, mavlink
 
 M = mavlink
+_TIME_US = operator.attrgetter("time_us")
+_SET_ACT = MESSAGE_CLASSES[M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET]
 SYSID, COMPID = COMPANION_SYSID, COMPANION_COMPID
 #: While working through a backlog, answer (the newest frame so far) at least this often.
 ANSWER_EVERY_S = 0.02
@@ -114,8 +118,8 @@ class FrameDecoder:
         for m in msgs:
             t = m.get_type()
             if t == "HIGHRES_IMU":
-                s = ImuSample(int(m.time_usec), np.array([m.xgyro, m.ygyro, m.zgyro], float),
-                              np.array([m.xacc, m.yacc, m.zacc], float))
+                s = ImuSample(int(m.time_usec), np.array((m.xgyro, m.ygyro, m.zgyro), float),
+                              np.array((m.xacc, m.yacc, m.zacc), float))
                 imu.append(s)
                 if m.fields_updated & 0x1C0 == 0x1C0:
                     mag = MagSample(int(m.time_usec), np.array([m.xmag, m.ymag, m.zmag], float))
@@ -134,10 +138,12 @@ class FrameDecoder:
                                       "override" if m.active != 0 else "autopilot")
             elif t == "POSITION_TARGET_LOCAL_NED":
                 mask = m.type_mask
-                pos = (np.full(3, np.nan) if mask & 0x7 else np.array([m.x, m.y, m.z], float))
-                vel = (np.full(3, np.nan) if mask & 0x38 else np.array([m.vx, m.vy, m.vz], float))
-                yaw = float("nan") if mask & 0x400 else float(m.yaw)
-                target = PathTarget(0, self.kind, pos_N_m=pos, vel_N_m_s=vel, yaw_rad=yaw)
+                target = PathTarget(0, self.kind, yaw_rad=float("nan") if mask & 0x400
+                                    else float(m.yaw))
+                if not mask & 0x7:  # otherwise the target's NaN default
+                    target.pos_N_m = np.array((m.x, m.y, m.z), float)
+                if not mask & 0x38:
+                    target.vel_N_m_s = np.array((m.vx, m.vy, m.vz), float)
             elif t == "HEARTBEAT":
                 if m.get_srcSystem() == PLANT_SYSID and m.get_srcComponent() == PLANT_COMPID:
                     self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -155,7 +161,7 @@ class FrameDecoder:
                 self.counters[f"ignored_{t}"] += 1
         if not imu:
             return None
-        imu.sort(key=lambda s: s.time_us)
+        imu.sort(key=_TIME_US)
         t_us = imu[-1].time_us
         if motors is not None:
             motors.time_us = t_us
@@ -219,10 +225,17 @@ class CompanionLink:
 
     # ------------------------------------------------------------------ sending
     def _pack(self, msg) -> bytes:
-        frame = msg.pack(self.enc)
+        enc = self.enc
+        seq = enc.seq
         # pack() uses the channel's sequence number but only send() advances it: advance it
         # here, or every frame goes out as seq 0 and MAVLink tools report packet loss
-        self.enc.seq = (self.enc.seq + 1) % 256
+        enc.seq = (seq + 1) % 256
+        if isinstance(msg, WireMessage):  # the per-tick answer: wire order, one pass
+            mid, payload = encode(msg)
+            if self.signer is not None:
+                return self.signer.pack_signed(mid, payload, seq, SYSID, COMPID)
+            return pack_frame(mid, payload, seq, SYSID, COMPID)
+        frame = msg.pack(enc)
         if self.signer is not None:
             frame = self.signer.sign(frame)
         return frame
@@ -262,9 +275,9 @@ class CompanionLink:
         if src is not None:
             for i, v in enumerate(np.asarray(src, float)[:8]):
                 controls[i] = float(v) if command_value_valid(v) else 0.0
-        out.append(M.MAVLink_set_actuator_control_target_message(int(frame.time_us), 0,
-                                                                 PLANT_SYSID, PLANT_COMPID,
-                                                                 controls))
+        # a wire tuple (hexcore.wire.payload), packed without pymavlink's generic path
+        out.append(_SET_ACT(int(frame.time_us), controls, 0, PLANT_SYSID, PLANT_COMPID,
+                            (SYSID, COMPID)))
         for action in self.loop.pop_actions():
             if action == "land":
                 out.append(self._command(M.MAV_CMD_NAV_LAND, 0, 0, 0, float("nan"),

@@ -10,10 +10,11 @@ unknown ids are dropped, never passed on as ``UNKNOWN_<id>``.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections import Counter
 
-from hexcore.mavframe import mavlink, sign_frame, split_frames
+from hexcore.mavframe import mavlink, pack_signed_frame, sign_frame, split_frames
 from hexcore.wire.signing import (
     EPOCH_2015_UNIX_S,
     SignatureVerifier,
@@ -77,11 +78,18 @@ class Signer:
 
     def __init__(self, key: bytes, link_id: int = 0, clock=time.time):
         self.key = bytes(key)
+        self._key_hash = hashlib.sha256(self.key)
         self.link_id = int(link_id) & 0xFF
         self.clock = TimestampClock(clock)
 
     def sign(self, frame: bytes) -> bytes:
         return sign_frame(frame, self.key, self.link_id, self.clock.next())
+
+    def pack_signed(self, msgid: int, payload: bytes, seq: int, sysid: int,
+                    compid: int) -> bytes:
+        """A signed frame straight from a wire-order payload (one pass, no re-CRC)."""
+        return pack_signed_frame(msgid, payload, seq, sysid, compid, self._key_hash,
+                                 self.link_id, self.clock.next())
 
 
 def make_encoder(sysid: int, compid: int, key: bytes | None = None, link_id: int = 0):

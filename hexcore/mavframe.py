@@ -36,6 +36,7 @@ __all__ = [
     "RawFrame",
     "split_frames",
     "crc_of",
+    "pack_signed_frames",
     "reseq_frame",
     "strip_signature",
     "sign_frame",
@@ -95,15 +96,38 @@ def pack_signed_frame(msgid: int, payload: bytes, seq: int, sysid: int, compid: 
 
     ``key_hash`` is ``hashlib.sha256(key)``, copied for each frame.
     """
-    p = payload.rstrip(b"\x00") or payload[:1]
-    hdr = _HDR.pack(MAGIC_V2, len(p), IFLAG_SIGNED, 0, seq & 0xFF, sysid, compid,
-                    msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16)
-    body = hdr + p
-    body += crc_of(memoryview(body)[1:], _CRC_EXTRA[msgid]).to_bytes(2, "little")
-    body += _LINK_TS.pack(link_id & 0xFF, timestamp & 0xFFFFFFFFFFFF)[:7]
-    h = key_hash.copy()
-    h.update(body)
-    return body + h.digest()[:6]
+    return pack_signed_frames(((msgid, payload),), seq, sysid, compid, key_hash, link_id,
+                              timestamp)[0]
+
+
+def pack_signed_frames(items, seq: int, sysid: int, compid: int, key_hash, link_id: int,
+                       timestamp: int) -> list[bytes]:
+    """:func:`pack_signed_frame` for each ``(msgid, payload)`` of ``items``, numbered from
+    ``seq`` and stamped from ``timestamp`` on, one apart each: what :func:`pack_frame` then
+    :func:`sign_frame` make of each with those numbers and stamps (tests hold it byte for
+    byte). The plant's per-tick batch; :func:`pack_signed_frame` is its one-frame case."""
+    out = []
+    crc_table = _CRC_EXTRA
+    extra_byte = _EXTRA_BYTE
+    hdr_pack = _HDR.pack
+    ts_pack = _LINK_TS.pack
+    link = link_id & 0xFF
+    for msgid, payload in items:
+        p = payload.rstrip(b"\x00") or payload[:1]
+        hdr = hdr_pack(MAGIC_V2, len(p), IFLAG_SIGNED, 0, seq & 0xFF, sysid, compid,
+                       msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16)
+        body = hdr + p
+        if _mcrf4xx is not None:
+            crc = _mcrf4xx(body[1:] + extra_byte[crc_table[msgid]])
+        else:  # pragma: no cover - without fastcrc
+            crc = crc_of(body[1:], crc_table[msgid])
+        body += crc.to_bytes(2, "little") + ts_pack(link, timestamp & 0xFFFFFFFFFFFF)[:7]
+        h = key_hash.copy()
+        h.update(body)
+        out.append(body + h.digest()[:6])
+        seq += 1
+        timestamp += 1
+    return out
 
 
 @dataclass(slots=True)

@@ -12,8 +12,10 @@ the receiver's signature check, so only the payload is left to read.
 MAVLink 2 trimmed, gives arrays as lists and cuts char fields at the first NUL and decodes
 them as ASCII, as pymavlink does. The result is a named tuple (read-only) of the message's
 fields with pymavlink's accessors (``get_type``, ``get_msgId``, ``get_srcSystem``,
-``get_srcComponent``) and nothing else: not ``pack`` (a decoded message is read, not
-resent). A tuple because building it costs 0.2 µs where an object with sixteen attributes
+``get_srcComponent``) and nothing else: not ``pack``. :func:`encode` is the way back, for a
+sender that builds its per-tick message as such a tuple (the companion's
+SET_ACTUATOR_CONTROL_TARGET): the payload in wire order, which
+:func:`hexcore.mavframe.pack_frame` or ``pack_signed_frame`` frames. A tuple because building it costs 0.2 µs where an object with sixteen attributes
 cost 1.5. The plant packs the same messages with the same layouts (:func:`layout`). Only
 the messages in :data:`FAST_IDS` (the per-tick stream) take this path; a receiver decodes
 every other message with pymavlink. ``tests/foundation/test_wire_payload.py`` holds every field of every
@@ -27,7 +29,7 @@ import collections
 
 from hexcore.mavframe import HEADER_V2, mavlink
 
-__all__ = ["FAST_IDS", "MESSAGE_CLASSES", "WireMessage", "decode_checked", "layout"]
+__all__ = ["FAST_IDS", "MESSAGE_CLASSES", "WireMessage", "decode_checked", "encode", "layout"]
 
 M = mavlink
 
@@ -139,3 +141,26 @@ def decode_checked(buf: bytes) -> WireMessage:
             vals.append(list(t[i:i + n]))
     vals.append(src)
     return _new(cls, vals)
+
+
+def encode(msg: WireMessage) -> tuple[int, bytes]:
+    """``(msgid, payload)`` of a message of :data:`MESSAGE_CLASSES`, packed with :func:`layout`
+    in wire order (arrays given as sequences of their full length): what
+    :func:`decode_checked` reads back. Char fields are not supported (no per-tick message
+    has one to send)."""
+    msgid = msg._msgid
+    _cls, unpacker, fields = _LAYOUTS[msgid]
+    if fields is None:
+        return msgid, unpacker.pack(*msg[:-1])
+    vals = []
+    for w, (name, _i, n, char) in enumerate(fields):
+        v = msg[w]
+        if char:
+            raise ValueError(f"{msg._type}: encode() does not pack char fields")
+        if n == 1:
+            vals.append(v)
+        elif len(v) != n:
+            raise ValueError(f"{msg._type}.{name}: {n} values expected, got {len(v)}")
+        else:
+            vals.extend(v)
+    return msgid, unpacker.pack(*vals)

@@ -106,6 +106,15 @@ class TimestampClock:
         self.last = ts
         return ts
 
+    def take(self, n: int) -> int:
+        """The first of ``n`` consecutive timestamps (``first .. first + n - 1``): what ``n``
+        calls of :meth:`next` give while the clock stands still (one frame per 10 µs unit),
+        for a batch of frames signed together (the plant's per-tick datagram)."""
+        now = signing_time_now(self._clock)
+        ts = now if now > self.last else self.last + 1
+        self.last = ts + n - 1
+        return ts
+
 
 class SignatureVerifier:
     """Verify incoming signed frames with one key.
@@ -132,29 +141,31 @@ class SignatureVerifier:
         """What :meth:`check` would say of ``frame``, recording nothing: a look at a later
         frame before the earlier ones are checked (which recording its timestamp would make
         replays)."""
+        return self._examine(frame)[0]
+
+    def _examine(self, frame: RawFrame):
+        """(reason or None, timestamp, stream) of ``frame``; the one place the rules are."""
         if not frame.signed:
-            return "unsigned"
+            return "unsigned", 0, None
         buf = frame.buf
         h = self._key_hash.copy()  # = signature_of(key, buf[:-6]), without hashing the key
         h.update(memoryview(buf)[:-6])
         if not hmac.compare_digest(h.digest()[:6], buf[-6:]):
-            return "bad_signature"
-        ts = int.from_bytes(buf[-12:-6], "little")
-        last = self._streams.get((frame.sysid, frame.compid, buf[-13]))
-        if last is not None:
-            if ts <= last:
-                return "replayed"
-        elif ts + NEW_STREAM_WINDOW < max(self._local_ts, signing_time_now(self._clock)):
-            return "old_timestamp"
-        return None
-
-    def check(self, frame: RawFrame) -> str | None:
-        reason = self.verdict(frame)
-        if reason is not None:
-            return self._reject(reason)
-        buf = frame.buf
+            return "bad_signature", 0, None
         ts = int.from_bytes(buf[-12:-6], "little")
         stream = (frame.sysid, frame.compid, buf[-13])
+        last = self._streams.get(stream)
+        if last is not None:
+            if ts <= last:
+                return "replayed", ts, stream
+        elif ts + NEW_STREAM_WINDOW < max(self._local_ts, signing_time_now(self._clock)):
+            return "old_timestamp", ts, stream
+        return None, ts, stream
+
+    def check(self, frame: RawFrame) -> str | None:
+        reason, ts, stream = self._examine(frame)
+        if reason is not None:
+            return self._reject(reason)
         self._streams[stream] = ts
         if ts > self._local_ts:
             self._local_ts = ts

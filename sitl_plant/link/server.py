@@ -391,14 +391,14 @@ class PlantServer:
         # companion: the whole tick in one datagram
         comp = self.companion
         if comp is not None and comp.peer is not None:
-            for m in encode_sensor_frame(frame):
-                comp.queue_msg(m)
-            comp.queue_msg(actuator_output_status(frame, now_us))
+            per_tick = encode_sensor_frame(frame)
+            per_tick.append(actuator_output_status(frame, now_us))
             # engagement as explicit state, every tick (hexcore.wire.engagement)
-            comp.queue_msg((ID_NVI, _NVI.pack(
+            per_tick.append((ID_NVI, _NVI.pack(
                 tb.time_boot_ms, encode_since(frame.override_engaged, frame.override_since_us),
                 OVR_SINCE_NAME)))
-            comp.queue_msg(position_target_local_ned(frame, tb.time_boot_ms))
+            per_tick.append(position_target_local_ned(frame, tb.time_boot_ms))
+            comp.queue_payloads(per_tick)  # signed in one batch
             for mid in self.streams[comp.name].due(now_us):
                 # the companion's HOME_POSITION is the local frame's origin (never moves)
                 m = (tb.origin_position() if mid == M.MAVLINK_MSG_ID_HOME_POSITION

@@ -13,7 +13,7 @@ import hashlib
 import time
 from collections.abc import Callable
 
-from hexcore.mavframe import RawFrame, pack_signed_frame, sign_frame
+from hexcore.mavframe import RawFrame, pack_signed_frame, pack_signed_frames, sign_frame
 from hexcore.wire.signing import (
     EPOCH_2015_UNIX_S,
     NEW_STREAM_WINDOW,
@@ -68,3 +68,9 @@ class SigningGuard:
         """A signed frame straight from a wire-order payload (one pass, no re-CRC)."""
         return pack_signed_frame(msgid, payload, seq, sysid, compid, self._key_hash,
                                  self.link_id, self.tx_clock.next())
+
+    def pack_signed_batch(self, items, seq: int, sysid: int, compid: int) -> list[bytes]:
+        """Signed frames of ``(msgid, payload)`` pairs numbered from ``seq``, stamped with
+        consecutive timestamps taken from the clock once (``TimestampClock.take``)."""
+        return pack_signed_frames(items, seq, sysid, compid, self._key_hash, self.link_id,
+                                  self.tx_clock.take(len(items)))

@@ -131,6 +131,27 @@ class UdpLink:
         c.seq = (c.seq + 1) & 0xFF
         self.queue_frame(frame)
 
+    def queue_payloads(self, items: list[tuple[int, bytes]]) -> None:
+        """Queue ``(msgid, payload)`` pairs (wire order) as :meth:`queue_msg` would one by
+        one; signed in one batch (one clock reading for the timestamps) when the link signs.
+        """
+        if not items:
+            return
+        if self.signer is None:
+            for m in items:
+                self.queue_msg(m)
+            return
+        c = self.codec
+        frames = self.signer.pack_signed_batch(items, c.seq, c.srcSystem, c.srcComponent)
+        c.seq = (c.seq + len(frames)) & 0xFF
+        if self.tlog is not None:
+            t_us = self.now_us()
+            for f in frames:
+                self.tlog.write(t_us, f, self.name)  # the writer strips the signature
+        self._out += frames
+        self._out_bytes += sum(map(len, frames))
+        self.counters["tx_frames"] += len(frames)
+
     def _queue_signed(self, frame: bytes) -> None:
         if self.tlog is not None:
             self.tlog.write(self.now_us(), frame, self.name)  # the writer strips the signature

@@ -166,3 +166,26 @@ def test_only_frames_much_faster_than_real_time_make_the_companion_poll_before_s
             wall[0] += 0.004 / speed
             lk.handle_datagram(_datagram(plant, _tick_msgs(t_us)), ("127.0.0.1", 1))
         assert lk._spin is spins, speed
+
+
+def test_the_answer_is_packed_as_pymavlink_packs_and_signs_it(link):
+    """The per-tick SET_ACTUATOR_CONTROL_TARGET goes out through hexcore.wire.payload's
+    encode and one-pass signing: the same bytes as pymavlink's packing signed afterwards."""
+    from hexcore.mavframe import sign_frame, split_frames
+
+    lk, key, sent, loop = link
+    plant = make_encoder(1, 1, key)
+    lk.handle_datagram(_datagram(plant, _tick_msgs(8000)), ("127.0.0.1", 1))
+    (act,) = [m for m in sent[-1] if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+    seq = lk.enc.seq
+    fast = lk._pack(act)
+    f = split_frames(fast)[0]
+    assert f.signed and f.seq == seq and (f.sysid, f.compid) == (lk.enc.srcSystem,
+                                                                  lk.enc.srcComponent)
+    ref = make_encoder(lk.enc.srcSystem, lk.enc.srcComponent)
+    ref.seq = seq
+    slow = M.MAVLink_set_actuator_control_target_message(
+        act.time_usec, act.group_mlx, act.target_system, act.target_component,
+        act.controls).pack(ref)
+    assert fast == sign_frame(slow, key, f.link_id, f.sign_timestamp)
+    assert lk.enc.seq == (seq + 1) % 256

@@ -108,3 +108,35 @@ def test_only_the_per_tick_messages_take_the_fast_path():
     hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(_encoder())
     with pytest.raises(KeyError):
         decode_checked(hb)
+
+
+@pytest.mark.parametrize("msgid", sorted(FAST_IDS))
+def test_encode_packs_what_pymavlink_packs(msgid):
+    """encode() is decode_checked()'s way back: framed by pack_frame, byte for byte
+    pymavlink's own packing (random values, NaN, all-zero payloads trimmed to one byte)."""
+    from hexcore.wire.payload import encode
+
+    cls = M.mavlink_map[msgid]
+    rng = random.Random(msgid)
+    enc = _encoder()
+    for k in range(60):
+        msg = _random_message(cls, rng, zeros=k % 5 == 0)
+        enc.seq = k % 256
+        buf = msg.pack(enc)
+        wire = decode_checked(split_frames(buf)[0].buf)
+        fmt = cls.unpacker.format
+        if "s" in (fmt.decode() if isinstance(fmt, (bytes, bytearray)) else fmt):
+            with pytest.raises(ValueError, match="char fields"):
+                encode(wire)
+            return
+        mid, payload = encode(wire)
+        assert mid == msgid
+        assert pack_frame(mid, payload, k % 256, 1, 1) == buf
+
+
+def test_encode_refuses_an_array_of_the_wrong_length():
+    from hexcore.wire.payload import MESSAGE_CLASSES, encode
+
+    cls = MESSAGE_CLASSES[M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET]
+    with pytest.raises(ValueError, match="8 values expected, got 6"):
+        encode(cls(1, [0.5] * 6, 0, 1, 1, (1, 191)))

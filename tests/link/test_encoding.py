@@ -144,3 +144,59 @@ def test_fast_override_decode_matches_pymavlink(controls):
     assert (a.target_system, a.target_component) == (b.target_system, b.target_component)
     assert np.array_equal(np.array(a.controls), np.array(b.controls), equal_nan=True)
     assert (a.get_srcSystem(), a.get_srcComponent()) == (1, 191)
+
+
+def test_a_batch_is_the_frames_packed_then_signed_one_by_one():
+    import hashlib
+
+    from hexcore.mavframe import pack_signed_frames, sign_frame
+
+    key = bytes(range(32))
+    items = [(105, bytes(range(1, 63))), (375, bytes(140)), (252, b"\x01" * 18),
+             (87, bytes(range(51)) + bytes(8))]
+    batch = pack_signed_frames(items, 254, 1, 1, hashlib.sha256(key), 2, 0xFFFFFFFFFFFE)
+    one_by_one = [sign_frame(pack_frame(mid, p, 254 + k, 1, 1), key, 2, 0xFFFFFFFFFFFE + k)
+                  for k, (mid, p) in enumerate(items)]
+    assert batch == one_by_one
+    assert [f.seq for f in split_frames(b"".join(batch))] == [254, 255, 0, 1]
+
+
+def test_a_links_batch_equals_queueing_the_messages_one_by_one():
+    """UdpLink.queue_payloads (the plant's per-tick datagram to the companion): the same
+    bytes, numbers and counters as queue_msg for each pair while the clock stands still,
+    timestamps strictly increasing on from the link's last one."""
+    from sitl_plant.link.signing import SigningGuard
+
+    key = bytes(range(32))
+    items = [(105, bytes(range(1, 63))), (87, bytes(51)), (252, b"\x07" * 18)]
+    links = [UdpLink(n, ("127.0.0.1", 0), None,
+                     signer=SigningGuard(key, 3, clock=lambda: 1.7e9)) for n in "ab"]
+    try:
+        a, b = links
+        for link in links:
+            link.queue_msg((2, bytes(12)))  # the stamp a batch must go on from
+        a.queue_payloads(items)
+        for m in items:
+            b.queue_msg(m)
+        assert a._out == b._out and a._out_bytes == b._out_bytes
+        assert a.codec.seq == b.codec.seq == 4
+        assert a.counters["tx_frames"] == b.counters["tx_frames"] == 4
+        stamps = [f.sign_timestamp for f in split_frames(b"".join(a._out))]
+        assert stamps == sorted(set(stamps)) and len(stamps) == 4
+        a.queue_payloads([])
+        assert len(a._out) == 4
+    finally:
+        for link in links:
+            link.close()
+
+
+def test_timestamps_taken_for_a_batch_are_what_next_gives_while_the_clock_stands():
+    from hexcore.wire.signing import TimestampClock
+
+    a, b = TimestampClock(lambda: 1.7e9), TimestampClock(lambda: 1.7e9)
+    first = a.take(5)
+    assert [b.next() for _ in range(5)] == list(range(first, first + 5))
+    assert a.last == b.last and a.next() == b.next()
+    c = TimestampClock(lambda: 1.7e9)
+    c.last = 10**14  # the last stamp ahead of the clock: the batch goes on after it
+    assert c.take(3) == 10**14 + 1 and c.last == 10**14 + 3
