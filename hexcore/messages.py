@@ -70,6 +70,14 @@ class MotorOutputs:
     source: str = "autopilot"  # "autopilot" | "override"
 
 
+_NAN3 = np.full(3, np.nan)
+_NAN3.flags.writeable = False  # shared by every target that has no such vector: read-only
+
+
+def _no_vector() -> np.ndarray:
+    return _NAN3
+
+
 @dataclass(slots=True)
 class PathTarget:
     """What the autopilot is flying, so the companion can keep following it after a failure.
@@ -80,10 +88,10 @@ class PathTarget:
 
     time_us: int
     kind: str
-    pos_N_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    vel_N_m_s: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    pos_N_m: np.ndarray = field(default_factory=_no_vector)  # NaN (read-only) when unset
+    vel_N_m_s: np.ndarray = field(default_factory=_no_vector)
     yaw_rad: float = float("nan")
-    orbit_center_N_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    orbit_center_N_m: np.ndarray = field(default_factory=_no_vector)
     orbit_radius_m: float = float("nan")  # > 0 clockwise seen from above, < 0 counter-clockwise
     orbit_speed_m_s: float = float("nan")
     mission_seq: int = -1

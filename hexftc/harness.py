@@ -108,26 +108,27 @@ class Harness:
         return self.frame
 
     def _record(self, frame) -> None:
-        tr = self.vehicle.truth
+        v = self.vehicle
+        x = v.state_copy()  # one copy a tick; the record keeps views into it
+        pos, vel, q = x[0:3], x[3:6], x[6:10]
         r = self.rec
-        r.t_s.append(tr.time_us * 1e-6)
-        # Vehicle.truth's arrays are fresh float copies: kept as they are
-        r.pos_N_m.append(tr.pos_N_m)
-        r.vel_N_m_s.append(tr.vel_N_m_s)
-        r.tilt_deg.append(math.degrees(tilt_angle_rad(tr.q_NB)))
-        r.yaw_rate_rad_s.append(float(tr.omega_B_rad_s[2]))
+        r.t_s.append(v.time_us * 1e-6)
+        r.pos_N_m.append(pos)
+        r.vel_N_m_s.append(vel)
+        r.tilt_deg.append(math.degrees(tilt_angle_rad(q)))
+        r.yaw_rate_rad_s.append(float(x[12]))
         tg = frame.target
         r.target_N_m.append(np.array(tg.pos_N_m, float) if tg is not None else np.full(3, np.nan))
-        r.override.append(1.0 if tr.override else 0.0)
-        r.omega_rpm.append(tr.omega_rpm)
+        r.override.append(1.0 if v.motors_overridden else 0.0)
+        r.omega_rpm.append(x[13:])
         if self.loop is not None:
             r.est_pos_N_m.append(self.loop.ekf.pos_N_m.copy())
             r.saturation.append(self.loop.saturation if self.loop.overriding else 0.0)
             if self.record_nees and self.loop.ekf.initialised:
-                r.nees.append(self.loop.ekf.nees(tr.pos_N_m, tr.vel_N_m_s, tr.q_NB))
+                r.nees.append(self.loop.ekf.nees(pos, vel, q))
         if self._writer is not None:
-            self._writer.maybe_write(tr, frame)
-            evs = self.vehicle.events
+            self._writer.maybe_write(v.truth, frame)
+            evs = v.events
             for ev in evs[self._events_written:]:
                 self._writer.event(ev)
             self._events_written = len(evs)

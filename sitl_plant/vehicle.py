@@ -345,6 +345,17 @@ class Vehicle:
         self._statustexts.append((severity, text))
 
     # ------------------------------------------------------------------ truth
+    def state_copy(self) -> np.ndarray:
+        """A copy of the true state vector (sitl_plant.physics's layout: position, velocity,
+        q_NB, body rates, rotor speeds): what :attr:`truth` carries of it, in one copy, for a
+        per-tick record (hexftc.harness)."""
+        return self.physics.x.copy()
+
+    @property
+    def motors_overridden(self) -> bool:
+        """The last tick's motor commands were the companion's override (``truth.override``)."""
+        return self._cmd_source == "override"
+
     @property
     def truth(self) -> TruthState:
         x = self.physics.x
