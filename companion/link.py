@@ -26,6 +26,7 @@ from collections import Counter
 import numpy as np
 
 from hexcore.errors import ConfigError
+from hexcore.mavframe import pack_frame
 from hexcore.messages import (
     BaroSample,
     GpsFix,
@@ -50,7 +51,6 @@ from hexcore.statustext import Chunker as StatusTextChunker
 from hexcore.wire import engagement as wire_engagement
 from hexcore.wire import ftc_status as fs
 from hexcore.wire.motor_command import command_value_valid
-from hexcore.mavframe import pack_frame
 from hexcore.wire.payload import FAST_IDS, MESSAGE_CLASSES, WireMessage, decode_checked, encode
 from hexcore.wire.signing import RejectionWatch
 
