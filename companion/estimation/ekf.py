@@ -178,6 +178,14 @@ class ErrorStateEkf:
         self._drift_tau = s.gps.drift_time_constant_s
         self._R_gps_pos = np.diag([gh, gh, gv])
         self._R_gps_vel = np.eye(3) * max(s.gps.velocity_noise_m_s, 0.02) ** 2
+        # the GPS measurement matrices' constant parts (position: δp and the drift, its
+        # δv·lag block set per fix; velocity: δv), built once instead of per fix
+        self._H_gps_pos = np.zeros((3, N_ERR))
+        self._H_gps_pos[:, IP:IP + 3] = np.eye(3)
+        self._H_gps_pos[:, IGD:IGD + 3] = np.eye(3)
+        self._H_gps_vel = np.zeros((3, N_ERR))
+        self._H_gps_vel[:, IV:IV + 3] = np.eye(3)  # writable: a read-only array is another
+        # signature for the compiled update (a compile mid-flight); nothing writes into it
         self._R_baro = np.array([[max(s.baro.noise_m, 0.02) ** 2]])
         self._R_mag = np.eye(3) * max(s.mag.noise_gauss, 1e-3) ** 2
         p = c.gate_probability
@@ -350,10 +358,8 @@ class ErrorStateEkf:
         st = self.status
         st.last_gps_rx_us = now_us
         pos = self._proj.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_m)
-        Hp = np.zeros((3, N_ERR))
-        Hp[:, IP:IP + 3] = np.eye(3)
-        Hp[:, IV:IV + 3] = -lag_s * np.eye(3)  # δp(then) ≈ δp(now) − δv·lag
-        Hp[:, IGD:IGD + 3] = np.eye(3)
+        Hp = self._H_gps_pos.copy()
+        Hp[:, IV:IV + 3] = -lag_s * _EYE3  # δp(then) ≈ δp(now) − δv·lag
         Rp = self._R_gps_pos.copy()
         if math.isfinite(gps.eph_m) and gps.eph_m > 0:
             # eph includes the drift we model as a state: only its excess is white noise
@@ -375,11 +381,9 @@ class ErrorStateEkf:
             st.gps_pos_gated_run = 0
         else:
             st.gps_pos_gated_run += 1
-        Hv = np.zeros((3, N_ERR))
-        Hv[:, IV:IV + 3] = np.eye(3)
         vel = np.asarray(gps.vel_N_m_s, float)
         v_then = self._history_at(gps.time_us)[1]
-        okv = self._gated_update("gps", vel - v_then, Hv, self._R_gps_vel)
+        okv = self._gated_update("gps", vel - v_then, self._H_gps_vel, self._R_gps_vel)
         if ok or okv:
             self._gps_reject_since_us = -1
             self.status.last_gps_us = gps.time_us
@@ -581,6 +585,10 @@ class FilterpyEkf(ErrorStateEkf):
         self._hist_p += dx[IP:IP + 3]
         self._hist_v += dx[IV:IV + 3]
         self.kf.x = np.zeros((N_ERR, 1))
+
+
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 
 
 def _finite(a) -> bool:
