@@ -8,7 +8,8 @@ each end (installed by this script before the CLI starts; nothing in the product
   datagram's frames and signatures, reading the payloads, building the SensorFrame,
   ``CompanionLoop.step`` (EKF, detector, controller), the answer (packing, signing, sendto);
 * plant: waiting for the answer, ``Vehicle.tick``, queueing (packing and signing) the
-  tick's messages, flushing (sendto), the answer's datagram in (checks and override).
+  tick's per-tick frames (one batch) and its other messages (streams at their rates),
+  flushing (sendto), the answer's datagram in (checks and override).
 
 Each timer costs ~0.3 µs per call, so the stages add up to slightly more than the tick.
 Prints one table per end in µs per tick, then the figure: wall µs per lockstep tick.
@@ -101,7 +102,8 @@ def _plant_side(out: str, argv: list[str]) -> int:
 
     stages = [(server.PlantServer, "tick", "tick, all of it"),
               (vehicle.Vehicle, "tick", "  Vehicle.tick"),
-              (transport.UdpLink, "queue_msg", "  messages packed and signed"),
+              (transport.UdpLink, "queue_payloads", "  per-tick batch packed, signed"),
+              (transport.UdpLink, "queue_msg", "  other msgs packed, signed"),
               (transport.UdpLink, "flush", "  flush (sendto)"),
               (server.PlantServer, "_datagram", "answer in, all of it"),
               (rt, "wait_readable", "waiting for the companion")]
