@@ -15,12 +15,13 @@ fields with pymavlink's accessors (``get_type``, ``get_msgId``, ``get_srcSystem`
 ``get_srcComponent``) and nothing else: not ``pack``. :func:`encode` is the way back, for a
 sender that builds its per-tick message as such a tuple (the companion's
 SET_ACTUATOR_CONTROL_TARGET): the payload in wire order, which
-:func:`hexcore.mavframe.pack_frame` or ``pack_signed_frame`` frames. A tuple because building it costs 0.2 µs where an object with sixteen attributes
-cost 1.5. The plant packs the same messages with the same layouts (:func:`layout`). Only
-the messages in :data:`FAST_IDS` (the per-tick stream) take this path; a receiver decodes
-every other message with pymavlink. ``tests/foundation/test_wire_payload.py`` holds every field of every
+:func:`hexcore.mavframe.pack_frame` or ``pack_signed_frame`` frames. A tuple because
+building it costs 0.2 µs where an object with sixteen attributes cost 1.5. The plant packs
+the same messages with the same layouts (:func:`layout`). Only the messages in
+:data:`FAST_IDS` (the per-tick stream) take this path; a receiver decodes every other
+message with pymavlink. ``tests/foundation/test_wire_payload.py`` holds every field of every
 fast message equal to pymavlink's decoding (random values, NaN, trimmed payloads, both
-senders).
+senders), and :func:`encode`'s payloads byte for byte equal to pymavlink's packing.
 """
 
 from __future__ import annotations

@@ -110,6 +110,8 @@ class TimestampClock:
         """The first of ``n`` consecutive timestamps (``first .. first + n - 1``): what ``n``
         calls of :meth:`next` give while the clock stands still (one frame per 10 µs unit),
         for a batch of frames signed together (the plant's per-tick datagram)."""
+        if n < 1:
+            raise ValueError(f"take({n}): a batch has at least one frame")
         now = signing_time_now(self._clock)
         ts = now if now > self.last else self.last + 1
         self.last = ts + n - 1

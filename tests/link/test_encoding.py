@@ -200,3 +200,6 @@ def test_timestamps_taken_for_a_batch_are_what_next_gives_while_the_clock_stands
     c = TimestampClock(lambda: 1.7e9)
     c.last = 10**14  # the last stamp ahead of the clock: the batch goes on after it
     assert c.take(3) == 10**14 + 1 and c.last == 10**14 + 3
+    with pytest.raises(ValueError, match="at least one frame"):
+        c.take(0)
+    assert c.last == 10**14 + 3
