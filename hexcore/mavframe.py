@@ -108,7 +108,6 @@ def pack_signed_frames(items, seq: int, sysid: int, compid: int, key_hash, link_
     byte). The plant's per-tick batch; :func:`pack_signed_frame` is its one-frame case."""
     out = []
     crc_table = _CRC_EXTRA
-    extra_byte = _EXTRA_BYTE
     hdr_pack = _HDR.pack
     ts_pack = _LINK_TS.pack
     link = link_id & 0xFF
@@ -117,10 +116,7 @@ def pack_signed_frames(items, seq: int, sysid: int, compid: int, key_hash, link_
         hdr = hdr_pack(MAGIC_V2, len(p), IFLAG_SIGNED, 0, seq & 0xFF, sysid, compid,
                        msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16)
         body = hdr + p
-        if _mcrf4xx is not None:
-            crc = _mcrf4xx(body[1:] + extra_byte[crc_table[msgid]])
-        else:  # pragma: no cover - without fastcrc
-            crc = crc_of(body[1:], crc_table[msgid])
+        crc = crc_of(body[1:], crc_table[msgid])
         body += crc.to_bytes(2, "little") + ts_pack(link, timestamp & 0xFFFFFFFFFFFF)[:7]
         h = key_hash.copy()
         h.update(body)

@@ -13,7 +13,7 @@ import hashlib
 import time
 from collections.abc import Callable
 
-from hexcore.mavframe import RawFrame, pack_signed_frame, pack_signed_frames, sign_frame
+from hexcore.mavframe import RawFrame, pack_signed_frames, sign_frame
 from hexcore.wire.signing import (
     EPOCH_2015_UNIX_S,
     NEW_STREAM_WINDOW,
@@ -62,12 +62,6 @@ class SigningGuard:
     def sign(self, frame: bytes) -> bytes:
         """Sign an unsigned MAVLink 2 frame with a fresh, strictly increasing timestamp."""
         return sign_frame(frame, self._key, self.link_id, self.tx_clock.next())
-
-    def pack_signed(self, msgid: int, payload: bytes, seq: int, sysid: int,
-                    compid: int) -> bytes:
-        """A signed frame straight from a wire-order payload (one pass, no re-CRC)."""
-        return pack_signed_frame(msgid, payload, seq, sysid, compid, self._key_hash,
-                                 self.link_id, self.tx_clock.next())
 
     def pack_signed_batch(self, items, seq: int, sysid: int, compid: int) -> list[bytes]:
         """Signed frames of ``(msgid, payload)`` pairs numbered from ``seq``, stamped with

@@ -119,11 +119,8 @@ class UdpLink:
         """
         c = self.codec
         if isinstance(msg, tuple):
-            if self.signer is not None:
-                frame = self.signer.pack_signed(msg[0], msg[1], c.seq, c.srcSystem,
-                                                c.srcComponent)
-                c.seq = (c.seq + 1) & 0xFF
-                self._queue_signed(frame)
+            if self.signer is not None:  # packed and signed in one pass: a batch of one
+                self.queue_payloads((msg,))
                 return
             frame = pack_frame(msg[0], msg[1], c.seq, c.srcSystem, c.srcComponent)
         else:
@@ -131,7 +128,7 @@ class UdpLink:
         c.seq = (c.seq + 1) & 0xFF
         self.queue_frame(frame)
 
-    def queue_payloads(self, items: list[tuple[int, bytes]]) -> None:
+    def queue_payloads(self, items) -> None:
         """Queue ``(msgid, payload)`` pairs (wire order) as :meth:`queue_msg` would one by
         one; signed in one batch (one clock reading for the timestamps) when the link signs.
         """
@@ -151,13 +148,6 @@ class UdpLink:
         self._out += frames
         self._out_bytes += sum(map(len, frames))
         self.counters["tx_frames"] += len(frames)
-
-    def _queue_signed(self, frame: bytes) -> None:
-        if self.tlog is not None:
-            self.tlog.write(self.now_us(), frame, self.name)  # the writer strips the signature
-        self._out.append(frame)
-        self._out_bytes += len(frame)
-        self.counters["tx_frames"] += 1
 
     def queue_frame(self, frame: bytes) -> None:
         """Queue one unsigned frame (signed here if the link signs); log it unsigned."""
