@@ -127,7 +127,8 @@ class Harness:
             if self.record_nees and self.loop.ekf.initialised:
                 r.nees.append(self.loop.ekf.nees(pos, vel, q))
         if self._writer is not None:
-            self._writer.maybe_write(v.truth, frame)
+            if self._writer.due(v.time_us):  # the truth record only when a row is due
+                self._writer.maybe_write(v.truth, frame)
             evs = v.events
             for ev in evs[self._events_written:]:
                 self._writer.event(ev)

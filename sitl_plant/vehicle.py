@@ -73,8 +73,8 @@ CONTACT_CHATTER_S = 0.05
 @dataclass(slots=True)
 class TruthState:
     """Ground truth at the end of the last tick (for logs and scoring only): a fresh record
-    on every read of :attr:`Vehicle.truth`, whose arrays are copies (the harness reads it
-    every tick: not frozen, whose ``__init__`` costs several times as much)."""
+    on every read of :attr:`Vehicle.truth`, whose arrays are copies (the truth log builds one
+    at its rate: not frozen, whose ``__init__`` costs several times as much)."""
 
     time_us: int
     pos_N_m: np.ndarray
@@ -362,7 +362,7 @@ class Vehicle:
         sf = self.sensors.faults
         return TruthState(self.time_us, x[0:3].copy(), x[3:6].copy(), x[6:10].copy(),
                           x[10:13].copy(), x[13:].copy(), self.physics.wind_N_m_s.copy(),
-                          self._cmd.copy(), self._cmd_source == "override", self.physics.on_ground,
+                          self._cmd.copy(), self.motors_overridden, self.physics.on_ground,
                           self.crashed, self.failed_motors,
                           tuple((u, f.kind) for u, f in sf.items()),
                           self.sensors.gps_offset_N_m(self.time_us) if sf else (0.0, 0.0),
