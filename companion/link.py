@@ -273,8 +273,9 @@ class CompanionLink:
         if src is None and frame.motors is not None:
             src = frame.motors.command  # echo: a valid lockstep answer that moves nothing
         if src is not None:
-            for i, v in enumerate(np.asarray(src, float)[:8]):
-                controls[i] = float(v) if command_value_valid(v) else 0.0
+            # plain floats: the scalar rule is cheaper on them than on numpy's
+            for i, v in enumerate(np.asarray(src, float)[:8].tolist()):
+                controls[i] = v if command_value_valid(v) else 0.0
         # a wire tuple (hexcore.wire.payload), packed without pymavlink's generic path
         out.append(_SET_ACT(int(frame.time_us), controls, 0, PLANT_SYSID, PLANT_COMPID,
                             (SYSID, COMPID)))

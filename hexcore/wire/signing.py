@@ -151,7 +151,7 @@ class SignatureVerifier:
             return "unsigned", 0, None
         buf = frame.buf
         h = self._key_hash.copy()  # = signature_of(key, buf[:-6]), without hashing the key
-        h.update(memoryview(buf)[:-6])
+        h.update(buf[:-6])  # a copy of the frame: cheaper than slicing a memoryview
         if not hmac.compare_digest(h.digest()[:6], buf[-6:]):
             return "bad_signature", 0, None
         ts = int.from_bytes(buf[-12:-6], "little")
