@@ -51,6 +51,7 @@ from hexcore.errors import ConfigError, SimulationError
 from hexcore.esc import speed_loop
 from hexcore.frames import tilt_angle_rad
 from hexcore.jit import njit
+from hexcore.wire.motor_command import command_to_rpm_scalar
 
 from .config import FAULT_KINDS, WindConfig
 from .imu_model import imu_accumulate, imu_emit, imu_sigmas_per_sample
@@ -648,6 +649,20 @@ class Touchdown(NamedTuple):
     crash: bool  # too fast, too tilted, or already upset in the air
 
 
+@njit
+def _command_targets(c, lo, hi, R):
+    """Normalised commands ``c`` → the rotor table's commanded speeds (rpm), unless one of
+    them maps to a non-finite speed (a NaN command): then nothing is written and False
+    returned, as :meth:`Physics.command_rpm` rejects a frame whose sum is not finite."""
+    n = c.shape[0]
+    for i in range(n):
+        if not math.isfinite(command_to_rpm_scalar(c[i], lo, hi)):
+            return False
+    for i in range(n):
+        R[i, _R_TARGET] = command_to_rpm_scalar(c[i], lo, hi)
+    return True
+
+
 class Physics:
     """Truth state and parameters of one vehicle, advanced by :func:`tick_kernel`.
 
@@ -937,16 +952,32 @@ class Physics:
         if c.shape != (self.n,) or not math.isfinite(c.sum()):  # a NaN or ±inf poisons the sum
             self.rejected_commands += 1
             return False
-        R = self._R
-        R[:, _R_TARGET] = c  # the kernel saturates to [0, ω_max] (not in the ideal mode)
+        self._R[:, _R_TARGET] = c  # the kernel saturates to [0, ω_max] (not in the ideal mode)
+        self._faulted_targets()
+        return True
+
+    def command_normalised(self, command, omega_min_rpm: float, omega_max_rpm: float) -> bool:
+        """:meth:`command_rpm` of normalised motor commands (the wire contract's map,
+        :func:`hexcore.wire.motor_command.command_to_rpm_scalar`) in one compiled call: the
+        plant's per-tick path. Same speeds, same rejections, same counting."""
+        c = np.ascontiguousarray(command, dtype=np.float64)
+        if c.shape != (self.n,) or not _command_targets(c, float(omega_min_rpm),
+                                                        float(omega_max_rpm), self._R):
+            self.rejected_commands += 1
+            return False
+        self._faulted_targets()
+        return True
+
+    def _faulted_targets(self) -> None:
+        """Failed motors' targets to 0, stuck motors' to their speed (after a command)."""
         if self._any_fault:
+            R = self._R
             for i in range(self.n):
                 kind = self.fault_kind[i]
                 if kind == "off":
                     R[i, _R_TARGET] = 0.0
                 elif kind == "stuck":
                     R[i, _R_TARGET] = self.x[13 + i]
-        return True
 
     def set_fault(self, motor: int, kind: str, effectiveness: float = 1.0) -> None:
         """Apply a fault to a 1-based motor: "off", "partial", "stuck", or "ok" to repair."""

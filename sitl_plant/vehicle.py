@@ -33,7 +33,7 @@ from hexcore.airframe import Airframe, check_airframe, load_airframe
 from hexcore.errors import ConfigError
 from hexcore.frames import LocalProjection, euler_from_quat, quat_from_euler
 from hexcore.messages import MOTOR_STOP, Home, MotorOutputs, SensorFrame
-from hexcore.wire.motor_command import command_to_rpm, command_vector_valid, rpm_to_command
+from hexcore.wire.motor_command import command_vector_valid, rpm_to_command
 
 from .autopilot import (
     MAV_LANDED_STATE,
@@ -662,9 +662,6 @@ class Vehicle:
         self._pending_payloads.sort(key=lambda p: p[0])
 
     # ------------------------------------------------------------------ tick
-    def _commands_to_rpm(self, c: np.ndarray) -> np.ndarray:
-        return command_to_rpm(c, self._w_min, self._w_max)
-
     def tick(self) -> SensorFrame:
         """Advance one control tick; return the sensors of that tick."""
         t0 = self.time_us
@@ -709,7 +706,7 @@ class Vehicle:
             src = "autopilot"
         self._cmd = cmd
         self._cmd_source = src
-        ph.command_rpm(self._commands_to_rpm(cmd))
+        ph.command_normalised(cmd, self._w_min, self._w_max)
         # --- physics
         n = self.substeps
         noise = self._noise.take(n) if self._noise.active else None

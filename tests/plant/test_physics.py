@@ -194,6 +194,33 @@ def test_nan_and_inf_commands_are_rejected_counted_and_never_integrated(hexa):
     assert np.all(np.isfinite(ph.x))
 
 
+@pytest.mark.parametrize("ideal", [False, True])
+def test_normalised_commands_set_what_command_rpm_of_the_wire_map_sets(hexa, ideal):
+    """The plant's per-tick path (one compiled call) against the two steps it replaces:
+    the same targets bit for bit, the same rejections and counts, faults applied after."""
+    from hexcore.wire.motor_command import MOTOR_STOP, command_to_rpm
+
+    lo, hi = hexa.motor.omega_min_rpm, hexa.motor.omega_max_rpm
+    a = Physics(hexa, imu_noise=False, ideal_actuators=ideal)
+    b = Physics(hexa, imu_noise=False, ideal_actuators=ideal)
+    for ph in (a, b):
+        _airborne(ph, np.full(6, hover_rpm(hexa)))
+        ph.set_fault(2, "off")
+        ph.set_fault(4, "stuck")
+    rng = np.random.default_rng(7)
+    frames = [rng.uniform(-0.2, 1.2, 6) for _ in range(40)]
+    frames += [np.full(6, MOTOR_STOP), np.array([0.5, np.inf, -np.inf, 0.0, 1.0, 0.3]),
+               np.array([0.5, 0.5, np.nan, 0.5, 0.5, 0.5]), np.full(5, 0.5),
+               [0.2, 0.4, 0.6, 0.8, 1.0, 0.0], np.full(12, 0.5)[::2], np.zeros((2, 3))]
+    for c in frames:
+        ok_a = a.command_normalised(c, lo, hi)
+        ok_b = b.command_rpm(command_to_rpm(c, lo, hi))
+        assert ok_a == ok_b
+        assert np.array_equal(a.target_rpm, b.target_rpm)
+    assert a.rejected_commands == b.rejected_commands == 3
+    assert a.target_rpm[1] == 0.0  # the failed motor
+
+
 @pytest.mark.parametrize("change, msg", [
     (lambda af: dataclasses.replace(af, body=dataclasses.replace(af.body, inertia_kg_m2=(-0.03, 0.03, 0.05, 0, 0, 0))), "inertia"),
     (lambda af: dataclasses.replace(af, motor=dataclasses.replace(af.motor, time_constant_s=0.0)), "time_constant"),
