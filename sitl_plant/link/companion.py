@@ -62,23 +62,22 @@ def encode_sensor_frame(frame) -> list[tuple[int, bytes]]:
     baro_at = _attach_index(imu, baro.time_us) if baro is not None else -1
     pack = _HIGHRES_IMU.pack
     for i, s in enumerate(imu):
-        a = s.accel_B_m_s2
-        g = s.gyro_B_rad_s
+        # the (3,) arrays hexcore.messages declares, as plain floats in one call each
+        ax, ay, az = s.accel_B_m_s2.tolist()
+        gx, gy, gz = s.gyro_B_rad_s.tolist()
         fields = _ACC_GYRO
         mx = my = mz = 0.0
         p_hpa = alt = temp = 0.0
         if i == mag_at:
-            f = mag.field_B_gauss
-            mx, my, mz = float(f[0]), float(f[1]), float(f[2])
+            mx, my, mz = mag.field_B_gauss.tolist()
             fields |= IMU_FIELDS["mag"]
         if i == baro_at:
             p_hpa = float(baro.pressure_hpa)
             alt = float(baro.pressure_alt_m)
             temp = float(baro.temperature_degc)
             fields |= _BARO
-        out.append((ID_HIGHRES_IMU, pack(
-            int(s.time_us), float(a[0]), float(a[1]), float(a[2]), float(g[0]), float(g[1]),
-            float(g[2]), mx, my, mz, p_hpa, 0.0, alt, temp, fields, 0)))
+        out.append((ID_HIGHRES_IMU, pack(int(s.time_us), ax, ay, az, gx, gy, gz, mx, my, mz,
+                                         p_hpa, 0.0, alt, temp, fields, 0)))
     gps = frame.gps
     if gps is not None:
         v = gps.vel_N_m_s

@@ -495,7 +495,7 @@ def actuator_output_status(frame, time_us: int) -> tuple[int, bytes]:
     if frame is not None and frame.motors is not None:
         cmd = frame.motors.command
         n = min(len(cmd), 32)
-        vals[:n] = [float(c) for c in cmd[:n]]
+        vals[:n] = np.asarray(cmd[:n], dtype=float).tolist()  # plain floats, one call
         if frame.motors.source == "override":
             active = (1 << n) - 1
     return ID_AOS, _AOS.pack(int(time_us), active, *vals)
