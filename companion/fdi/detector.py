@@ -782,15 +782,16 @@ class FailureDetector:
         if not candidates:
             return out
         g_list = g_best.tolist()
-        # the largest statistic first, ties in motor order (the sort is stable when reversed)
-        order = sorted(candidates, key=g_list.__getitem__, reverse=True)
-        i = order[0]
+        # the largest statistic, ties in motor order (max keeps the first of equals)
+        i = max(candidates, key=g_list.__getitem__)
         gi = g_list[i]
         st.last_g, st.last_best = float(gi), i + 1
         thr = self.threshold_now
         st.active = gi > 0.25 * thr
         if gi < thr or eta_best[i] < c.eta_min:
             return out
+        # the whole order only now (the sort is stable when reversed: its first is max's)
+        order = sorted(candidates, key=g_list.__getitem__, reverse=True)
         second = g_best[order[1]] if len(order) > 1 else 0.0
         single_ok = (second <= c.isolation_ratio * gi and eta_best[i] <= c.eta_max
                      and self._misfit([i], dt) <= c.misfit_fraction * gi
