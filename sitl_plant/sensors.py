@@ -174,8 +174,9 @@ class SensorSuite:
             self._last_gyro = a[-1, 1:4].copy()
             self._last_accel = a[-1, 4:7].copy()
         dt_us = self.dt_us
-        steps = a[:, 0].tolist()
-        return [ImuSample(int(steps[i]) * dt_us, a[i, 1:4], a[i, 4:7]) for i in range(a.shape[0])]
+        # rows of the two column blocks: the same views as a[i, 1:4] and a[i, 4:7], cheaper
+        return [ImuSample(int(step) * dt_us, g, f)
+                for step, g, f in zip(a[:, 0].tolist(), a[:, 1:4], a[:, 4:7], strict=True)]
 
     # ----------------------------------------------------------------- faults
     def set_fault(self, unit: str, kind: str, t_us: int, magnitude: float = 0.0,
@@ -304,9 +305,9 @@ class SensorSuite:
         bx = (1 - 2 * (qy * qy + qz * qz)) * fn + 2 * (qx * qy + w * qz) * fe + 2 * (qx * qz - w * qy) * fd
         by = 2 * (qx * qy - w * qz) * fn + (1 - 2 * (qx * qx + qz * qz)) * fe + 2 * (qy * qz + w * qx) * fd
         bz = 2 * (qx * qz + w * qy) * fn + 2 * (qy * qz - w * qx) * fe + (1 - 2 * (qx * qx + qy * qy)) * fd
-        n = self._n_mag.row()
+        n0, n1, n2 = self._n_mag.row().tolist()  # plain floats: the same sums, cheaper
         s = self.mag_sigma
-        return MagSample(t_us, np.array([bx + s * n[0], by + s * n[1], bz + s * n[2]]))
+        return MagSample(t_us, np.array([bx + s * n0, by + s * n1, bz + s * n2]))
 
     def _baro(self, t_us: int, x) -> BaroSample:
         n = self._n_baro.row()
