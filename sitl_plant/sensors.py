@@ -171,8 +171,8 @@ class SensorSuite:
         if self.faults:
             self._imu_faults(a)
         elif a.shape[0]:
-            self._last_gyro = a[-1, 1:4].copy()
-            self._last_accel = a[-1, 4:7].copy()
+            last = a[-1].copy()  # one private copy of the last row, the two held as views
+            self._last_gyro, self._last_accel = last[1:4], last[4:7]
         dt_us = self.dt_us
         # rows of the two column blocks: the same views as a[i, 1:4] and a[i, 4:7], cheaper
         return [ImuSample(int(step) * dt_us, g, f)
