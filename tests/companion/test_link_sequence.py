@@ -28,6 +28,7 @@ def test_the_answer_carries_valid_commands_as_they_are_and_zero_for_invalid_ones
 
     import numpy as np
 
+    from hexcore.mavframe import mavlink as M
     from hexcore.messages import MotorOutputs, OverrideCommand, SensorFrame
     from hexcore.wire.payload import decode_checked
 
@@ -45,11 +46,13 @@ def test_the_answer_carries_valid_commands_as_they_are_and_zero_for_invalid_ones
         for name, ans in answers.items():
             msgs = link.answer_messages(frame, ans)
             frames = [link._pack(m) for m in msgs]
-            acts = [decode_checked(f) for f in frames if f[7] == 139]  # SET_ACTUATOR_CONTROL_TARGET
+            sact = M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET
+            acts = [decode_checked(f) for f in frames if f[7] | (f[8] << 8) == sact]
             assert len(acts) == 1
             got[name] = acts[0]
     finally:
         link.close()
+
     def wire(values):  # the controls are float32 on the wire
         return [float(np.float32(v)) for v in values]
 
