@@ -21,7 +21,7 @@ import numpy as np
 from hexcore.airframe import load_airframe
 from hexcore.effectiveness import hover_rpm
 from hexcore.frames import LocalProjection
-from hexcore.wire.motor_command import command_to_rpm, rpm_to_command
+from hexcore.wire.motor_command import rpm_to_command
 from sitl_plant.physics import IMU_COLS, NOISE_COLS, NOISE_IMU, OUT_EXTRA, Physics
 from sitl_plant.sensors import NoiseBlock, SensorSuite
 from sitl_plant.vehicle import PlantConfig, Vehicle
@@ -44,7 +44,7 @@ def physics_with_sensors(af, seconds: float) -> float:
     n = int(round(seconds / 0.004))
     t0 = time.perf_counter()
     for k in range(n):
-        ph.command_rpm(command_to_rpm(cmd, lo, hi))
+        ph.command_normalised(cmd, lo, hi)  # as Vehicle.tick commands the rotors
         rec, samples = ph.advance(4, noise.take(4), out)
         sens.imu_samples(samples)
         sens.sample(k * 4000, rec)

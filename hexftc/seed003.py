@@ -116,7 +116,6 @@ def fly_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_F
     from hexcore.frames import quat_to_dcm, tilt_from_dcm_rad
     from hexcore.gains import SEED003_BRYSON
     from hexcore.scoring import seed003_episode, seed003_first_unstable
-    from hexcore.wire.motor_command import command_to_rpm
     from sitl_plant.physics import NOISE_COLS, Physics
 
     if spec.controller == "companion":
@@ -177,7 +176,7 @@ def fly_episode(spec: Seed003Episode, scenario: WindCampaignScenario = SEED003_F
         out = ctrl.step(ControlInput(pos_N_m=x[0:3], vel_N_m_s=x[3:6], R_NB=R,
                                      omega_B_rad_s=x[10:13], pos_ref_N_m=pos0,
                                      vel_ref_N_m_s=zero3, yaw_ref_rad=yaw0))
-        ph.command_rpm(command_to_rpm(out.command, lo, hi))
+        ph.command_normalised(out.command, lo, hi)  # the plant's own per-tick path
         ph.advance(steps, noise[k * steps:(k + 1) * steps])
     n = end + 1
     m = seed003_episode(t[:n], err[:n], tilt[:n], yaw_err[:n], energy[:n], threshold)
